@@ -1,0 +1,383 @@
+//! AEDAT 2.0 (jAER) for DAVIS cameras: DVS events and APS frames, reader and writer. See `formats.md`.
+//!
+//! Records are 8 bytes: big-endian i32 address, big-endian i32 timestamp (µs, wrapping at 2^31). DVS
+//! addresses (bit 31 = 0) carry y (30..22), x (21..12) and polarity (bit 11); bit 10 marks external
+//! events, which are skipped. APS/IMU addresses (bit 31 = 1) carry the read type in bits 11..10 (00 reset,
+//! 01 signal, 11 IMU) and a 10-bit ADC sample. Frames are rebuilt by correlated double sampling,
+//! `clamp(reset − signal, 0, 1023)`, and emitted after W·H signal reads; a global shutter is assumed, so
+//! the exposure runs from the last reset read to the first signal read and the frame is stamped at its
+//! midpoint. In the file, DVS coordinates are mirrored in x and y and APS rows in y relative to the
+//! sensor's top-left: these are the default flips, overridable in [`ReaderOptions`].
+
+use crate::error::{Error, Position, Result};
+use crate::event::{Event, EventBatch};
+use crate::format::atomic::AtomicFile;
+use crate::format::order::TimeOrderer;
+use crate::format::source::ByteSource;
+use crate::format::{Format, ReaderOptions, RecordingReader};
+use crate::frame::{midpoint, Frame};
+use crate::geometry::{Orientation, SensorGeometry};
+use crate::recording::{Item, RecordingInfo};
+use std::path::{Path, PathBuf};
+
+/// `#!AER-DAT2.0`.
+pub const MAGIC: &[u8] = b"#!AER-DAT2.0";
+const END_OF_HEADER: &[u8] = b"#End Of ASCII Header";
+const RECORDS_PER_READ: usize = 8192;
+
+/// DVS flips in jAER files: both axes.
+pub const DVS_ORIENTATION: Orientation = Orientation {
+    flip_x: true,
+    flip_y: true,
+};
+/// APS flips in jAER files: rows only.
+pub const APS_ORIENTATION: Orientation = Orientation {
+    flip_x: false,
+    flip_y: true,
+};
+
+/// Sensor size of a jAER chip class named in the `AEChip:` header line.
+pub fn chip_geometry(chip: &str) -> Option<SensorGeometry> {
+    let c = chip.rsplit('.').next().unwrap_or(chip).to_ascii_lowercase();
+    if c.starts_with("davis346") {
+        Some(SensorGeometry::DAVIS346)
+    } else if c.starts_with("davis240") {
+        Some(SensorGeometry { width: 240, height: 180 })
+    } else if c.starts_with("davis640") || c.starts_with("davisrgbw640") {
+        Some(SensorGeometry { width: 640, height: 480 })
+    } else {
+        None
+    }
+}
+
+struct FrameAssembly {
+    reset: Vec<u16>,
+    pixels: Vec<u16>,
+    resets: usize,
+    signals: usize,
+    last_reset_t: i64,
+    first_signal_t: i64,
+}
+
+/// Streaming AEDAT 2.0 reader.
+pub struct Aedat2Reader {
+    src: ByteSource,
+    info: RecordingInfo,
+    orderer: TimeOrderer,
+    frame: FrameAssembly,
+    buf: Vec<u8>,
+    wrap_offset: i64,
+    last_raw_t: Option<i32>,
+    last_t: Option<i64>,
+    dropped_frames: u64,
+    finished: bool,
+    error: Option<Error>,
+}
+
+impl Aedat2Reader {
+    /// Opens a file.
+    pub fn open(path: &Path, options: &ReaderOptions) -> Result<Self> {
+        Self::new(ByteSource::open(path)?, options)
+    }
+
+    /// Reads in-memory bytes.
+    pub fn from_bytes(name: PathBuf, bytes: Vec<u8>, options: &ReaderOptions) -> Result<Self> {
+        Self::new(ByteSource::from_bytes(name, bytes), options)
+    }
+
+    fn new(mut src: ByteSource, options: &ReaderOptions) -> Result<Self> {
+        let path = src.name().to_path_buf();
+        let first = src.read_line(4096)?.unwrap_or_default();
+        if !first.starts_with(MAGIC) {
+            return Err(Error::corrupt(&path, Position::Byte(0), "'#!AER-DAT2.0'", String::from_utf8_lossy(&first[..first.len().min(16)])));
+        }
+        let mut chip = String::new();
+        loop {
+            if src.peek_byte()? != Some(b'#') {
+                break;
+            }
+            let line = src.read_line(1 << 20)?.unwrap_or_default();
+            let text = String::from_utf8_lossy(&line);
+            if let Some(rest) = text.trim_start_matches('#').trim().strip_prefix("AEChip:") {
+                chip = rest.trim().to_string();
+            }
+            if line.starts_with(END_OF_HEADER) {
+                break;
+            }
+        }
+        let geometry = options
+            .geometry
+            .or_else(|| chip_geometry(&chip))
+            .ok_or_else(|| Error::Unsupported {
+                path: path.clone(),
+                what: format!("AEDAT 2.0 chip class '{chip}' (known: Davis346*, Davis240*, Davis640); pass the sensor size"),
+            })?;
+        let n = geometry.pixels();
+        let info = RecordingInfo {
+            format: Format::Aedat2,
+            path,
+            geometry,
+            mosaic: options.mosaic_or_default(),
+            event_orientation: options.event_orientation.unwrap_or(DVS_ORIENTATION),
+            frame_orientation: options.frame_orientation.unwrap_or(APS_ORIENTATION),
+            source: chip,
+            size_bytes: src.len(),
+        };
+        Ok(Self {
+            src,
+            info,
+            orderer: TimeOrderer::new(options.max_frame_lag_us, options.max_batch_events),
+            frame: FrameAssembly {
+                reset: vec![0; n],
+                pixels: vec![0; n],
+                resets: 0,
+                signals: 0,
+                last_reset_t: 0,
+                first_signal_t: 0,
+            },
+            buf: Vec::new(),
+            wrap_offset: 0,
+            last_raw_t: None,
+            last_t: None,
+            dropped_frames: 0,
+            finished: false,
+            error: None,
+        })
+    }
+
+    /// Frames whose readout was cut off by a new reset phase (logged and dropped).
+    pub fn dropped_frames(&self) -> u64 {
+        self.dropped_frames
+    }
+
+    fn corrupt(&self, pos: u64, expected: impl Into<String>, found: impl Into<String>) -> Error {
+        Error::corrupt(&self.info.path, Position::Byte(pos), expected, found)
+    }
+
+    fn read_chunk(&mut self) -> Result<bool> {
+        let remaining = self.src.remaining();
+        if remaining == 0 {
+            return Ok(false);
+        }
+        if remaining < 8 {
+            return Err(Error::truncated(&self.info.path, Position::Byte(self.src.pos()), format!("an 8-byte record, {remaining} bytes left")));
+        }
+        let n = (remaining / 8).min(RECORDS_PER_READ as u64);
+        let start = self.src.pos();
+        let mut buf = std::mem::take(&mut self.buf);
+        self.src.read_into(&mut buf, n * 8, "AEDAT 2.0 records")?;
+        let r = self.decode_records(&buf, start);
+        self.buf = buf;
+        r.map(|_| true)
+    }
+
+    fn decode_records(&mut self, buf: &[u8], start: u64) -> Result<()> {
+        let g = self.info.geometry;
+        let mut events = EventBatch::with_capacity(buf.len() / 8);
+        for (i, rec) in buf.chunks_exact(8).enumerate() {
+            let pos = start + 8 * i as u64;
+            let addr = u32::from_be_bytes(rec[0..4].try_into().expect("8-byte record"));
+            let raw_t = i32::from_be_bytes(rec[4..8].try_into().expect("8-byte record"));
+            if let Some(prev) = self.last_raw_t {
+                if (raw_t as i64) < prev as i64 {
+                    if (raw_t as i64) - (prev as i64) < -(1i64 << 31) {
+                        self.wrap_offset += 1i64 << 32;
+                    } else {
+                        self.orderer.push_events(events);
+                        return Err(self.corrupt(pos + 4, format!("timestamps not decreasing (previous {prev})"), raw_t.to_string()));
+                    }
+                }
+            }
+            self.last_raw_t = Some(raw_t);
+            let t = raw_t as i64 + self.wrap_offset;
+            self.last_t = Some(t);
+            let x = ((addr >> 12) & 0x3FF) as u16;
+            let y = ((addr >> 22) & 0x1FF) as u16;
+            if addr & 0x8000_0000 == 0 {
+                if addr & (1 << 10) != 0 {
+                    continue; // external / special event
+                }
+                if x >= g.width || y >= g.height {
+                    self.orderer.push_events(events);
+                    return Err(self.corrupt(pos, format!("a DVS address inside the {}x{} sensor", g.width, g.height), format!("x={x} y={y} (address {addr:#010x})")));
+                }
+                let (x, y) = self.info.event_orientation.apply(x, y, g);
+                events.push(Event {
+                    t,
+                    x,
+                    y,
+                    polarity: addr & (1 << 11) != 0,
+                });
+                continue;
+            }
+            let kind = (addr >> 10) & 3;
+            if kind == 3 || kind == 2 {
+                continue; // IMU word or unused APS type
+            }
+            if x >= g.width || y >= g.height {
+                self.orderer.push_events(events);
+                return Err(self.corrupt(pos, format!("an APS address inside the {}x{} sensor", g.width, g.height), format!("x={x} y={y} (address {addr:#010x})")));
+            }
+            let (x, y) = self.info.frame_orientation.apply(x, y, g);
+            let idx = y as usize * g.width as usize + x as usize;
+            let adc = (addr & 0x3FF) as u16;
+            if kind == 0 {
+                if self.frame.signals > 0 {
+                    self.dropped_frames += 1;
+                    tracing::warn!(path = %self.info.path.display(), byte = pos, "APS frame cut off by a new reset read; dropped");
+                    self.frame.signals = 0;
+                    self.frame.resets = 0;
+                }
+                self.frame.reset[idx] = adc;
+                self.frame.resets += 1;
+                self.frame.last_reset_t = t;
+            } else {
+                if self.frame.resets == 0 {
+                    continue; // signal read without a reset phase (recording started mid-frame)
+                }
+                if self.frame.signals == 0 {
+                    self.frame.first_signal_t = t;
+                }
+                self.frame.pixels[idx] = self.frame.reset[idx].saturating_sub(adc).min(1023);
+                self.frame.signals += 1;
+                if self.frame.signals == g.pixels() {
+                    let (s, e) = (self.frame.last_reset_t, self.frame.first_signal_t);
+                    let frame = Frame {
+                        width: g.width,
+                        height: g.height,
+                        bit_depth: 10,
+                        exposure_start_us: s,
+                        exposure_end_us: e.max(s),
+                        timestamp_us: midpoint(s, e.max(s)),
+                        pixels: self.frame.pixels.clone(),
+                    };
+                    self.orderer.push_events(std::mem::take(&mut events));
+                    self.orderer.push_frame(frame);
+                    self.frame.signals = 0;
+                    self.frame.resets = 0;
+                }
+            }
+        }
+        self.orderer.push_events(events);
+        Ok(())
+    }
+}
+
+impl RecordingReader for Aedat2Reader {
+    fn info(&self) -> &RecordingInfo {
+        &self.info
+    }
+
+    fn next_item(&mut self) -> Result<Option<Item>> {
+        loop {
+            if let Some(item) = self.orderer.pop(self.finished) {
+                return Ok(Some(item));
+            }
+            if self.finished {
+                return match self.error.take() {
+                    Some(e) => Err(e),
+                    None => Ok(None),
+                };
+            }
+            match self.read_chunk() {
+                Ok(true) => {}
+                Ok(false) => self.finished = true,
+                Err(e) => {
+                    self.finished = true;
+                    self.error = Some(e);
+                }
+            }
+        }
+    }
+}
+
+/// Writes DAVIS recordings as AEDAT 2.0 (jAER layout, `Davis346B` chip class by default), atomically.
+///
+/// Records are collected in memory and written sorted by time on [`finish`](Self::finish): this writer
+/// is meant for fixtures and exchange with jAER, not for hours of data. Timestamps are stored modulo
+/// 2^32 as jAER does; a reader unwraps them relative to the first record.
+pub struct Aedat2Writer {
+    path: PathBuf,
+    geometry: SensorGeometry,
+    chip: String,
+    records: Vec<(i64, u32)>,
+}
+
+impl Aedat2Writer {
+    /// A writer for `path` with the given chip class (e.g. `eu.seebetter.ini.chips.davis.Davis346B`).
+    pub fn new(path: &Path, geometry: SensorGeometry, chip: &str) -> Self {
+        Self {
+            path: path.to_path_buf(),
+            geometry,
+            chip: chip.to_string(),
+            records: Vec::new(),
+        }
+    }
+
+    /// Adds top-left events.
+    pub fn write_events(&mut self, batch: &EventBatch) -> Result<()> {
+        let g = self.geometry;
+        for e in batch.iter() {
+            if e.x >= g.width || e.y >= g.height {
+                return Err(Error::InvalidData(format!("event at ({}, {}) outside the {}x{} sensor", e.x, e.y, g.width, g.height)));
+            }
+            let (x, y) = DVS_ORIENTATION.apply(e.x, e.y, g);
+            let addr = ((y as u32) << 22) | ((x as u32) << 12) | ((e.polarity as u32) << 11);
+            self.records.push((e.t, addr));
+        }
+        Ok(())
+    }
+
+    /// Adds a frame as reset reads at exposure start and signal reads at exposure end (10-bit samples;
+    /// frames of another depth are rescaled).
+    pub fn write_frame(&mut self, frame: &Frame) -> Result<()> {
+        frame.validate()?;
+        let g = self.geometry;
+        if frame.width != g.width || frame.height != g.height {
+            return Err(Error::InvalidData(format!("frame of {}x{} on a {}x{} sensor", frame.width, frame.height, g.width, g.height)));
+        }
+        let to10 = |v: u16| -> u32 {
+            if frame.bit_depth >= 10 {
+                (v >> (frame.bit_depth - 10)) as u32
+            } else {
+                (v as u32) << (10 - frame.bit_depth)
+            }
+        };
+        for phase in 0..2u32 {
+            let t = if phase == 0 { frame.exposure_start_us } else { frame.exposure_end_us };
+            // Davis346B readout: raw row H−1 first, down to raw row 0.
+            for raw_y in (0..g.height).rev() {
+                for raw_x in 0..g.width {
+                    let (x, y) = APS_ORIENTATION.apply(raw_x, raw_y, g);
+                    let dn = to10(frame.at(x as usize, y as usize));
+                    let sample = if phase == 0 { 1023 } else { 1023 - dn };
+                    let addr = 0x8000_0000 | ((raw_y as u32) << 22) | ((raw_x as u32) << 12) | (phase << 10) | sample;
+                    self.records.push((t, addr));
+                }
+            }
+        }
+        Ok(())
+    }
+
+    /// Sorts by time and writes the file.
+    pub fn finish(mut self) -> Result<()> {
+        self.records.sort_by_key(|r| r.0);
+        let mut out = AtomicFile::create(&self.path)?;
+        let header = format!(
+            "#!AER-DAT2.0\r\n# This is a raw AE data file created by polfuse\r\n# Data format is int32 address, int32 timestamp (8 bytes total), repeated for each event\r\n# Timestamps tick is 1 us\r\n# AEChip: {}\r\n#End Of ASCII Header\r\n",
+            self.chip
+        );
+        out.write_all(header.as_bytes())?;
+        let mut buf = Vec::with_capacity(self.records.len().min(1 << 20) * 8);
+        for (t, addr) in &self.records {
+            buf.extend_from_slice(&addr.to_be_bytes());
+            buf.extend_from_slice(&(*t as u32).to_be_bytes());
+            if buf.len() >= 1 << 23 {
+                out.write_all(&buf)?;
+                buf.clear();
+            }
+        }
+        out.write_all(&buf)?;
+        out.commit()
+    }
+}

@@ -1,0 +1,89 @@
+//! Atomic output files: data goes to a temporary file beside the target, which replaces the target only
+//! when the writer finishes successfully. An interrupted write leaves any earlier file untouched.
+
+use crate::error::{Error, Result};
+use std::fs::File;
+use std::io::{BufWriter, Seek, SeekFrom, Write};
+use std::path::{Path, PathBuf};
+
+/// A file being written atomically.
+pub struct AtomicFile {
+    target: PathBuf,
+    tmp: PathBuf,
+    out: Option<BufWriter<File>>,
+    pos: u64,
+}
+
+impl AtomicFile {
+    /// Creates the temporary file `<target>.partial-<pid>` in the target's folder.
+    pub fn create(target: &Path) -> Result<Self> {
+        let file_name = target
+            .file_name()
+            .ok_or_else(|| Error::InvalidSetting(format!("output path {} has no file name", target.display())))?;
+        let mut tmp_name = file_name.to_os_string();
+        tmp_name.push(format!(".partial-{}", std::process::id()));
+        let tmp = target.with_file_name(tmp_name);
+        let f = File::create(&tmp).map_err(|e| Error::io(&tmp, "create", e))?;
+        Ok(Self {
+            target: target.to_path_buf(),
+            tmp,
+            out: Some(BufWriter::with_capacity(1 << 20, f)),
+            pos: 0,
+        })
+    }
+
+    /// The final path.
+    pub fn target(&self) -> &Path {
+        &self.target
+    }
+
+    /// Bytes written so far (the current end of file).
+    pub fn pos(&self) -> u64 {
+        self.pos
+    }
+
+    /// Appends bytes.
+    pub fn write_all(&mut self, bytes: &[u8]) -> Result<()> {
+        let out = self.out.as_mut().expect("not finished");
+        out.write_all(bytes).map_err(|e| Error::io(&self.tmp, "write", e))?;
+        self.pos += bytes.len() as u64;
+        Ok(())
+    }
+
+    /// Overwrites bytes at an earlier offset, then returns to the end.
+    pub fn patch(&mut self, offset: u64, bytes: &[u8]) -> Result<()> {
+        let out = self.out.as_mut().expect("not finished");
+        let err = |e| Error::io(&self.tmp, "patch", e);
+        out.seek(SeekFrom::Start(offset)).map_err(err)?;
+        out.write_all(bytes).map_err(err)?;
+        out.seek(SeekFrom::End(0)).map_err(err)?;
+        Ok(())
+    }
+
+    /// Flushes, syncs and renames the temporary file over the target.
+    pub fn commit(mut self) -> Result<()> {
+        let out = self.out.take().expect("not finished");
+        let f = out
+            .into_inner()
+            .map_err(|e| Error::io(&self.tmp, "flush", e.into_error()))?;
+        f.sync_all().map_err(|e| Error::io(&self.tmp, "sync", e))?;
+        drop(f);
+        std::fs::rename(&self.tmp, &self.target).map_err(|e| Error::io(&self.target, "rename", e))?;
+        Ok(())
+    }
+}
+
+impl Drop for AtomicFile {
+    fn drop(&mut self) {
+        if self.out.take().is_some() {
+            let _ = std::fs::remove_file(&self.tmp);
+        }
+    }
+}
+
+/// Writes `bytes` to `target` atomically.
+pub fn write_atomic(target: &Path, bytes: &[u8]) -> Result<()> {
+    let mut f = AtomicFile::create(target)?;
+    f.write_all(bytes)?;
+    f.commit()
+}

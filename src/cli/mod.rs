@@ -1,0 +1,44 @@
+//! Command-line definitions and dispatch. One module per subcommand; [`reader_args`] holds the flags
+//! every command that reads a recording shares, validated into `polfuse_io::ReaderOptions`.
+
+pub mod info;
+pub mod reader_args;
+
+use clap::{Parser, Subcommand};
+
+/// polfuse: intensity, AoLP and DoLP from PDAVIS events and frames.
+#[derive(Debug, Parser)]
+#[command(name = "polfuse", version, about, long_about = None)]
+pub struct Cli {
+    /// More log output (-v info, -vv debug, -vvv trace); RUST_LOG overrides.
+    #[arg(short, long, action = clap::ArgAction::Count, global = true)]
+    pub verbose: u8,
+    #[command(subcommand)]
+    pub command: Command,
+}
+
+/// The subcommands.
+#[derive(Debug, Subcommand)]
+pub enum Command {
+    /// Describe a recording: format, size, counts, time span, frame rate, exposure, event rates.
+    Info(info::InfoArgs),
+}
+
+/// Sets up `tracing` on stderr.
+pub fn init_logging(verbose: u8) {
+    let level = match verbose {
+        0 => "warn",
+        1 => "info",
+        2 => "debug",
+        _ => "trace",
+    };
+    let filter = tracing_subscriber::EnvFilter::try_from_default_env().unwrap_or_else(|_| tracing_subscriber::EnvFilter::new(level));
+    let _ = tracing_subscriber::fmt().with_env_filter(filter).with_writer(std::io::stderr).try_init();
+}
+
+/// Runs a parsed command line.
+pub fn run(cli: Cli) -> anyhow::Result<()> {
+    match cli.command {
+        Command::Info(a) => info::run(&a),
+    }
+}

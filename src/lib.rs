@@ -1,0 +1,14 @@
+/*!
+`polfuse`: polarization from PDAVIS events and frames.
+
+This root package holds the pipeline pieces that join the workspace crates, and the command line
+([`cli`]). The data model and file formats live in [`polfuse_io`] (re-exported as [`io`]).
+
+Main items: [`sample`] (the embedded default recording), [`cli::Cli`] (argument definitions) and one
+module per subcommand under [`cli`].
+*/
+
+pub mod cli;
+pub mod sample;
+
+pub use polfuse_io as io;
