@@ -24,6 +24,7 @@ pub mod geometry;
 pub mod polarization;
 pub mod recording;
 pub mod summary;
+pub mod testing;
 pub mod window;
 
 pub use error::{Error, Position, Result};

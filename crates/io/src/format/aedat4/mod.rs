@@ -260,7 +260,7 @@ impl Aedat4Reader {
             };
             if let Some((n, t0, t1)) = span {
                 out.push(TableEntry {
-                    byte_offset: pos,
+                    byte_offset: pos + 8,
                     stream_id: sid,
                     size: (self.src.pos() - pos - 8) as i32,
                     num_elements: n as i64,
@@ -307,8 +307,8 @@ impl RecordingReader for Aedat4Reader {
     fn seek(&mut self, t_us: i64) -> Result<()> {
         let ix = self.index()?;
         let kinds = |sid: i32| self.streams.iter().find(|s| s.id == sid).map_or(StreamKind::Other, |s| s.kind);
-        let ev = ix.iter().filter(|e| kinds(e.stream_id) == StreamKind::Events && e.t_end >= t_us).map(|e| e.byte_offset).min();
-        let fr = ix.iter().filter(|e| kinds(e.stream_id) == StreamKind::Frames && e.t_end >= t_us).map(|e| e.byte_offset).min();
+        let ev = ix.iter().filter(|e| kinds(e.stream_id) == StreamKind::Events && e.t_end >= t_us).map(|e| e.byte_offset.saturating_sub(8)).min();
+        let fr = ix.iter().filter(|e| kinds(e.stream_id) == StreamKind::Frames && e.t_end >= t_us).map(|e| e.byte_offset.saturating_sub(8)).min();
         let target = ev.into_iter().chain(fr).min().unwrap_or(self.end_of_packets());
         self.src.seek_to(target)?;
         self.orderer = TimeOrderer::new(self.max_lag_us, self.max_batch);

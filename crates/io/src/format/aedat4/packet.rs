@@ -190,7 +190,7 @@ pub fn encode_frame(frame: &Frame) -> Vec<u8> {
 /// One `FileDataDefinition` of the data table.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub struct TableEntry {
-    /// Byte offset of the packet header in the file.
+    /// Byte offset of the packet payload in the file (just after its 8-byte header), as DV writes it.
     pub byte_offset: u64,
     pub stream_id: i32,
     /// Compressed payload size.

@@ -75,7 +75,7 @@ impl Aedat4Writer {
         self.out.write_all(&(data.len() as i32).to_le_bytes())?;
         self.out.write_all(&data)?;
         self.table.push(TableEntry {
-            byte_offset: offset,
+            byte_offset: offset + 8,
             stream_id,
             size: data.len() as i32,
             num_elements: n,

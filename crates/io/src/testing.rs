@@ -1,0 +1,65 @@
+//! Deterministic test patterns for tests, fuzz seeds and benchmarks: a pseudo-random but reproducible
+//! recording with time-ordered events and frames. This is not a sensor model (see `polfuse-sim`).
+
+use crate::event::{Event, EventBatch};
+use crate::frame::Frame;
+use crate::geometry::SensorGeometry;
+
+/// A small xorshift generator, stable across platforms and releases.
+#[derive(Debug, Clone)]
+pub struct XorShift(u64);
+
+impl XorShift {
+    pub fn new(seed: u64) -> Self {
+        Self(seed.wrapping_mul(0x9E37_79B9_7F4A_7C15) | 1)
+    }
+
+    pub fn next_u64(&mut self) -> u64 {
+        let mut x = self.0;
+        x ^= x << 13;
+        x ^= x >> 7;
+        x ^= x << 17;
+        self.0 = x;
+        x
+    }
+
+    /// Uniform in `0..n`.
+    pub fn below(&mut self, n: u64) -> u64 {
+        self.next_u64() % n.max(1)
+    }
+}
+
+/// `n_events` events over `[t0, t0 + span_us)` and `n_frames` frames of `bit_depth` bits spread over the
+/// same span (exposure `exposure_us`, stamped at mid-exposure).
+pub fn pattern(
+    geometry: SensorGeometry,
+    t0: i64,
+    span_us: i64,
+    n_events: usize,
+    n_frames: usize,
+    bit_depth: u8,
+    exposure_us: i64,
+    seed: u64,
+) -> (EventBatch, Vec<Frame>) {
+    let mut r = XorShift::new(seed);
+    let mut ts: Vec<i64> = (0..n_events).map(|_| t0 + r.below(span_us.max(1) as u64) as i64).collect();
+    ts.sort_unstable();
+    let events = ts
+        .into_iter()
+        .map(|t| Event {
+            t,
+            x: r.below(geometry.width as u64) as u16,
+            y: r.below(geometry.height as u64) as u16,
+            polarity: r.below(2) == 1,
+        })
+        .collect();
+    let max = (1u64 << bit_depth) - 1;
+    let frames = (0..n_frames)
+        .map(|k| {
+            let mid = t0 + (k as i64 * span_us) / n_frames.max(1) as i64 + exposure_us / 2;
+            let px = (0..geometry.pixels()).map(|_| r.below(max + 1) as u16).collect();
+            Frame::new(geometry.width, geometry.height, bit_depth, mid - exposure_us / 2, mid - exposure_us / 2 + exposure_us, px).expect("valid pattern frame")
+        })
+        .collect();
+    (events, frames)
+}

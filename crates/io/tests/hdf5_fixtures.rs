@@ -1,0 +1,74 @@
+//! The HDF5 fixtures written by h5py (an independent writer): both layouts, and the tiny E2PD file of
+//! the parity set with its ground truth compared to the upstream dataset loader's output.
+
+mod common;
+
+use polfuse_io::format::read_all;
+use polfuse_io::polarization::aolp_to_unit;
+use polfuse_io::{Format, Item, ReaderOptions};
+
+#[test]
+fn e2pd_layout_sample() {
+    let Some(fx) = common::fixtures() else { return };
+    let mut r = polfuse_io::open(fx.join("h5/e2pd_layout_sample.h5"), &ReaderOptions::default()).unwrap();
+    assert_eq!(r.info().format, Format::E2pd);
+    assert_eq!((r.info().geometry.width, r.info().geometry.height), (346, 260));
+    let items = read_all(r.as_mut()).unwrap();
+    common::assert_time_ordered(&items);
+    let (ev, frames, truth) = common::collect(&items);
+    assert_eq!(ev.len(), 5000);
+    assert_eq!(frames.len(), 3);
+    assert_eq!(truth, 0, "intensity alone is not a full ground truth");
+    assert_eq!((ev.t[0], ev.x[0], ev.y[0], ev.polarity[0]), (5, 116, 120, true));
+    assert_eq!(frames.iter().map(|f| f.timestamp_us).collect::<Vec<_>>(), vec![0, 33_333, 66_666]);
+    // frame_idx in the file: [0, 1598, 3324] = events before each frame.
+    assert_eq!(ev.t.iter().filter(|&&t| t < 33_333).count(), 1598);
+    assert_eq!(ev.t.iter().filter(|&&t| t < 66_666).count(), 3324);
+}
+
+#[test]
+fn event_cnn_layout_sample() {
+    let Some(fx) = common::fixtures() else { return };
+    let mut r = polfuse_io::open(fx.join("h5/event_cnn_minimal_layout_sample.h5"), &ReaderOptions::default()).unwrap();
+    assert_eq!(r.info().format, Format::EventCnn);
+    assert_eq!((r.info().geometry.width, r.info().geometry.height), (346, 260), "sensor_resolution is (H, W) here");
+    let items = read_all(r.as_mut()).unwrap();
+    common::assert_time_ordered(&items);
+    let (ev, frames, _) = common::collect(&items);
+    assert_eq!(ev.len(), 5000);
+    // h5py reads 2454 ON events from events/ps; the file's num_pos attribute (2500) disagrees with its own data.
+    assert_eq!(ev.on_count(), 2454);
+    assert_eq!((ev.t[0], ev.x[0], ev.polarity[0], ev.polarity[1]), (19, 235, false, true));
+    assert_eq!(frames.iter().map(|f| f.timestamp_us).collect::<Vec<_>>(), vec![0, 30_000, 60_000]);
+    assert!(ev.x.iter().all(|&x| x < 346) && ev.y.iter().all(|&y| y < 260));
+}
+
+#[test]
+fn tiny_e2pd_truth_matches_the_upstream_loader() {
+    let Some(fx) = common::fixtures() else { return };
+    let dir = fx.join("parity/small");
+    let mut r = polfuse_io::open(dir.join("e2pd_style_tiny.h5"), &ReaderOptions::default()).unwrap();
+    assert_eq!((r.info().geometry.width, r.info().geometry.height), (80, 64));
+    let items = read_all(r.as_mut()).unwrap();
+    let truths: Vec<_> = items.iter().filter_map(|i| if let Item::Truth(t) = i { Some(t.clone()) } else { None }).collect();
+    assert_eq!(truths.len(), 3);
+    let (ev, _, _) = common::collect(&items);
+    assert_eq!(ev.len(), 3150);
+    for (k, t) in truths.iter().enumerate() {
+        let (shape, gi) = common::read_npy(&dir.join(format!("gt_intensity_step{k}.npy")));
+        assert_eq!(shape, vec![1, 32, 40]);
+        let (_, ga) = common::read_npy(&dir.join(format!("gt_aolp_step{k}.npy")));
+        let (_, gd) = common::read_npy(&dir.join(format!("gt_dolp_step{k}.npy")));
+        for i in 0..32 * 40 {
+            assert!((t.image.intensity[i] as f64 - gi[i]).abs() < 1e-6);
+            assert!((aolp_to_unit(t.image.aolp[i] as f64) - ga[i]).abs() < 1e-6);
+            assert!((t.image.dolp[i] as f64 - gd[i]).abs() < 1e-6);
+        }
+        // The window of step k is exactly the events of e2p_events_step{k}.npy.
+        let (eshape, e) = common::read_npy(&dir.join(format!("e2p_events_step{k}.npy")));
+        let lo = [0, 900, 1950][k];
+        assert_eq!(eshape[0], [900, 1050, 1200][k]);
+        assert_eq!(ev.t[lo] as f64, e[0]);
+        assert_eq!(ev.x[lo] as f64, e[1]);
+    }
+}
