@@ -19,6 +19,7 @@ timestamps, frames stamped at mid-exposure.
 pub mod error;
 pub mod event;
 pub mod format;
+pub mod fuzzing;
 pub mod frame;
 pub mod geometry;
 pub mod polarization;

@@ -233,19 +233,29 @@ impl Aedat4Reader {
             return Ok(ix.clone());
         }
         let resume = self.src.pos();
-        let ix = match self.data_table_pos {
-            Some(d) if d < self.src.len() => {
-                self.src.seek_to(d)?;
-                let raw = self.src.read_vec(self.src.len() - d, "the file data table")?;
-                let mut dec = Vec::new();
-                compression::decode(self.compression, &raw, &mut dec).map_err(|e| self.corrupt(d, e, "undecodable data"))?;
-                packet::decode_table(&dec).map_err(|e| self.corrupt(d, format!("a valid FTAB payload: {} (byte {})", e.what, e.offset), "something else"))?
+        let ix = match self.read_data_table() {
+            Some(Ok(ix)) => ix,
+            Some(Err(e)) => {
+                tracing::warn!("{e}; rebuilding the packet index by walking the file");
+                self.rebuild_index()?
             }
-            _ => self.rebuild_index()?,
+            None => self.rebuild_index()?,
         };
         self.src.seek_to(resume)?;
         self.index = Some(ix.clone());
         Ok(ix)
+    }
+
+    fn read_data_table(&mut self) -> Option<Result<Vec<TableEntry>>> {
+        let d = self.data_table_pos.filter(|&d| d < self.src.len())?;
+        let read = |this: &mut Self| -> Result<Vec<TableEntry>> {
+            this.src.seek_to(d)?;
+            let raw = this.src.read_vec(this.src.len() - d, "the file data table")?;
+            let mut dec = Vec::new();
+            compression::decode(this.compression, &raw, &mut dec).map_err(|e| this.corrupt(d, e, "undecodable data"))?;
+            packet::decode_table(&dec).map_err(|e| this.corrupt(d, format!("a valid FTAB payload: {} (byte {})", e.what, e.offset), "something else"))
+        };
+        Some(read(self))
     }
 
     fn rebuild_index(&mut self) -> Result<Vec<TableEntry>> {
