@@ -139,3 +139,12 @@ fn windows_partition_the_recording() {
     assert!(ws[..7].iter().all(|w| w.events.len() == 10_000));
     assert_eq!(ws[7].events.len(), 8_830);
 }
+
+#[test]
+fn frames_can_be_skipped() {
+    let Some(fx) = common::fixtures() else { return };
+    let opts = ReaderOptions { frames: false, ..options() };
+    let mut r = polfuse_io::open(fx.join("real/davis346_street.aedat4"), &opts).unwrap();
+    let (ev, frames, _) = common::collect(&read_all(r.as_mut()).unwrap());
+    assert_eq!((ev.len(), frames.len()), (78_830, 0));
+}

@@ -70,6 +70,7 @@ pub struct Aedat2Reader {
     last_raw_t: Option<i32>,
     last_t: Option<i64>,
     dropped_frames: u64,
+    frames: bool,
     finished: bool,
     error: Option<Error>,
 }
@@ -140,6 +141,7 @@ impl Aedat2Reader {
             last_raw_t: None,
             last_t: None,
             dropped_frames: 0,
+            frames: options.frames,
             finished: false,
             error: None,
         })
@@ -211,7 +213,7 @@ impl Aedat2Reader {
                 continue;
             }
             let kind = (addr >> 10) & 3;
-            if kind == 3 || kind == 2 {
+            if kind == 3 || kind == 2 || !self.frames {
                 continue; // IMU word or unused APS type
             }
             if x >= g.width || y >= g.height {

@@ -51,6 +51,7 @@ pub struct Aedat3Reader {
     buf: Vec<u8>,
     last_event_t: Option<i64>,
     last_frame_t: Option<i64>,
+    frames: bool,
     finished: bool,
     error: Option<Error>,
 }
@@ -112,6 +113,7 @@ impl Aedat3Reader {
             buf: Vec::new(),
             last_event_t: None,
             last_frame_t: None,
+            frames: options.frames,
             finished: false,
             error: None,
         })
@@ -145,7 +147,7 @@ impl Aedat3Reader {
         self.src.read_into(&mut buf, body, "a packet body")?;
         let r = match ty {
             POLARITY => self.polarity(&buf, pos, size as usize, ts_off as usize, overflow),
-            FRAME => self.frames(&buf, pos, size as usize, overflow),
+            FRAME if self.frames => self.decode_frames(&buf, pos, size as usize, overflow),
             _ => Ok(()),
         };
         self.buf = buf;
@@ -194,7 +196,7 @@ impl Aedat3Reader {
         Ok(())
     }
 
-    fn frames(&mut self, body: &[u8], pos: u64, size: usize, overflow: i32) -> Result<()> {
+    fn decode_frames(&mut self, body: &[u8], pos: u64, size: usize, overflow: i32) -> Result<()> {
         if size < FRAME_HEADER {
             return Err(self.corrupt(pos + 4, format!("eventSize of at least {FRAME_HEADER} for frames"), size.to_string()));
         }

@@ -72,9 +72,9 @@ impl E2pdReader {
             [0] => 0,
             other => return Err(Error::corrupt(path, Position::Whole, "/events of shape (N, 4)", format!("{other:?}"))),
         };
-        let (frames, frame_ts, exposure_us) = match file.dataset("frame") {
-            Err(_) => (None, Vec::new(), Vec::new()),
-            Ok(ds) => {
+        let (frames, frame_ts, exposure_us) = match file.dataset("frame").ok().filter(|_| options.frames) {
+            None => (None, Vec::new(), Vec::new()),
+            Some(ds) => {
                 let fshape = ds.shape().map_err(|e| h5err(path, "/frame", e))?;
                 let nf = match fshape.as_slice() {
                     [f, h, w] if *h == geometry.height as u64 && *w == geometry.width as u64 => *f,

@@ -61,6 +61,9 @@ impl EventCnnReader {
             }
         }
         images.sort();
+        if !options.frames {
+            images.clear();
+        }
         let info = RecordingInfo {
             format: Format::EventCnn,
             path: path.to_path_buf(),

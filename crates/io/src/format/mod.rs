@@ -94,6 +94,8 @@ pub struct ReaderOptions {
     pub max_frame_lag_us: i64,
     /// Largest event batch delivered at once.
     pub max_batch_events: usize,
+    /// Decode frames (false: frames are skipped, without decompressing them where the format allows).
+    pub frames: bool,
 }
 
 impl Default for ReaderOptions {
@@ -105,6 +107,7 @@ impl Default for ReaderOptions {
             geometry: None,
             max_frame_lag_us: order::DEFAULT_MAX_LAG_US,
             max_batch_events: 1 << 16,
+            frames: true,
         }
     }
 }

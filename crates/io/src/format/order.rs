@@ -31,7 +31,8 @@ impl Held {
 
 /// See the module documentation.
 pub struct TimeOrderer {
-    events: EventBatch,
+    /// Pending events as pushed, oldest first; released whole when possible (no copy).
+    chunks: VecDeque<EventBatch>,
     held: VecDeque<Held>,
     max_lag_us: i64,
     max_batch: usize,
@@ -44,7 +45,7 @@ impl TimeOrderer {
     /// An orderer releasing at most `max_batch` events per item.
     pub fn new(max_lag_us: i64, max_batch: usize) -> Self {
         Self {
-            events: EventBatch::new(),
+            chunks: VecDeque::new(),
             held: VecDeque::new(),
             max_lag_us: max_lag_us.max(0),
             max_batch: max_batch.max(1),
@@ -70,11 +71,11 @@ impl TimeOrderer {
             return;
         }
         self.newest_event_t = batch.last_t();
-        if self.events.is_empty() {
-            self.events = batch;
-        } else {
-            self.events.extend_from(&batch);
-        }
+        self.chunks.push_back(batch);
+    }
+
+    fn first_event_t(&self) -> Option<i64> {
+        self.chunks.front().and_then(EventBatch::first_t)
     }
 
     /// Adds a frame; frames must be pushed in timestamp order.
@@ -104,7 +105,7 @@ impl TimeOrderer {
         if let Some(front_t) = self.held.front().map(Held::t) {
             let releasable = finished || newest >= front_t || newest.saturating_sub(front_t) > self.max_lag_us;
             // Events before the held frame can always go first.
-            if self.events.first_t().is_some_and(|t| t < front_t) {
+            if self.first_event_t().is_some_and(|t| t < front_t) {
                 return Some(self.release_before(front_t));
             }
             if releasable {
@@ -117,24 +118,31 @@ impl TimeOrderer {
             }
             return None;
         }
-        if self.events.is_empty() {
+        if self.chunks.is_empty() {
             return None;
         }
         if finished {
             return Some(self.release_before(i64::MAX));
         }
         let bound = newest.saturating_sub(self.max_lag_us);
-        if self.events.first_t().is_some_and(|t| t < bound) {
+        if self.first_event_t().is_some_and(|t| t < bound) {
             return Some(self.release_before(bound));
         }
         None
     }
 
-    /// Releases up to `max_batch` events with t < `bound` (at least one must exist).
+    /// Releases up to `max_batch` events with t < `bound` from the oldest chunk (one must exist).
     fn release_before(&mut self, bound: i64) -> Item {
-        let n = self.events.t.partition_point(|&t| t < bound).min(self.max_batch);
-        let n = if bound == i64::MAX { self.events.len().min(self.max_batch) } else { n };
-        let out = self.events.split_first(n);
+        let front = self.chunks.front_mut().expect("a pending chunk");
+        let out = if front.last_t().is_some_and(|t| t < bound) && front.len() <= self.max_batch {
+            self.chunks.pop_front().expect("a pending chunk")
+        } else {
+            let n = front.t.partition_point(|&t| t < bound).min(self.max_batch);
+            front.split_first(n)
+        };
+        if self.chunks.front().is_some_and(EventBatch::is_empty) {
+            self.chunks.pop_front();
+        }
         if let Some(t) = out.last_t() {
             self.released_until = self.released_until.max(t + 1);
         }
@@ -143,7 +151,7 @@ impl TimeOrderer {
 
     /// True when nothing is held.
     pub fn is_empty(&self) -> bool {
-        self.events.is_empty() && self.held.is_empty()
+        self.chunks.is_empty() && self.held.is_empty()
     }
 }
 
@@ -186,7 +194,7 @@ mod tests {
         o.push_frame(frame(7));
         o.push_events(ev(&[30]));
         assert_eq!(drain(&mut o, false), vec!["e[1, 5]", "f7"]);
-        assert_eq!(drain(&mut o, true), vec!["e[10, 20, 30]"]);
+        assert_eq!(drain(&mut o, true), vec!["e[10, 20]", "e[30]"]);
         assert_eq!(o.late_frames(), 0);
     }
 

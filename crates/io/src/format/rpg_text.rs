@@ -97,7 +97,7 @@ impl RpgTextReader {
         };
         let f = std::fs::File::open(&events).map_err(|e| Error::io(&events, "open", e))?;
         let size = f.metadata().map(|m| m.len()).unwrap_or(0);
-        let images = read_images_txt(&dir)?;
+        let images = if options.frames { read_images_txt(&dir)? } else { Vec::new() };
         Self::new(events, Box::new(BufReader::with_capacity(1 << 20, f)), size, images, options)
     }
 

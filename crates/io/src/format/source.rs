@@ -107,8 +107,20 @@ impl ByteSource {
                 format!("{what} ({n} bytes, {} left)", self.remaining()),
             ));
         }
-        buf.resize(n as usize, 0);
-        self.read_exact(buf, what)
+        use std::io::Read;
+        buf.clear();
+        buf.reserve(n as usize);
+        let got = self
+            .inner
+            .by_ref()
+            .take(n)
+            .read_to_end(buf)
+            .map_err(|e| Error::io(&self.name, "read", e))?;
+        if got as u64 != n {
+            return Err(Error::truncated(&self.name, Position::Byte(self.pos + got as u64), format!("{what} ({n} bytes)")));
+        }
+        self.pos += n;
+        Ok(())
     }
 
     /// Reads a little-endian u32.
@@ -154,6 +166,18 @@ impl ByteSource {
         }
         let buf = self.inner.fill_buf().map_err(|e| Error::io(&self.name, "read", e))?;
         Ok(buf.first().copied())
+    }
+
+    /// Skips `n` bytes, failing like a read if fewer are left.
+    pub fn skip(&mut self, n: u64, what: &str) -> Result<()> {
+        if n > self.remaining() {
+            return Err(Error::truncated(&self.name, Position::Byte(self.pos), format!("{what} ({n} bytes, {} left)", self.remaining())));
+        }
+        self.inner
+            .seek_relative(n as i64)
+            .map_err(|e| Error::io(&self.name, "seek", e))?;
+        self.pos += n;
+        Ok(())
     }
 
     /// Moves to an absolute offset.

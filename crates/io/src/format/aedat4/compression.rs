@@ -40,29 +40,110 @@ impl Compression {
 /// Largest decoded payload accepted (a guard against decompression bombs).
 pub const MAX_DECODED: u64 = 1 << 30;
 
-/// Decodes one packet payload into `out` (cleared first). Errors are plain messages; the caller adds
-/// the file and offset.
-pub fn decode(c: Compression, input: &[u8], out: &mut Vec<u8>) -> Result<(), String> {
-    out.clear();
+/// Decodes one packet payload into the scratch buffer `out` and returns the decoded length: the payload
+/// is `&out[..len]`. `out` only grows, so steady-state decoding neither allocates nor zero-fills. Errors
+/// are plain messages; the caller adds the file and offset.
+pub fn decode(c: Compression, input: &[u8], out: &mut Vec<u8>) -> Result<usize, String> {
     match c {
         Compression::None => {
-            out.extend_from_slice(input);
-            Ok(())
+            if out.len() < input.len() {
+                out.resize(input.len(), 0);
+            }
+            out[..input.len()].copy_from_slice(input);
+            Ok(input.len())
         }
-        Compression::Lz4 | Compression::Lz4High => {
-            let mut d = lz4_flex::frame::FrameDecoder::new(input).take(MAX_DECODED + 1);
-            d.read_to_end(out).map_err(|e| format!("a valid LZ4 frame: {e}"))?;
-            check_size(out)
-        }
+        Compression::Lz4 | Compression::Lz4High => lz4_frames(input, out),
         Compression::Zstd | Compression::ZstdHigh => {
             let mut src = input;
             let d = ruzstd::decoding::StreamingDecoder::new(&mut src).map_err(|e| format!("a valid Zstandard frame: {e}"))?;
+            out.clear();
             d.take(MAX_DECODED + 1)
                 .read_to_end(out)
                 .map_err(|e| format!("a valid Zstandard frame: {e}"))?;
-            check_size(out)
+            check_size(out)?;
+            Ok(out.len())
         }
     }
+}
+
+const LZ4_MAGIC: u32 = 0x184D_2204;
+
+/// Decodes concatenated LZ4 frames (lz4_flex block decoder, linked or independent blocks, optional
+/// block and content checksums, skippable frames) into `out`.
+fn lz4_frames(input: &[u8], out: &mut Vec<u8>) -> Result<usize, String> {
+    let u32_at = |p: usize| -> Result<u32, String> {
+        input
+            .get(p..p + 4)
+            .map(|b| u32::from_le_bytes(b.try_into().expect("4 bytes")))
+            .ok_or_else(|| format!("an LZ4 frame field at byte {p} of the {}-byte payload", input.len()))
+    };
+    let mut p = 0;
+    let mut used = 0;
+    while p < input.len() {
+        let magic = u32_at(p)?;
+        if magic & 0xFFFF_FFF0 == 0x184D_2A50 {
+            p += 8 + u32_at(p + 4)? as usize;
+            continue;
+        }
+        if magic != LZ4_MAGIC {
+            return Err(format!("the LZ4 frame magic 04 22 4D 18 at byte {p}, found {magic:#010x}"));
+        }
+        let (flg, bd) = match input.get(p + 4..p + 6) {
+            Some(b) => (b[0], b[1]),
+            None => return Err("a complete LZ4 frame descriptor".into()),
+        };
+        if flg >> 6 != 1 || flg & 0x02 != 0 || bd & 0x8F != 0 {
+            return Err(format!("an LZ4 frame descriptor of version 01, found FLG {flg:#04x} BD {bd:#04x}"));
+        }
+        let independent = flg & 0x20 != 0;
+        let block_checksum = flg & 0x10 != 0;
+        let content_checksum = flg & 0x04 != 0;
+        let max_block = match (bd >> 4) & 7 {
+            4 => 64 << 10,
+            5 => 256 << 10,
+            6 => 1 << 20,
+            7 => 4 << 20,
+            other => return Err(format!("an LZ4 block size code 4..=7, found {other}")),
+        };
+        p += 6 + if flg & 0x08 != 0 { 8 } else { 0 } + if flg & 0x01 != 0 { 4 } else { 0 } + 1;
+        let frame_start = used;
+        loop {
+            let word = u32_at(p)?;
+            p += 4;
+            if word == 0 {
+                break;
+            }
+            let n = (word & 0x7FFF_FFFF) as usize;
+            if n > max_block {
+                return Err(format!("an LZ4 block of at most {max_block} bytes, found {n}"));
+            }
+            let block = input.get(p..p + n).ok_or_else(|| format!("an LZ4 block of {n} bytes at byte {p} of the payload"))?;
+            if used + max_block > MAX_DECODED as usize {
+                return Err(format!("a decoded packet of at most {MAX_DECODED} bytes"));
+            }
+            if out.len() < used + max_block {
+                out.resize(used + max_block, 0);
+            }
+            if word & 0x8000_0000 != 0 {
+                out[used..used + n].copy_from_slice(block);
+                used += n;
+            } else {
+                let (prev, rest) = out.split_at_mut(used);
+                let dict = if independent { &[][..] } else { &prev[frame_start.max(used.saturating_sub(64 << 10))..] };
+                used += lz4_flex::block::decompress_into_with_dict(block, &mut rest[..max_block], dict).map_err(|e| format!("a valid LZ4 block at byte {p} of the payload: {e}"))?;
+            }
+            p += n + if block_checksum { 4 } else { 0 };
+        }
+        if content_checksum {
+            let want = u32_at(p)?;
+            let got = twox_hash::XxHash32::oneshot(0, &out[frame_start..used]);
+            if got != want {
+                return Err(format!("LZ4 content checksum {want:#010x}, computed {got:#010x}"));
+            }
+            p += 4;
+        }
+    }
+    Ok(used)
 }
 
 fn check_size(out: &[u8]) -> Result<(), String> {
@@ -92,13 +173,34 @@ mod tests {
     use super::*;
 
     #[test]
+    fn lz4_linked_blocks_and_checksums_match_the_reference_decoder() {
+        let data: Vec<u8> = (0..300_000u32).flat_map(|i| ((i / 3) ^ (i >> 9)).to_le_bytes()).collect();
+        for (linked, checksum) in [(true, true), (true, false), (false, true)] {
+            let info = lz4_flex::frame::FrameInfo::new()
+                .block_mode(if linked { lz4_flex::frame::BlockMode::Linked } else { lz4_flex::frame::BlockMode::Independent })
+                .content_checksum(checksum);
+            let mut e = lz4_flex::frame::FrameEncoder::with_frame_info(info, Vec::new());
+            e.write_all(&data).unwrap();
+            let mut enc = e.finish().unwrap();
+            let mut out = Vec::new();
+            let n = decode(Compression::Lz4, &enc, &mut out).unwrap();
+            assert_eq!(out[..n], data[..], "linked {linked} checksum {checksum}");
+            if checksum {
+                let k = enc.len() - 2;
+                enc[k] ^= 1;
+                assert!(decode(Compression::Lz4, &enc, &mut out).is_err());
+            }
+        }
+    }
+
+    #[test]
     fn round_trip_each_codec() {
         let data: Vec<u8> = (0..10_000u32).flat_map(|i| (i / 7).to_le_bytes()).collect();
         for c in [Compression::None, Compression::Lz4, Compression::Zstd] {
             let enc = encode(c, &data);
             let mut out = Vec::new();
-            decode(c, &enc, &mut out).unwrap();
-            assert_eq!(out, data, "{c:?}");
+            let n = decode(c, &enc, &mut out).unwrap();
+            assert_eq!(out[..n], data[..], "{c:?}");
             if c != Compression::None {
                 assert!(decode(c, &enc[..enc.len() / 2], &mut out).is_err(), "{c:?} truncated");
             }

@@ -34,6 +34,7 @@ pub struct Aedat4Reader {
     packets_start: u64,
     data_table_pos: Option<u64>,
     gray16_bits: u8,
+    frames: bool,
     orderer: TimeOrderer,
     max_lag_us: i64,
     max_batch: usize,
@@ -42,7 +43,8 @@ pub struct Aedat4Reader {
     min_t: Option<i64>,
     index: Option<Vec<TableEntry>>,
     raw: Vec<u8>,
-    decoded: Vec<u8>,
+    scratch: Vec<u8>,
+    decoded_len: usize,
     finished: bool,
     error: Option<Error>,
 }
@@ -124,6 +126,7 @@ impl Aedat4Reader {
             packets_start,
             data_table_pos: io.data_table_pos,
             gray16_bits: if jaer { 10 } else { 16 },
+            frames: options.frames,
             orderer: TimeOrderer::new(options.max_frame_lag_us, options.max_batch_events),
             max_lag_us: options.max_frame_lag_us,
             max_batch: options.max_batch_events.max(1),
@@ -132,10 +135,16 @@ impl Aedat4Reader {
             min_t: None,
             index: None,
             raw: Vec::new(),
-            decoded: Vec::new(),
+            scratch: Vec::new(),
+            decoded_len: 0,
             finished: false,
             error: None,
         })
+    }
+
+    /// The last decoded payload.
+    fn decoded(&self) -> &[u8] {
+        &self.scratch[..self.decoded_len]
     }
 
     /// Compression of the packets.
@@ -157,7 +166,7 @@ impl Aedat4Reader {
     }
 
     /// Reads the next packet header and payload; returns its offset, stream id and decoded payload in
-    /// `self.decoded`, or None at the end of the packets.
+    /// `self.decoded()`, or None at the end of the packets.
     fn read_packet(&mut self) -> Result<Option<(u64, i32)>> {
         let end = self.end_of_packets();
         let pos = self.src.pos();
@@ -184,23 +193,34 @@ impl Aedat4Reader {
             let ids: Vec<i32> = self.streams.iter().map(|s| s.id).collect();
             return Err(self.corrupt(pos, format!("a stream id declared in the infoNode {ids:?}"), stream_id.to_string()));
         }
+        let kind = self.streams.iter().find(|s| s.id == stream_id).map_or(StreamKind::Other, |s| s.kind);
+        let wanted = match kind {
+            StreamKind::Events => true,
+            StreamKind::Frames => self.frames,
+            _ => false,
+        };
+        if !wanted {
+            self.src.skip(size as u64, "a packet payload")?;
+            self.decoded_len = 0;
+            return Ok(Some((pos, stream_id)));
+        }
         let mut raw = std::mem::take(&mut self.raw);
         self.src.read_into(&mut raw, size as u64, "a packet payload")?;
-        let r = compression::decode(self.compression, &raw, &mut self.decoded);
+        let r = compression::decode(self.compression, &raw, &mut self.scratch);
         self.raw = raw;
-        r.map_err(|e| self.corrupt(pos + 8, e, "undecodable data"))?;
+        self.decoded_len = r.map_err(|e| self.corrupt(pos + 8, e, "undecodable data"))?;
         Ok(Some((pos, stream_id)))
     }
 
     fn process_packet(&mut self, pos: u64, stream_id: i32) -> Result<()> {
         let kind = self.streams.iter().find(|s| s.id == stream_id).map_or(StreamKind::Other, |s| s.kind);
         let fb_err = |this: &Self, what: &str, e: flatbuffer::FbError| {
-            this.corrupt(pos, format!("a valid {what} payload: {} (byte {} of the {}-byte decoded payload)", e.what, e.offset, this.decoded.len()), "something else")
+            this.corrupt(pos, format!("a valid {what} payload: {} (byte {} of the {}-byte decoded payload)", e.what, e.offset, this.decoded_len), "something else")
         };
         match kind {
             StreamKind::Events => {
                 let mut batch = EventBatch::new();
-                packet::decode_events(&self.decoded, self.info.geometry, self.info.event_orientation, self.last_event_t, &mut batch)
+                packet::decode_events(self.decoded(), self.info.geometry, self.info.event_orientation, self.last_event_t, &mut batch)
                     .map_err(|e| fb_err(self, "EVTS", e))?;
                 if let Some(t0) = self.min_t {
                     let _ = batch.split_before(t0);
@@ -210,8 +230,8 @@ impl Aedat4Reader {
                 }
                 self.orderer.push_events(batch);
             }
-            StreamKind::Frames => {
-                let frame = packet::decode_frame(&self.decoded, self.info.frame_orientation, self.gray16_bits).map_err(|e| fb_err(self, "FRME", e))?;
+            StreamKind::Frames if self.frames => {
+                let frame = packet::decode_frame(self.decoded(), self.info.frame_orientation, self.gray16_bits).map_err(|e| fb_err(self, "FRME", e))?;
                 if let Some(prev) = self.last_frame_t {
                     if frame.timestamp_us < prev {
                         return Err(self.corrupt(pos, format!("frame timestamps not decreasing (previous {prev})"), frame.timestamp_us.to_string()));
@@ -222,7 +242,7 @@ impl Aedat4Reader {
                     self.orderer.push_frame(frame);
                 }
             }
-            StreamKind::Imu | StreamKind::Triggers | StreamKind::Other => {}
+            StreamKind::Frames | StreamKind::Imu | StreamKind::Triggers | StreamKind::Other => {}
         }
         Ok(())
     }
@@ -252,20 +272,27 @@ impl Aedat4Reader {
             this.src.seek_to(d)?;
             let raw = this.src.read_vec(this.src.len() - d, "the file data table")?;
             let mut dec = Vec::new();
-            compression::decode(this.compression, &raw, &mut dec).map_err(|e| this.corrupt(d, e, "undecodable data"))?;
-            packet::decode_table(&dec).map_err(|e| this.corrupt(d, format!("a valid FTAB payload: {} (byte {})", e.what, e.offset), "something else"))
+            let n = compression::decode(this.compression, &raw, &mut dec).map_err(|e| this.corrupt(d, e, "undecodable data"))?;
+            packet::decode_table(&dec[..n]).map_err(|e| this.corrupt(d, format!("a valid FTAB payload: {} (byte {})", e.what, e.offset), "something else"))
         };
         Some(read(self))
     }
 
     fn rebuild_index(&mut self) -> Result<Vec<TableEntry>> {
         self.src.seek_to(self.packets_start)?;
+        let frames = std::mem::replace(&mut self.frames, true);
+        let r = self.walk_packets();
+        self.frames = frames;
+        r
+    }
+
+    fn walk_packets(&mut self) -> Result<Vec<TableEntry>> {
         let mut out = Vec::new();
         while let Some((pos, sid)) = self.read_packet()? {
             let kind = self.streams.iter().find(|s| s.id == sid).map_or(StreamKind::Other, |s| s.kind);
             let span = match kind {
-                StreamKind::Events => packet::event_span(&self.decoded).ok().flatten(),
-                StreamKind::Frames => packet::decode_frame(&self.decoded, Orientation::IDENTITY, 16).ok().map(|f| (1, f.timestamp_us, f.timestamp_us)),
+                StreamKind::Events => packet::event_span(self.decoded()).ok().flatten(),
+                StreamKind::Frames => packet::decode_frame(self.decoded(), Orientation::IDENTITY, 16).ok().map(|f| (1, f.timestamp_us, f.timestamp_us)),
                 _ => None,
             };
             if let Some((n, t0, t1)) = span {

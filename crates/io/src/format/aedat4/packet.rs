@@ -29,36 +29,52 @@ pub fn decode_events(
         return Ok(());
     };
     let data = &payload[start..start + n * EVENT_STRIDE];
-    out.t.reserve(n);
-    out.x.reserve(n);
-    out.y.reserve(n);
-    out.polarity.reserve(n);
-    let (w, h) = (geometry.width as i16, geometry.height as i16);
-    let mut last = prev_t.unwrap_or(i64::MIN);
-    for (i, e) in data.chunks_exact(EVENT_STRIDE).enumerate() {
-        let ts = i64::from_le_bytes(e[0..8].try_into().expect("16-byte chunk"));
-        let x = i16::from_le_bytes([e[8], e[9]]);
-        let y = i16::from_le_bytes([e[10], e[11]]);
-        if x < 0 || y < 0 || x >= w || y >= h {
-            return fail(
-                start + i * EVENT_STRIDE,
-                format!("event {i} inside the {w}x{h} sensor, found x={x} y={y}"),
-            );
+    let base = out.len();
+    // Column by column: simple strided loops that the compiler vectorises; validation follows.
+    out.t.extend(data.chunks_exact(EVENT_STRIDE).map(|e| i64::from_le_bytes(e[0..8].try_into().expect("16-byte chunk"))));
+    out.x.extend(data.chunks_exact(EVENT_STRIDE).map(|e| u16::from_le_bytes([e[8], e[9]])));
+    out.y.extend(data.chunks_exact(EVENT_STRIDE).map(|e| u16::from_le_bytes([e[10], e[11]])));
+    out.polarity.extend(data.chunks_exact(EVENT_STRIDE).map(|e| e[12] != 0));
+    let (w, h) = (geometry.width, geometry.height);
+    // Negative i16 coordinates read as u16 are >= 32768, so one unsigned comparison covers both ends.
+    let xs = &out.x[base..];
+    let ys = &out.y[base..];
+    let in_range = xs.iter().zip(ys).fold(true, |ok, (&x, &y)| ok & (x < w) & (y < h));
+    let ts = &out.t[base..];
+    let ordered = ts.windows(2).fold(true, |ok, p| ok & (p[0] <= p[1])) && prev_t.is_none_or(|p| ts.first().is_none_or(|&t| t >= p));
+    if !in_range || !ordered {
+        let last = prev_t.unwrap_or(i64::MIN);
+        for i in 0..n {
+            let (x, y) = (xs[i] as i16, ys[i] as i16);
+            if xs[i] >= w || ys[i] >= h {
+                let at = start + i * EVENT_STRIDE;
+                truncate(out, base);
+                return fail(at, format!("event {i} inside the {w}x{h} sensor, found x={x} y={y}"));
+            }
+            let before = if i == 0 { last } else { ts[i - 1] };
+            if ts[i] < before {
+                let at = start + i * EVENT_STRIDE;
+                let t = ts[i];
+                truncate(out, base);
+                return fail(at, format!("event {i} timestamps not decreasing, found {t} after {before}"));
+            }
         }
-        if ts < last {
-            return fail(
-                start + i * EVENT_STRIDE,
-                format!("event {i} timestamps not decreasing, found {ts} after {last}"),
-            );
+    }
+    if orientation != Orientation::IDENTITY {
+        for i in base..out.len() {
+            let (x, y) = orientation.apply(out.x[i], out.y[i], geometry);
+            out.x[i] = x;
+            out.y[i] = y;
         }
-        last = ts;
-        let (x, y) = orientation.apply(x as u16, y as u16, geometry);
-        out.t.push(ts);
-        out.x.push(x);
-        out.y.push(y);
-        out.polarity.push(e[12] != 0);
     }
     Ok(())
+}
+
+fn truncate(out: &mut EventBatch, n: usize) {
+    out.t.truncate(n);
+    out.x.truncate(n);
+    out.y.truncate(n);
+    out.polarity.truncate(n);
 }
 
 /// Number of events in an EVTS payload and its first/last timestamps, without decoding it all.
@@ -129,22 +145,23 @@ pub fn decode_frame(payload: &[u8], orientation: Orientation, gray16_bits: u8) -
         width: w as u16,
         height: h as u16,
     };
-    let mut out = vec![0u16; n];
     let max = ((1u32 << gray16_bits) - 1) as u16;
-    for y in 0..h as u16 {
-        for x in 0..w as u16 {
-            let i = y as usize * w as usize + x as usize;
-            let v = if bytes_per == 1 {
-                pixels[i] as u16
-            } else {
-                let v = u16::from_le_bytes([pixels[2 * i], pixels[2 * i + 1]]);
-                if v > max {
-                    return fail(0, format!("{gray16_bits}-bit samples, found {v} at pixel ({x}, {y})"));
-                }
-                v
-            };
-            let (tx, ty) = orientation.apply(x, y, geometry);
-            out[ty as usize * w as usize + tx as usize] = v;
+    let mut out: Vec<u16> = if bytes_per == 1 {
+        pixels.iter().map(|&v| v as u16).collect()
+    } else {
+        pixels.chunks_exact(2).map(|b| u16::from_le_bytes([b[0], b[1]])).collect()
+    };
+    if let Some(i) = (bytes_per == 2).then(|| out.iter().position(|&v| v > max)).flatten() {
+        return fail(0, format!("{gray16_bits}-bit samples, found {} at pixel ({}, {})", out[i], i % w as usize, i / w as usize));
+    }
+    if orientation != Orientation::IDENTITY {
+        let src = std::mem::take(&mut out);
+        out = vec![0u16; n];
+        for y in 0..h as u16 {
+            for x in 0..w as u16 {
+                let (tx, ty) = orientation.apply(x, y, geometry);
+                out[ty as usize * w as usize + tx as usize] = src[y as usize * w as usize + x as usize];
+            }
         }
     }
     Ok(Frame {
