@@ -35,7 +35,7 @@ pub fn run(args: &InfoArgs) -> anyhow::Result<()> {
     let mut items = 0u64;
     let summary = summarize(reader.as_mut(), |s| {
         items += 1;
-        if items % 64 == 0 {
+        if items.is_multiple_of(64) {
             bar.set_message(format!("{} events, {} frames", s.events, s.frames));
         }
     })?;
@@ -95,16 +95,36 @@ pub fn to_json(info: &RecordingInfo, s: &Summary) -> serde_json::Value {
 fn print_text(info: &RecordingInfo, s: &Summary) {
     let opt = |v: Option<f64>, unit: &str| v.map_or("-".to_string(), |v| format!("{v:.3} {unit}"));
     println!("file        {}", info.path.display());
-    println!("format      {} ({} bytes){}", info.format, info.size_bytes, if info.source.is_empty() { String::new() } else { format!(", source {}", info.source) });
-    println!("sensor      {}x{}, mosaic {}", info.geometry.width, info.geometry.height, info.mosaic);
+    println!(
+        "format      {} ({} bytes){}",
+        info.format,
+        info.size_bytes,
+        if info.source.is_empty() {
+            String::new()
+        } else {
+            format!(", source {}", info.source)
+        }
+    );
+    println!(
+        "sensor      {}x{}, mosaic {}",
+        info.geometry.width, info.geometry.height, info.mosaic
+    );
     println!(
         "events      {} ({} ON, {} OFF, {:.1} % ON)",
         s.events,
         s.on_events,
         s.off_events,
-        if s.events > 0 { 100.0 * s.on_events as f64 / s.events as f64 } else { 0.0 }
+        if s.events > 0 {
+            100.0 * s.on_events as f64 / s.events as f64
+        } else {
+            0.0
+        }
     );
-    println!("frames      {}{}", s.frames, s.frame_bit_depth.map_or(String::new(), |b| format!(", {b}-bit")));
+    println!(
+        "frames      {}{}",
+        s.frames,
+        s.frame_bit_depth.map_or(String::new(), |b| format!(", {b}-bit"))
+    );
     if s.truth_samples > 0 {
         println!("truth       {} ground-truth samples", s.truth_samples);
     }
@@ -113,7 +133,10 @@ fn print_text(info: &RecordingInfo, s: &Summary) {
         _ => println!("time        (empty)"),
     }
     println!("frame rate  {}", opt(s.frame_rate_hz, "Hz"));
-    println!("exposure    {}", s.exposure_us.map_or("-".into(), |e| format!("{e} µs")));
+    println!(
+        "exposure    {}",
+        s.exposure_us.map_or("-".into(), |e| format!("{e} µs"))
+    );
     println!(
         "event rate  mean {:.0} ev/s, median {:.0} ev/s, peak {:.0} ev/s (10 ms bins)",
         s.mean_event_rate_hz, s.median_event_rate_hz, s.peak_event_rate_hz

@@ -20,7 +20,11 @@ fn polfuse_events(path: &Path) -> usize {
 
 /// polfuse's reader; with `frames`, frames are decoded to u16 pixels too.
 fn polfuse_decode(path: &Path, frames: bool) -> usize {
-    let opts = ReaderOptions { mosaic: Some(MosaicLayout::None), frames, ..Default::default() };
+    let opts = ReaderOptions {
+        mosaic: Some(MosaicLayout::None),
+        frames,
+        ..Default::default()
+    };
     let mut r = polfuse_io::open(path, &opts).unwrap();
     let mut n = 0;
     while let Some(item) = r.next_item().unwrap() {
@@ -97,7 +101,13 @@ fn files() -> Files {
     let mut w = Aedat2Writer::new(&dense2, g, "eu.seebetter.ini.chips.davis.Davis346B");
     w.write_events(&ev2).unwrap();
     w.finish().unwrap();
-    Files { _dir: dir, street, dense4, dense2, dense_events: n }
+    Files {
+        _dir: dir,
+        street,
+        dense4,
+        dense2,
+        dense_events: n,
+    }
 }
 
 fn median_time(f: &dyn Fn() -> usize) -> f64 {
@@ -127,7 +137,9 @@ fn main() {
         g.bench_function("polfuse-events", |b| b.iter(|| polfuse_events(path)));
         g.bench_function("aedat-crate-events", |b| b.iter(|| aedat_crate_events(path)));
         g.bench_function("polfuse-events+frames", |b| b.iter(|| polfuse_decode(path, true)));
-        g.bench_function("aedat-crate-events+frames", |b| b.iter(|| aedat_crate_decode(path, true)));
+        g.bench_function("aedat-crate-events+frames", |b| {
+            b.iter(|| aedat_crate_decode(path, true))
+        });
         g.finish();
     }
     {
@@ -159,5 +171,8 @@ fn main() {
         }
     }
     let t2 = median_time(&|| polfuse_events(&fx.dense2));
-    println!("  aedat2  dense-2M: polfuse {:7.1} Mev/s (no peer reader for AEDAT 2.0 in Rust)", fx.dense_events as f64 / t2 / 1e6);
+    println!(
+        "  aedat2  dense-2M: polfuse {:7.1} Mev/s (no peer reader for AEDAT 2.0 in Rust)",
+        fx.dense_events as f64 / t2 / 1e6
+    );
 }

@@ -58,7 +58,10 @@ impl Frame {
             )));
         }
         if !(1..=16).contains(&self.bit_depth) {
-            return Err(Error::InvalidData(format!("frame bit depth {} not in 1..=16", self.bit_depth)));
+            return Err(Error::InvalidData(format!(
+                "frame bit depth {} not in 1..=16",
+                self.bit_depth
+            )));
         }
         let max = self.max_value();
         if let Some(i) = self.pixels.iter().position(|&p| p > max) {

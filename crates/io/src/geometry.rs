@@ -197,7 +197,9 @@ impl MosaicLayout {
     pub fn is_valid(&self) -> bool {
         match self {
             MosaicLayout::None => true,
-            MosaicLayout::Polarized(a) => PolarizerAngle::ALL.iter().all(|x| a.iter().filter(|&y| y == x).count() == 1),
+            MosaicLayout::Polarized(a) => PolarizerAngle::ALL
+                .iter()
+                .all(|x| a.iter().filter(|&y| y == x).count() == 1),
         }
     }
 }
@@ -247,7 +249,9 @@ impl FromStr for MosaicLayout {
             }
         };
         if !layout.is_valid() {
-            return Err(Error::InvalidSetting(format!("mosaic '{s}': each angle must appear exactly once")));
+            return Err(Error::InvalidSetting(format!(
+                "mosaic '{s}': each angle must appear exactly once"
+            )));
         }
         Ok(layout)
     }
@@ -281,7 +285,10 @@ mod tests {
         for y_up in 0..4u16 {
             for x in 0..4u16 {
                 let row = g.height - 1 - y_up;
-                assert_eq!(MosaicLayout::JAER_TOP_LEFT.angle_at(x, row).unwrap().degrees(), jaer(x, y_up));
+                assert_eq!(
+                    MosaicLayout::JAER_TOP_LEFT.angle_at(x, row).unwrap().degrees(),
+                    jaer(x, y_up)
+                );
             }
         }
     }

@@ -19,8 +19,8 @@ timestamps, frames stamped at mid-exposure.
 pub mod error;
 pub mod event;
 pub mod format;
-pub mod fuzzing;
 pub mod frame;
+pub mod fuzzing;
 pub mod geometry;
 pub mod polarization;
 pub mod recording;

@@ -77,10 +77,16 @@ impl Stokes {
         finite_or_zero(self.s0) / 2.0
     }
 
+    /// True when S0 > ε (false for NaN) and S1, S2 are finite: AoLP and DoLP are defined.
+    #[inline]
+    fn is_defined(&self) -> bool {
+        self.s0 > S0_EPSILON && self.s1.is_finite() && self.s2.is_finite()
+    }
+
     /// AoLP in (−π/2, π/2]; 0 where S0 ≤ ε or the input is not finite.
     #[inline]
     pub fn aolp(&self) -> f64 {
-        if !(self.s0 > S0_EPSILON) || !self.s1.is_finite() || !self.s2.is_finite() {
+        if !self.is_defined() {
             return 0.0;
         }
         aolp_of(self.s1, self.s2)
@@ -89,7 +95,7 @@ impl Stokes {
     /// DoLP in [0, 1]; 0 where S0 ≤ ε or the input is not finite.
     #[inline]
     pub fn dolp(&self) -> f64 {
-        if !(self.s0 > S0_EPSILON) || !self.s1.is_finite() || !self.s2.is_finite() {
+        if !self.is_defined() {
             return 0.0;
         }
         let d = self.s1.hypot(self.s2) / self.s0;
@@ -215,7 +221,9 @@ impl PolarizationImage {
             )));
         }
         let MosaicLayout::Polarized(_) = layout else {
-            return Err(Error::InvalidSetting("polarization needs a polarized mosaic layout, not 'none'".into()));
+            return Err(Error::InvalidSetting(
+                "polarization needs a polarized mosaic layout, not 'none'".into(),
+            ));
         };
         let (mw, mh) = geometry.macro_size();
         let w = geometry.width as usize;
@@ -332,7 +340,7 @@ mod tests {
 
         #[test]
         fn round_trip_through_ideal_polarizers(
-            intensity in 1e-3f64..1e3, aolp in -1.5707f64..1.5707, dolp in 0.0f64..1.0) {
+            intensity in 1e-3f64..1e3, aolp in (-FRAC_PI_2 + 1e-4)..(FRAC_PI_2 - 1e-4), dolp in 0.0f64..1.0) {
             let s = Stokes::from_polarization(intensity, aolp, dolp);
             let ch = PolarizerAngle::ALL.map(|a| s.through_polarizer(a.radians()));
             for conv in [StokesConvention::E2p, StokesConvention::Jaer] {

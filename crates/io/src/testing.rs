@@ -31,6 +31,7 @@ impl XorShift {
 
 /// `n_events` events over `[t0, t0 + span_us)` and `n_frames` frames of `bit_depth` bits spread over the
 /// same span (exposure `exposure_us`, stamped at mid-exposure).
+#[allow(clippy::too_many_arguments)] // a flat call reads best at the many test call sites
 pub fn pattern(
     geometry: SensorGeometry,
     t0: i64,
@@ -42,7 +43,9 @@ pub fn pattern(
     seed: u64,
 ) -> (EventBatch, Vec<Frame>) {
     let mut r = XorShift::new(seed);
-    let mut ts: Vec<i64> = (0..n_events).map(|_| t0 + r.below(span_us.max(1) as u64) as i64).collect();
+    let mut ts: Vec<i64> = (0..n_events)
+        .map(|_| t0 + r.below(span_us.max(1) as u64) as i64)
+        .collect();
     ts.sort_unstable();
     let events = ts
         .into_iter()
@@ -58,7 +61,15 @@ pub fn pattern(
         .map(|k| {
             let mid = t0 + (k as i64 * span_us) / n_frames.max(1) as i64 + exposure_us / 2;
             let px = (0..geometry.pixels()).map(|_| r.below(max + 1) as u16).collect();
-            Frame::new(geometry.width, geometry.height, bit_depth, mid - exposure_us / 2, mid - exposure_us / 2 + exposure_us, px).expect("valid pattern frame")
+            Frame::new(
+                geometry.width,
+                geometry.height,
+                bit_depth,
+                mid - exposure_us / 2,
+                mid - exposure_us / 2 + exposure_us,
+                px,
+            )
+            .expect("valid pattern frame")
         })
         .collect();
     (events, frames)

@@ -31,7 +31,11 @@ impl std::str::FromStr for WindowSpec {
         if s == "between-frames" || s == "frames" {
             return Ok(WindowSpec::BetweenFrames);
         }
-        let num = |suffix: &str| s.strip_suffix(suffix).and_then(|v| v.parse::<i64>().ok()).filter(|&v| v > 0);
+        let num = |suffix: &str| {
+            s.strip_suffix(suffix)
+                .and_then(|v| v.parse::<i64>().ok())
+                .filter(|&v| v > 0)
+        };
         if let Some(v) = num("ms") {
             return Ok(WindowSpec::Duration(v * 1000));
         }
@@ -70,8 +74,14 @@ impl<'a> Windows<'a> {
     /// Windows over `rec`. Fails for non-positive sizes.
     pub fn new(rec: &'a mut Recording, spec: WindowSpec) -> Result<Self> {
         match spec {
-            WindowSpec::Duration(d) if d <= 0 => return Err(Error::InvalidSetting(format!("window duration {d} µs must be positive"))),
-            WindowSpec::EventCount(0) => return Err(Error::InvalidSetting("window event count must be positive".into())),
+            WindowSpec::Duration(d) if d <= 0 => {
+                return Err(Error::InvalidSetting(format!(
+                    "window duration {d} µs must be positive"
+                )))
+            }
+            WindowSpec::EventCount(0) => {
+                return Err(Error::InvalidSetting("window event count must be positive".into()))
+            }
             _ => {}
         }
         Ok(Self {
@@ -166,12 +176,16 @@ impl<'a> Windows<'a> {
         match self.spec {
             WindowSpec::Duration(_) => self.next_start = Some(w.t_end),
             WindowSpec::EventCount(_) => {
-                w.t_start = w.events.first_t().or(w.frames.first().map(|f| f.timestamp_us)).unwrap_or(0);
+                w.t_start = w
+                    .events
+                    .first_t()
+                    .or(w.frames.first().map(|f| f.timestamp_us))
+                    .unwrap_or(0);
                 w.t_end = w.events.last_t().map_or(w.t_start, |t| t + 1);
             }
             WindowSpec::BetweenFrames => {
                 if w.t_start == i64::MIN {
-                    w.t_start = w.events.first_t().unwrap_or(w.t_end.min(i64::MAX));
+                    w.t_start = w.events.first_t().unwrap_or(w.t_end);
                 }
                 if w.t_end == i64::MAX {
                     w.t_end = w.events.last_t().map_or(w.t_start, |t| t + 1);

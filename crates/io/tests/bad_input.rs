@@ -39,7 +39,10 @@ fn file_name(target: &str) -> &'static str {
 }
 
 fn assert_good_message(msg: &str) {
-    assert!(msg.contains("x.") || msg.contains("events.txt"), "error names the file: {msg}");
+    assert!(
+        msg.contains("x.") || msg.contains("events.txt"),
+        "error names the file: {msg}"
+    );
 }
 
 #[test]
@@ -48,7 +51,11 @@ fn corpus_seeds_are_valid_and_decode() {
         let data = std::fs::read(&f).unwrap();
         let res = decode_all(file_name(&target), &data);
         let valid = res.iter().any(|(n, e)| *n > 0 && e.is_none());
-        assert!(valid, "{} decodes cleanly under at least one setting: {res:?}", f.display());
+        assert!(
+            valid,
+            "{} decodes cleanly under at least one setting: {res:?}",
+            f.display()
+        );
     }
 }
 
@@ -82,7 +89,16 @@ fn small_aedat4(compression: Compression) -> (Vec<u8>, polfuse_io::EventBatch) {
     let path = dir.path().join("x.aedat4");
     let g = SensorGeometry { width: 16, height: 12 };
     let (ev, _) = pattern(g, 0, 100_000, 300, 0, 8, 0, 21);
-    let mut w = Aedat4Writer::create(&path, g, WriterOptions { compression, events_per_packet: 100, ..Default::default() }).unwrap();
+    let mut w = Aedat4Writer::create(
+        &path,
+        g,
+        WriterOptions {
+            compression,
+            events_per_packet: 100,
+            ..Default::default()
+        },
+    )
+    .unwrap();
     w.write_events(&ev).unwrap();
     w.finish().unwrap();
     (std::fs::read(&path).unwrap(), ev)
@@ -156,7 +172,16 @@ fn aedat4_lying_length_fields() {
     let mut d = data.clone();
     d[14..18].copy_from_slice(&u32::MAX.to_le_bytes());
     let err = open_bytes("x.aedat4", d, &ReaderOptions::default()).err().unwrap();
-    assert!(matches!(err, Error::Truncated { position: Position::Byte(18), .. }), "{err}");
+    assert!(
+        matches!(
+            err,
+            Error::Truncated {
+                position: Position::Byte(18),
+                ..
+            }
+        ),
+        "{err}"
+    );
     // An unknown stream id.
     let mut d = data;
     d[offs[2]..offs[2] + 4].copy_from_slice(&7i32.to_le_bytes());
@@ -172,7 +197,9 @@ fn aedat4_out_of_range_coordinates() {
     let offs = packet_offsets(&data);
     // Uncompressed payload: find the events vector (its u32 length, 100, precedes the 16-byte structs).
     let payload = offs[1] + 8;
-    let len_at = (payload..payload + 64).find(|&p| u32::from_le_bytes(data[p..p + 4].try_into().unwrap()) == 100).unwrap();
+    let len_at = (payload..payload + 64)
+        .find(|&p| u32::from_le_bytes(data[p..p + 4].try_into().unwrap()) == 100)
+        .unwrap();
     let start = len_at + 4;
     let mut d = data.clone();
     d[start + 8..start + 10].copy_from_slice(&500i16.to_le_bytes());
@@ -180,7 +207,10 @@ fn aedat4_out_of_range_coordinates() {
     let (items, err) = read_until_error(r.as_mut());
     assert_eq!(common::collect(&items).0.len(), 100, "the first packet is delivered");
     let msg = err.unwrap().to_string();
-    assert!(msg.contains("inside the 16x12 sensor") && msg.contains(&format!("byte offset {}", offs[1])), "{msg}");
+    assert!(
+        msg.contains("inside the 16x12 sensor") && msg.contains(&format!("byte offset {}", offs[1])),
+        "{msg}"
+    );
 }
 
 #[test]
@@ -229,7 +259,10 @@ fn aedat3_lying_capacity_is_a_truncation_not_an_allocation() {
     data[hdr + 20..hdr + 24].copy_from_slice(&i32::MAX.to_le_bytes());
     let mut r = open_bytes("x.aedat3", data, &ReaderOptions::default()).unwrap();
     let err = read_until_error(r.as_mut()).1.unwrap();
-    assert!(matches!(err, Error::Truncated { position: Position::Byte(p), .. } if p == hdr as u64), "{err}");
+    assert!(
+        matches!(err, Error::Truncated { position: Position::Byte(p), .. } if p == hdr as u64),
+        "{err}"
+    );
 }
 
 #[test]
@@ -251,7 +284,13 @@ fn rpg_text_bad_lines_name_the_line() {
 
 #[test]
 fn unknown_content_is_an_error_not_a_guess() {
-    let err = open_bytes("mystery.bin", b"hello, not a recording".to_vec(), &ReaderOptions::default()).err().unwrap();
+    let err = open_bytes(
+        "mystery.bin",
+        b"hello, not a recording".to_vec(),
+        &ReaderOptions::default(),
+    )
+    .err()
+    .unwrap();
     assert!(matches!(err, Error::UnknownFormat { .. }), "{err}");
     // Content wins over a misleading extension.
     let (data, _) = small_aedat4(Compression::Lz4);

@@ -14,7 +14,10 @@ pub fn fixtures() -> Option<PathBuf> {
     if std::env::var_os("CI").is_some() {
         panic!("shared fixtures not found at {} (CI must have them)", p.display());
     }
-    eprintln!("NOTE: shared fixtures not found at {}: this fixture test checks nothing on this machine", p.display());
+    eprintln!(
+        "NOTE: shared fixtures not found at {}: this fixture test checks nothing on this machine",
+        p.display()
+    );
     None
 }
 
@@ -48,7 +51,11 @@ pub fn assert_time_ordered(items: &[Item]) {
                 }
             }
             Item::Frame(f) => {
-                assert!(f.timestamp_us > last_event || last_event == i64::MIN, "frame at {} after event at {last_event}", f.timestamp_us);
+                assert!(
+                    f.timestamp_us > last_event || last_event == i64::MIN,
+                    "frame at {} after event at {last_event}",
+                    f.timestamp_us
+                );
                 assert!(f.timestamp_us >= last_frame);
                 last_frame = f.timestamp_us;
             }
@@ -61,17 +68,25 @@ pub fn assert_time_ordered(items: &[Item]) {
 pub fn read_npy(path: &std::path::Path) -> (Vec<usize>, Vec<f64>) {
     let b = std::fs::read(path).unwrap();
     assert_eq!(&b[..6], b"\x93NUMPY");
-    let (hlen, start) = if b[6] == 1 { (u16::from_le_bytes([b[8], b[9]]) as usize, 10) } else { (u32::from_le_bytes(b[8..12].try_into().unwrap()) as usize, 12) };
+    let (hlen, start) = if b[6] == 1 {
+        (u16::from_le_bytes([b[8], b[9]]) as usize, 10)
+    } else {
+        (u32::from_le_bytes(b[8..12].try_into().unwrap()) as usize, 12)
+    };
     let header = std::str::from_utf8(&b[start..start + hlen]).unwrap();
     let data = &b[start + hlen..];
     let shape_s = header.split("'shape': (").nth(1).unwrap().split(')').next().unwrap();
     let shape: Vec<usize> = shape_s.split(',').filter_map(|s| s.trim().parse().ok()).collect();
     let vals = if header.contains("'<f4'") {
-        data.chunks_exact(4).map(|c| f32::from_le_bytes(c.try_into().unwrap()) as f64).collect()
+        data.chunks_exact(4)
+            .map(|c| f32::from_le_bytes(c.try_into().unwrap()) as f64)
+            .collect()
     } else if header.contains("'|u1'") {
         data.iter().map(|&v| v as f64).collect()
     } else if header.contains("'<i8'") {
-        data.chunks_exact(8).map(|c| i64::from_le_bytes(c.try_into().unwrap()) as f64).collect()
+        data.chunks_exact(8)
+            .map(|c| i64::from_le_bytes(c.try_into().unwrap()) as f64)
+            .collect()
     } else {
         panic!("unsupported npy dtype in {header}")
     };

@@ -20,7 +20,10 @@ fn e2pd_layout_sample() {
     assert_eq!(frames.len(), 3);
     assert_eq!(truth, 0, "intensity alone is not a full ground truth");
     assert_eq!((ev.t[0], ev.x[0], ev.y[0], ev.polarity[0]), (5, 116, 120, true));
-    assert_eq!(frames.iter().map(|f| f.timestamp_us).collect::<Vec<_>>(), vec![0, 33_333, 66_666]);
+    assert_eq!(
+        frames.iter().map(|f| f.timestamp_us).collect::<Vec<_>>(),
+        vec![0, 33_333, 66_666]
+    );
     // frame_idx in the file: [0, 1598, 3324] = events before each frame.
     assert_eq!(ev.t.iter().filter(|&&t| t < 33_333).count(), 1598);
     assert_eq!(ev.t.iter().filter(|&&t| t < 66_666).count(), 3324);
@@ -29,17 +32,31 @@ fn e2pd_layout_sample() {
 #[test]
 fn event_cnn_layout_sample() {
     let Some(fx) = common::fixtures() else { return };
-    let mut r = polfuse_io::open(fx.join("h5/event_cnn_minimal_layout_sample.h5"), &ReaderOptions::default()).unwrap();
+    let mut r = polfuse_io::open(
+        fx.join("h5/event_cnn_minimal_layout_sample.h5"),
+        &ReaderOptions::default(),
+    )
+    .unwrap();
     assert_eq!(r.info().format, Format::EventCnn);
-    assert_eq!((r.info().geometry.width, r.info().geometry.height), (346, 260), "sensor_resolution is (H, W) here");
+    assert_eq!(
+        (r.info().geometry.width, r.info().geometry.height),
+        (346, 260),
+        "sensor_resolution is (H, W) here"
+    );
     let items = read_all(r.as_mut()).unwrap();
     common::assert_time_ordered(&items);
     let (ev, frames, _) = common::collect(&items);
     assert_eq!(ev.len(), 5000);
     // h5py reads 2454 ON events from events/ps; the file's num_pos attribute (2500) disagrees with its own data.
     assert_eq!(ev.on_count(), 2454);
-    assert_eq!((ev.t[0], ev.x[0], ev.polarity[0], ev.polarity[1]), (19, 235, false, true));
-    assert_eq!(frames.iter().map(|f| f.timestamp_us).collect::<Vec<_>>(), vec![0, 30_000, 60_000]);
+    assert_eq!(
+        (ev.t[0], ev.x[0], ev.polarity[0], ev.polarity[1]),
+        (19, 235, false, true)
+    );
+    assert_eq!(
+        frames.iter().map(|f| f.timestamp_us).collect::<Vec<_>>(),
+        vec![0, 30_000, 60_000]
+    );
     assert!(ev.x.iter().all(|&x| x < 346) && ev.y.iter().all(|&y| y < 260));
 }
 
@@ -50,7 +67,10 @@ fn tiny_e2pd_truth_matches_the_upstream_loader() {
     let mut r = polfuse_io::open(dir.join("e2pd_style_tiny.h5"), &ReaderOptions::default()).unwrap();
     assert_eq!((r.info().geometry.width, r.info().geometry.height), (80, 64));
     let items = read_all(r.as_mut()).unwrap();
-    let truths: Vec<_> = items.iter().filter_map(|i| if let Item::Truth(t) = i { Some(t.clone()) } else { None }).collect();
+    let truths: Vec<_> = items
+        .iter()
+        .filter_map(|i| if let Item::Truth(t) = i { Some(t.clone()) } else { None })
+        .collect();
     assert_eq!(truths.len(), 3);
     let (ev, _, _) = common::collect(&items);
     assert_eq!(ev.len(), 3150);

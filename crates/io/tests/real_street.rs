@@ -30,7 +30,10 @@ fn street_counts_match_the_recording() {
         assert_eq!(f.exposure_us(), 500);
         assert_eq!((f.width, f.height, f.bit_depth), (346, 260, 8));
     }
-    let d: Vec<i64> = frames.windows(2).map(|w| w[1].timestamp_us - w[0].timestamp_us).collect();
+    let d: Vec<i64> = frames
+        .windows(2)
+        .map(|w| w[1].timestamp_us - w[0].timestamp_us)
+        .collect();
     assert!(d.iter().all(|&x| (39_000..=41_000).contains(&x)), "25 Hz frames: {d:?}");
     let (min_y, max_y) = (ev.y.iter().min().unwrap(), ev.y.iter().max().unwrap());
     assert_eq!((*min_y, *max_y), (2, 259));
@@ -60,8 +63,8 @@ fn events_fall_where_frames_change_not_mirrored_or_shifted() {
     let mut change = vec![0f64; w * h];
     let mut counts = vec![0f64; w * h];
     for p in frames.windows(2) {
-        for i in 0..w * h {
-            change[i] += ((p[1].pixels[i] as f64 + 10.0).ln() - (p[0].pixels[i] as f64 + 10.0).ln()).abs();
+        for (c, (&a, &b)) in change.iter_mut().zip(p[0].pixels.iter().zip(&p[1].pixels)) {
+            *c += ((b as f64 + 10.0).ln() - (a as f64 + 10.0).ln()).abs();
         }
         let (a, b) = (p[0].timestamp_us, p[1].timestamp_us);
         for e in ev.iter().filter(|e| e.t >= a && e.t < b) {
@@ -72,7 +75,10 @@ fn events_fall_where_frames_change_not_mirrored_or_shifted() {
         let mut m = vec![0f64; w * h];
         for y in 0..h {
             for x in 0..w {
-                let (sx, sy) = (if fx { w - 1 - x } else { x } as i64 + dx, if fy { h - 1 - y } else { y } as i64 + dy);
+                let (sx, sy) = (
+                    if fx { w - 1 - x } else { x } as i64 + dx,
+                    if fy { h - 1 - y } else { y } as i64 + dy,
+                );
                 if sx >= 0 && sy >= 0 && (sx as usize) < w && (sy as usize) < h {
                     m[y * w + x] = counts[sy as usize * w + sx as usize];
                 }
@@ -84,7 +90,10 @@ fn events_fall_where_frames_change_not_mirrored_or_shifted() {
     assert!(good > 0.3, "events should correlate with frame changes, r = {good:.3}");
     for (fx, fy) in [(true, false), (false, true), (true, true)] {
         let bad = corr(&transformed(fx, fy, 0, 0), &change);
-        assert!(good > 3.0 * bad.max(0.01), "flip x={fx} y={fy}: r = {bad:.3} vs {good:.3}");
+        assert!(
+            good > 3.0 * bad.max(0.01),
+            "flip x={fx} y={fy}: r = {bad:.3} vs {good:.3}"
+        );
     }
     // Registration: the correlation peaks at zero shift.
     let mut best = (0i64, 0i64, f64::MIN);
@@ -96,7 +105,14 @@ fn events_fall_where_frames_change_not_mirrored_or_shifted() {
             }
         }
     }
-    assert_eq!((best.0, best.1), (0, 0), "best alignment at shift ({}, {}), r = {:.3} vs {good:.3} at (0, 0)", best.0, best.1, best.2);
+    assert_eq!(
+        (best.0, best.1),
+        (0, 0),
+        "best alignment at shift ({}, {}), r = {:.3} vs {good:.3} at (0, 0)",
+        best.0,
+        best.1,
+        best.2
+    );
 }
 
 #[test]
@@ -122,19 +138,34 @@ fn windows_partition_the_recording() {
     let Some(fx) = common::fixtures() else { return };
     let path = fx.join("real/davis346_street.aedat4");
     let mut rec = Recording::open(&path, &options()).unwrap();
-    let ws: Vec<_> = Windows::new(&mut rec, WindowSpec::BetweenFrames).unwrap().collect::<Result<_, _>>().unwrap();
+    let ws: Vec<_> = Windows::new(&mut rec, WindowSpec::BetweenFrames)
+        .unwrap()
+        .collect::<Result<_, _>>()
+        .unwrap();
     assert_eq!(ws.iter().filter(|w| !w.frames.is_empty()).count(), 59);
     assert_eq!(ws.iter().map(|w| w.events.len()).sum::<usize>(), 78_830);
     for w in &ws {
-        assert!(w.events.t.iter().all(|&t| t >= w.t_start && t < w.t_end), "window {}", w.index);
+        assert!(
+            w.events.t.iter().all(|&t| t >= w.t_start && t < w.t_end),
+            "window {}",
+            w.index
+        );
     }
     let mut rec = Recording::open(&path, &options()).unwrap();
-    let ws: Vec<_> = Windows::new(&mut rec, WindowSpec::Duration(50_000)).unwrap().collect::<Result<_, _>>().unwrap();
+    let ws: Vec<_> = Windows::new(&mut rec, WindowSpec::Duration(50_000))
+        .unwrap()
+        .collect::<Result<_, _>>()
+        .unwrap();
     assert_eq!(ws.iter().map(|w| w.events.len()).sum::<usize>(), 78_830);
     assert_eq!(ws.iter().map(|w| w.frames.len()).sum::<usize>(), 59);
-    assert!(ws.windows(2).all(|p| p[1].t_start == p[0].t_end && p[0].t_end - p[0].t_start == 50_000));
+    assert!(ws
+        .windows(2)
+        .all(|p| p[1].t_start == p[0].t_end && p[0].t_end - p[0].t_start == 50_000));
     let mut rec = Recording::open(&path, &options()).unwrap();
-    let ws: Vec<_> = Windows::new(&mut rec, WindowSpec::EventCount(10_000)).unwrap().collect::<Result<_, _>>().unwrap();
+    let ws: Vec<_> = Windows::new(&mut rec, WindowSpec::EventCount(10_000))
+        .unwrap()
+        .collect::<Result<_, _>>()
+        .unwrap();
     assert_eq!(ws.len(), 8);
     assert!(ws[..7].iter().all(|w| w.events.len() == 10_000));
     assert_eq!(ws[7].events.len(), 8_830);
@@ -143,7 +174,10 @@ fn windows_partition_the_recording() {
 #[test]
 fn frames_can_be_skipped() {
     let Some(fx) = common::fixtures() else { return };
-    let opts = ReaderOptions { frames: false, ..options() };
+    let opts = ReaderOptions {
+        frames: false,
+        ..options()
+    };
     let mut r = polfuse_io::open(fx.join("real/davis346_street.aedat4"), &opts).unwrap();
     let (ev, frames, _) = common::collect(&read_all(r.as_mut()).unwrap());
     assert_eq!((ev.len(), frames.len()), (78_830, 0));

@@ -22,7 +22,12 @@ fn aedat4_round_trip_every_codec() {
     let (ev, frames) = pattern(G, 1_600_000_000_000_000, 2_000_000, 50_000, 5, 8, 5_000, 1);
     for c in [Compression::None, Compression::Lz4, Compression::Zstd] {
         let path = dir.path().join(format!("{c:?}.aedat4"));
-        let wo = WriterOptions { compression: c, events_per_packet: 4096, mosaic: Some(MosaicLayout::E2P), ..Default::default() };
+        let wo = WriterOptions {
+            compression: c,
+            events_per_packet: 4096,
+            mosaic: Some(MosaicLayout::E2P),
+            ..Default::default()
+        };
         let mut w = Aedat4Writer::create(&path, G, wo).unwrap();
         let mut i = 0;
         for f in &frames {
@@ -52,12 +57,22 @@ fn aedat4_round_trip_every_codec() {
         for p in dec {
             let p = p.unwrap();
             match p.stream_id {
-                0 => n_ev += aedat::events_generated::size_prefixed_root_as_event_packet(&p.buffer).unwrap().elements().unwrap().len(),
+                0 => {
+                    n_ev += aedat::events_generated::size_prefixed_root_as_event_packet(&p.buffer)
+                        .unwrap()
+                        .elements()
+                        .unwrap()
+                        .len()
+                }
                 1 => n_fr += 1,
                 _ => unreachable!(),
             }
         }
-        assert_eq!((n_ev, n_fr), (ev.len(), frames.len()), "{c:?} as seen by the aedat crate");
+        assert_eq!(
+            (n_ev, n_fr),
+            (ev.len(), frames.len()),
+            "{c:?} as seen by the aedat crate"
+        );
     }
 }
 
@@ -105,10 +120,16 @@ fn aedat2_round_trip_with_flips_and_timestamp_wrap() {
     assert_eq!(fr2.len(), 3);
     for (a, b) in fr2.iter().zip(&frames) {
         assert_eq!(a.pixels, b.pixels);
-        assert_eq!((a.exposure_start_us, a.exposure_end_us, a.timestamp_us), (b.exposure_start_us, b.exposure_end_us, b.timestamp_us));
+        assert_eq!(
+            (a.exposure_start_us, a.exposure_end_us, a.timestamp_us),
+            (b.exposure_start_us, b.exposure_end_us, b.timestamp_us)
+        );
     }
     // Without the default flips the DVS coordinates come out mirrored, as stored in the file.
-    let raw = ReaderOptions { event_orientation: Some(polfuse_io::Orientation::IDENTITY), ..opts() };
+    let raw = ReaderOptions {
+        event_orientation: Some(polfuse_io::Orientation::IDENTITY),
+        ..opts()
+    };
     let mut r = polfuse_io::open(&path, &raw).unwrap();
     let (ev3, _, _) = common::collect(&read_all(r.as_mut()).unwrap());
     assert_eq!(ev3.x[0], G.width - 1 - ev.x[0]);
@@ -153,7 +174,11 @@ fn e2pd_round_trip_with_truth_and_absolute_times() {
     w.write_events(&ev).unwrap();
     for (k, f) in frames.iter().enumerate() {
         w.write_frame(f).unwrap();
-        w.write_truth(&Truth { timestamp_us: f.timestamp_us, image: truth_image(k as u32) }).unwrap();
+        w.write_truth(&Truth {
+            timestamp_us: f.timestamp_us,
+            image: truth_image(k as u32),
+        })
+        .unwrap();
     }
     w.finish().unwrap();
     let mut r = polfuse_io::open(&path, &opts()).unwrap();
@@ -164,9 +189,15 @@ fn e2pd_round_trip_with_truth_and_absolute_times() {
     assert_eq!(ev2, ev);
     assert_eq!(nt, 3);
     for (a, b) in fr2.iter().zip(&frames) {
-        assert_eq!((a.pixels.clone(), a.timestamp_us, a.exposure_us()), (b.pixels.clone(), b.timestamp_us, b.exposure_us()));
+        assert_eq!(
+            (a.pixels.clone(), a.timestamp_us, a.exposure_us()),
+            (b.pixels.clone(), b.timestamp_us, b.exposure_us())
+        );
     }
-    let truths: Vec<&Truth> = items.iter().filter_map(|i| if let Item::Truth(t) = i { Some(t) } else { None }).collect();
+    let truths: Vec<&Truth> = items
+        .iter()
+        .filter_map(|i| if let Item::Truth(t) = i { Some(t) } else { None })
+        .collect();
     for (k, t) in truths.iter().enumerate() {
         let want = truth_image(k as u32);
         assert_eq!(t.timestamp_us, frames[k].timestamp_us);
@@ -175,14 +206,23 @@ fn e2pd_round_trip_with_truth_and_absolute_times() {
             assert!((t.image.dolp[i] - want.dolp[i]).abs() < 1e-6);
             // The E2PD AoLP byte truncates (conventions.md), so a value on the grid may come back 1 LSB low.
             let d = want.aolp[i] - t.image.aolp[i];
-            assert!((-1e-5..=std::f32::consts::PI / 255.0 + 1e-5).contains(&d), "aolp {} vs {}", t.image.aolp[i], want.aolp[i]);
+            assert!(
+                (-1e-5..=std::f32::consts::PI / 255.0 + 1e-5).contains(&d),
+                "aolp {} vs {}",
+                t.image.aolp[i],
+                want.aolp[i]
+            );
         }
     }
     // Missing truth for a frame is an error, not a silent gap.
     let mut w = E2pdWriter::new(&dir.path().join("y.h5"), G, None, "");
     w.write_frame(&frames[0]).unwrap();
     w.write_frame(&frames[1]).unwrap();
-    w.write_truth(&Truth { timestamp_us: frames[0].timestamp_us, image: truth_image(0) }).unwrap();
+    w.write_truth(&Truth {
+        timestamp_us: frames[0].timestamp_us,
+        image: truth_image(0),
+    })
+    .unwrap();
     assert!(w.finish().is_err());
     assert!(!dir.path().join("y.h5").exists());
 }
@@ -194,7 +234,14 @@ fn rpg_text_folder_reads_events_and_images() {
     let (ev, frames) = pattern(g, 1_403_636_579_000_000, 200_000, 500, 2, 8, 0, 6);
     let mut txt = String::from("40 30\n");
     for e in ev.iter() {
-        txt += &format!("{}.{:06} {} {} {}\n", e.t / 1_000_000, e.t % 1_000_000, e.x, e.y, e.polarity as u8);
+        txt += &format!(
+            "{}.{:06} {} {} {}\n",
+            e.t / 1_000_000,
+            e.t % 1_000_000,
+            e.x,
+            e.y,
+            e.polarity as u8
+        );
     }
     std::fs::write(dir.path().join("events.txt"), txt).unwrap();
     std::fs::create_dir(dir.path().join("images")).unwrap();
@@ -206,7 +253,11 @@ fn rpg_text_folder_reads_events_and_images() {
         enc.set_color(png::ColorType::Grayscale);
         enc.set_depth(png::BitDepth::Eight);
         enc.write_header().unwrap().write_image_data(&f.to_u8()).unwrap();
-        list += &format!("{}.{:09} {name}\n", f.timestamp_us / 1_000_000, (f.timestamp_us % 1_000_000) * 1000);
+        list += &format!(
+            "{}.{:09} {name}\n",
+            f.timestamp_us / 1_000_000,
+            (f.timestamp_us % 1_000_000) * 1000
+        );
     }
     std::fs::write(dir.path().join("images.txt"), list).unwrap();
     for p in [dir.path().to_path_buf(), dir.path().join("events.txt")] {

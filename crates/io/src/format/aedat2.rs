@@ -42,9 +42,15 @@ pub fn chip_geometry(chip: &str) -> Option<SensorGeometry> {
     if c.starts_with("davis346") {
         Some(SensorGeometry::DAVIS346)
     } else if c.starts_with("davis240") {
-        Some(SensorGeometry { width: 240, height: 180 })
+        Some(SensorGeometry {
+            width: 240,
+            height: 180,
+        })
     } else if c.starts_with("davis640") || c.starts_with("davisrgbw640") {
-        Some(SensorGeometry { width: 640, height: 480 })
+        Some(SensorGeometry {
+            width: 640,
+            height: 480,
+        })
     } else {
         None
     }
@@ -90,7 +96,12 @@ impl Aedat2Reader {
         let path = src.name().to_path_buf();
         let first = src.read_line(4096)?.unwrap_or_default();
         if !first.starts_with(MAGIC) {
-            return Err(Error::corrupt(&path, Position::Byte(0), "'#!AER-DAT2.0'", String::from_utf8_lossy(&first[..first.len().min(16)])));
+            return Err(Error::corrupt(
+                &path,
+                Position::Byte(0),
+                "'#!AER-DAT2.0'",
+                String::from_utf8_lossy(&first[..first.len().min(16)]),
+            ));
         }
         let mut chip = String::new();
         loop {
@@ -111,7 +122,9 @@ impl Aedat2Reader {
             .or_else(|| chip_geometry(&chip))
             .ok_or_else(|| Error::Unsupported {
                 path: path.clone(),
-                what: format!("AEDAT 2.0 chip class '{chip}' (known: Davis346*, Davis240*, Davis640); pass the sensor size"),
+                what: format!(
+                    "AEDAT 2.0 chip class '{chip}' (known: Davis346*, Davis240*, Davis640); pass the sensor size"
+                ),
             })?;
         let n = geometry.pixels();
         let info = RecordingInfo {
@@ -162,7 +175,11 @@ impl Aedat2Reader {
             return Ok(false);
         }
         if remaining < 8 {
-            return Err(Error::truncated(&self.info.path, Position::Byte(self.src.pos()), format!("an 8-byte record, {remaining} bytes left")));
+            return Err(Error::truncated(
+                &self.info.path,
+                Position::Byte(self.src.pos()),
+                format!("an 8-byte record, {remaining} bytes left"),
+            ));
         }
         let n = (remaining / 8).min(RECORDS_PER_READ as u64);
         let start = self.src.pos();
@@ -186,7 +203,11 @@ impl Aedat2Reader {
                         self.wrap_offset += 1i64 << 32;
                     } else {
                         self.orderer.push_events(events);
-                        return Err(self.corrupt(pos + 4, format!("timestamps not decreasing (previous {prev})"), raw_t.to_string()));
+                        return Err(self.corrupt(
+                            pos + 4,
+                            format!("timestamps not decreasing (previous {prev})"),
+                            raw_t.to_string(),
+                        ));
                     }
                 }
             }
@@ -201,7 +222,11 @@ impl Aedat2Reader {
                 }
                 if x >= g.width || y >= g.height {
                     self.orderer.push_events(events);
-                    return Err(self.corrupt(pos, format!("a DVS address inside the {}x{} sensor", g.width, g.height), format!("x={x} y={y} (address {addr:#010x})")));
+                    return Err(self.corrupt(
+                        pos,
+                        format!("a DVS address inside the {}x{} sensor", g.width, g.height),
+                        format!("x={x} y={y} (address {addr:#010x})"),
+                    ));
                 }
                 let (x, y) = self.info.event_orientation.apply(x, y, g);
                 events.push(Event {
@@ -218,7 +243,11 @@ impl Aedat2Reader {
             }
             if x >= g.width || y >= g.height {
                 self.orderer.push_events(events);
-                return Err(self.corrupt(pos, format!("an APS address inside the {}x{} sensor", g.width, g.height), format!("x={x} y={y} (address {addr:#010x})")));
+                return Err(self.corrupt(
+                    pos,
+                    format!("an APS address inside the {}x{} sensor", g.width, g.height),
+                    format!("x={x} y={y} (address {addr:#010x})"),
+                ));
             }
             let (x, y) = self.info.frame_orientation.apply(x, y, g);
             let idx = y as usize * g.width as usize + x as usize;
@@ -321,7 +350,10 @@ impl Aedat2Writer {
         let g = self.geometry;
         for e in batch.iter() {
             if e.x >= g.width || e.y >= g.height {
-                return Err(Error::InvalidData(format!("event at ({}, {}) outside the {}x{} sensor", e.x, e.y, g.width, g.height)));
+                return Err(Error::InvalidData(format!(
+                    "event at ({}, {}) outside the {}x{} sensor",
+                    e.x, e.y, g.width, g.height
+                )));
             }
             let (x, y) = DVS_ORIENTATION.apply(e.x, e.y, g);
             let addr = ((y as u32) << 22) | ((x as u32) << 12) | ((e.polarity as u32) << 11);
@@ -336,7 +368,10 @@ impl Aedat2Writer {
         frame.validate()?;
         let g = self.geometry;
         if frame.width != g.width || frame.height != g.height {
-            return Err(Error::InvalidData(format!("frame of {}x{} on a {}x{} sensor", frame.width, frame.height, g.width, g.height)));
+            return Err(Error::InvalidData(format!(
+                "frame of {}x{} on a {}x{} sensor",
+                frame.width, frame.height, g.width, g.height
+            )));
         }
         let to10 = |v: u16| -> u32 {
             if frame.bit_depth >= 10 {
@@ -346,7 +381,11 @@ impl Aedat2Writer {
             }
         };
         for phase in 0..2u32 {
-            let t = if phase == 0 { frame.exposure_start_us } else { frame.exposure_end_us };
+            let t = if phase == 0 {
+                frame.exposure_start_us
+            } else {
+                frame.exposure_end_us
+            };
             // Davis346B readout: raw row H−1 first, down to raw row 0.
             for raw_y in (0..g.height).rev() {
                 for raw_x in 0..g.width {

@@ -33,11 +33,20 @@ pub fn device_geometry(name: &str) -> Option<SensorGeometry> {
     if n.contains("346") {
         Some(SensorGeometry::DAVIS346)
     } else if n.contains("240") {
-        Some(SensorGeometry { width: 240, height: 180 })
+        Some(SensorGeometry {
+            width: 240,
+            height: 180,
+        })
     } else if n.contains("640") || n.contains("DVXPLORER") {
-        Some(SensorGeometry { width: 640, height: 480 })
+        Some(SensorGeometry {
+            width: 640,
+            height: 480,
+        })
     } else if n.contains("128") {
-        Some(SensorGeometry { width: 128, height: 128 })
+        Some(SensorGeometry {
+            width: 128,
+            height: 128,
+        })
     } else {
         None
     }
@@ -71,7 +80,12 @@ impl Aedat3Reader {
         let path = src.name().to_path_buf();
         let first = src.read_line(4096)?.unwrap_or_default();
         if !first.starts_with(MAGIC) {
-            return Err(Error::corrupt(&path, Position::Byte(0), "'#!AER-DAT3.1'", String::from_utf8_lossy(&first[..first.len().min(16)])));
+            return Err(Error::corrupt(
+                &path,
+                Position::Byte(0),
+                "'#!AER-DAT3.1'",
+                String::from_utf8_lossy(&first[..first.len().min(16)]),
+            ));
         }
         let mut device = String::new();
         loop {
@@ -83,7 +97,12 @@ impl Aedat3Reader {
                 break;
             }
             if !line.starts_with(b"#") {
-                return Err(Error::corrupt(&path, Position::Byte(pos), "a '#' header line or '#!END-HEADER'", String::from_utf8_lossy(&line[..line.len().min(32)])));
+                return Err(Error::corrupt(
+                    &path,
+                    Position::Byte(pos),
+                    "a '#' header line or '#!END-HEADER'",
+                    String::from_utf8_lossy(&line[..line.len().min(32)]),
+                ));
             }
             let text = String::from_utf8_lossy(&line);
             if let Some(rest) = text.strip_prefix("#Source ") {
@@ -92,10 +111,13 @@ impl Aedat3Reader {
                 }
             }
         }
-        let geometry = options.geometry.or_else(|| device_geometry(&device)).ok_or_else(|| Error::Unsupported {
-            path: path.clone(),
-            what: format!("AEDAT 3.1 source device '{device}' of unknown size; pass the sensor size"),
-        })?;
+        let geometry = options
+            .geometry
+            .or_else(|| device_geometry(&device))
+            .ok_or_else(|| Error::Unsupported {
+                path: path.clone(),
+                what: format!("AEDAT 3.1 source device '{device}' of unknown size; pass the sensor size"),
+            })?;
         let info = RecordingInfo {
             format: Format::Aedat3,
             path,
@@ -132,16 +154,29 @@ impl Aedat3Reader {
         self.src.read_exact(&mut h, "a 28-byte packet header")?;
         let i16_at = |o: usize| i16::from_le_bytes([h[o], h[o + 1]]);
         let i32_at = |o: usize| i32::from_le_bytes(h[o..o + 4].try_into().expect("28 bytes"));
-        let (ty, size, ts_off, overflow, capacity, number) = (i16_at(0), i32_at(4), i32_at(8), i32_at(12), i32_at(16), i32_at(20));
+        let (ty, size, ts_off, overflow, capacity, number) =
+            (i16_at(0), i32_at(4), i32_at(8), i32_at(12), i32_at(16), i32_at(20));
         if size <= 0 || capacity < 0 || number < 0 || number > capacity || overflow < 0 {
-            return Err(self.corrupt(pos, "a packet header with eventSize > 0 and 0 <= eventNumber <= eventCapacity", format!("size {size}, number {number}, capacity {capacity}, overflow {overflow}")));
+            return Err(self.corrupt(
+                pos,
+                "a packet header with eventSize > 0 and 0 <= eventNumber <= eventCapacity",
+                format!("size {size}, number {number}, capacity {capacity}, overflow {overflow}"),
+            ));
         }
         if ts_off < 0 || ts_off + 4 > size {
-            return Err(self.corrupt(pos + 8, format!("an eventTSOffset inside the {size}-byte event"), ts_off.to_string()));
+            return Err(self.corrupt(
+                pos + 8,
+                format!("an eventTSOffset inside the {size}-byte event"),
+                ts_off.to_string(),
+            ));
         }
         let body = size as u64 * capacity as u64;
         if body > self.src.remaining() {
-            return Err(Error::truncated(&self.info.path, Position::Byte(pos), format!("a packet body of {capacity} x {size} bytes")));
+            return Err(Error::truncated(
+                &self.info.path,
+                Position::Byte(pos),
+                format!("a packet body of {capacity} x {size} bytes"),
+            ));
         }
         let mut buf = std::mem::take(&mut self.buf);
         self.src.read_into(&mut buf, body, "a packet body")?;
@@ -177,11 +212,22 @@ impl Aedat3Reader {
             let y = ((data >> 2) & 0x7FFF) as u16;
             if x >= g.width || y >= g.height {
                 self.orderer.push_events(batch);
-                return Err(self.corrupt(at, format!("a polarity event inside the {}x{} sensor", g.width, g.height), format!("x={x} y={y}")));
+                return Err(self.corrupt(
+                    at,
+                    format!("a polarity event inside the {}x{} sensor", g.width, g.height),
+                    format!("x={x} y={y}"),
+                ));
             }
             if self.last_event_t.is_some_and(|p| t < p) {
                 self.orderer.push_events(batch);
-                return Err(self.corrupt(at + ts_off as u64, format!("timestamps not decreasing (previous {})", self.last_event_t.unwrap_or(0)), t.to_string()));
+                return Err(self.corrupt(
+                    at + ts_off as u64,
+                    format!(
+                        "timestamps not decreasing (previous {})",
+                        self.last_event_t.unwrap_or(0)
+                    ),
+                    t.to_string(),
+                ));
             }
             self.last_event_t = Some(t);
             let (x, y) = self.info.event_orientation.apply(x, y, g);
@@ -198,7 +244,11 @@ impl Aedat3Reader {
 
     fn decode_frames(&mut self, body: &[u8], pos: u64, size: usize, overflow: i32) -> Result<()> {
         if size < FRAME_HEADER {
-            return Err(self.corrupt(pos + 4, format!("eventSize of at least {FRAME_HEADER} for frames"), size.to_string()));
+            return Err(self.corrupt(
+                pos + 4,
+                format!("eventSize of at least {FRAME_HEADER} for frames"),
+                size.to_string(),
+            ));
         }
         let high = (overflow as i64) << 31;
         for (i, e) in body.chunks_exact(size).enumerate() {
@@ -217,17 +267,32 @@ impl Aedat3Reader {
                 });
             }
             if lx <= 0 || ly <= 0 || lx > u16::MAX as i32 || ly > u16::MAX as i32 || px != 0 || py != 0 {
-                return Err(self.corrupt(at + 20, "a full frame of positive size at position (0, 0)", format!("{lx}x{ly} at ({px}, {py})")));
+                return Err(self.corrupt(
+                    at + 20,
+                    "a full frame of positive size at position (0, 0)",
+                    format!("{lx}x{ly} at ({px}, {py})"),
+                ));
             }
             let n = lx as usize * ly as usize;
             if FRAME_HEADER + 2 * n > size {
-                return Err(self.corrupt(at, format!("eventSize of at least {} for a {lx}x{ly} frame", FRAME_HEADER + 2 * n), size.to_string()));
+                return Err(self.corrupt(
+                    at,
+                    format!("eventSize of at least {} for a {lx}x{ly} frame", FRAME_HEADER + 2 * n),
+                    size.to_string(),
+                ));
             }
             let (soe, eoe) = (word(12), word(16));
             if soe < 0 || eoe < soe {
-                return Err(self.corrupt(at + 12, "0 <= start of exposure <= end of exposure", format!("{soe}..{eoe}")));
+                return Err(self.corrupt(
+                    at + 12,
+                    "0 <= start of exposure <= end of exposure",
+                    format!("{soe}..{eoe}"),
+                ));
             }
-            let pixels: Vec<u16> = e[FRAME_HEADER..FRAME_HEADER + 2 * n].chunks_exact(2).map(|b| u16::from_le_bytes([b[0], b[1]])).collect();
+            let pixels: Vec<u16> = e[FRAME_HEADER..FRAME_HEADER + 2 * n]
+                .chunks_exact(2)
+                .map(|b| u16::from_le_bytes([b[0], b[1]]))
+                .collect();
             let (s, end) = (high | soe as i64, high | eoe as i64);
             let mut frame = Frame {
                 width: lx as u16,
@@ -240,7 +305,10 @@ impl Aedat3Reader {
             };
             let o = self.info.frame_orientation;
             if o.flip_x || o.flip_y {
-                let g = SensorGeometry { width: frame.width, height: frame.height };
+                let g = SensorGeometry {
+                    width: frame.width,
+                    height: frame.height,
+                };
                 let mut out = vec![0; n];
                 for y in 0..frame.height {
                     for x in 0..frame.width {
@@ -251,7 +319,11 @@ impl Aedat3Reader {
                 frame.pixels = out;
             }
             if self.last_frame_t.is_some_and(|p| frame.timestamp_us < p) {
-                return Err(self.corrupt(at + 12, "frame timestamps not decreasing", frame.timestamp_us.to_string()));
+                return Err(self.corrupt(
+                    at + 12,
+                    "frame timestamps not decreasing",
+                    frame.timestamp_us.to_string(),
+                ));
             }
             self.last_frame_t = Some(frame.timestamp_us);
             self.orderer.push_frame(frame);
@@ -306,7 +378,8 @@ fn encode_events(out: &mut Vec<u8>, events: &EventBatch, range: std::ops::Range<
         let j = i + events.t[i..range.end].iter().take_while(|&&t| t >> 31 == epoch).count();
         packet_header(out, POLARITY, 8, 4, epoch as i32, (j - i) as i32);
         for k in i..j {
-            let data = 1u32 | ((events.polarity[k] as u32) << 1) | ((events.y[k] as u32) << 2) | ((events.x[k] as u32) << 17);
+            let data =
+                1u32 | ((events.polarity[k] as u32) << 1) | ((events.y[k] as u32) << 2) | ((events.x[k] as u32) << 17);
             out.extend_from_slice(&data.to_le_bytes());
             out.extend_from_slice(&((events.t[k] & 0x7FFF_FFFF) as i32).to_le_bytes());
         }
@@ -318,13 +391,20 @@ fn encode_events(out: &mut Vec<u8>, events: &EventBatch, range: std::ops::Range<
 fn encode_frame(out: &mut Vec<u8>, f: &Frame) -> Result<()> {
     let epoch = f.exposure_start_us >> 31;
     if f.exposure_start_us < 0 || f.exposure_end_us >> 31 != epoch {
-        return Err(Error::InvalidData("AEDAT 3.1 frame exposure must be non-negative and not cross a timestamp overflow".into()));
+        return Err(Error::InvalidData(
+            "AEDAT 3.1 frame exposure must be non-negative and not cross a timestamp overflow".into(),
+        ));
     }
     let size = FRAME_HEADER + 2 * f.pixels.len();
     packet_header(out, FRAME, size as i32, 12, epoch as i32, 1);
     let lo = |t: i64| ((t & 0x7FFF_FFFF) as i32).to_le_bytes();
     out.extend_from_slice(&(1u32 | (1 << 1)).to_le_bytes());
-    for t in [f.exposure_start_us, f.exposure_end_us, f.exposure_start_us, f.exposure_end_us] {
+    for t in [
+        f.exposure_start_us,
+        f.exposure_end_us,
+        f.exposure_start_us,
+        f.exposure_end_us,
+    ] {
         out.extend_from_slice(&lo(t));
     }
     for v in [f.width as i32, f.height as i32, 0, 0] {
@@ -341,7 +421,9 @@ fn encode_frame(out: &mut Vec<u8>, f: &Frame) -> Result<()> {
 /// that precede its end of exposure, as a camera would. Frame samples are scaled to 16 bits as cAER does.
 /// Timestamps must be non-negative.
 pub fn encode(device: &str, events: &EventBatch, frames: &[Frame]) -> Result<Vec<u8>> {
-    let mut out = format!("#!AER-DAT3.1\r\n#Format: RAW\r\n#Source 1: {device}\r\n#Start-Time: polfuse\r\n#!END-HEADER\r\n").into_bytes();
+    let mut out =
+        format!("#!AER-DAT3.1\r\n#Format: RAW\r\n#Source 1: {device}\r\n#Start-Time: polfuse\r\n#!END-HEADER\r\n")
+            .into_bytes();
     let mut i = 0;
     for f in frames {
         let j = events.t.partition_point(|&t| t < f.exposure_end_us).max(i);

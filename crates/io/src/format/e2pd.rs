@@ -61,8 +61,20 @@ impl E2pdReader {
         let res = attr_ints(&root, "sensor_resolution");
         let geometry = match (options.geometry, res.as_deref()) {
             (Some(g), _) => g,
-            (None, Some([w, h])) if (1..=u16::MAX as i64).contains(w) && (1..=u16::MAX as i64).contains(h) => SensorGeometry { width: *w as u16, height: *h as u16 },
-            (None, other) => return Err(Error::corrupt(path, Position::Whole, "attribute sensor_resolution = (W, H)", format!("{other:?}"))),
+            (None, Some([w, h])) if (1..=u16::MAX as i64).contains(w) && (1..=u16::MAX as i64).contains(h) => {
+                SensorGeometry {
+                    width: *w as u16,
+                    height: *h as u16,
+                }
+            }
+            (None, other) => {
+                return Err(Error::corrupt(
+                    path,
+                    Position::Whole,
+                    "attribute sensor_resolution = (W, H)",
+                    format!("{other:?}"),
+                ))
+            }
         };
         let t0 = attr_ints(&root, "t0_us").and_then(|v| v.first().copied()).unwrap_or(0);
         let events = file.dataset("events").map_err(|e| h5err(path, "/events", e))?;
@@ -70,7 +82,14 @@ impl E2pdReader {
         let n_events = match shape.as_slice() {
             [n, 4] => *n,
             [0] => 0,
-            other => return Err(Error::corrupt(path, Position::Whole, "/events of shape (N, 4)", format!("{other:?}"))),
+            other => {
+                return Err(Error::corrupt(
+                    path,
+                    Position::Whole,
+                    "/events of shape (N, 4)",
+                    format!("{other:?}"),
+                ))
+            }
         };
         let (frames, frame_ts, exposure_us) = match file.dataset("frame").ok().filter(|_| options.frames) {
             None => (None, Vec::new(), Vec::new()),
@@ -78,22 +97,54 @@ impl E2pdReader {
                 let fshape = ds.shape().map_err(|e| h5err(path, "/frame", e))?;
                 let nf = match fshape.as_slice() {
                     [f, h, w] if *h == geometry.height as u64 && *w == geometry.width as u64 => *f,
-                    other => return Err(Error::corrupt(path, Position::Whole, format!("/frame of shape (F, {}, {})", geometry.height, geometry.width), format!("{other:?}"))),
+                    other => {
+                        return Err(Error::corrupt(
+                            path,
+                            Position::Whole,
+                            format!("/frame of shape (F, {}, {})", geometry.height, geometry.width),
+                            format!("{other:?}"),
+                        ))
+                    }
                 };
                 let ts_ds = file.dataset("frame_ts").map_err(|e| h5err(path, "/frame_ts", e))?;
-                let ts: Vec<i64> = ts_ds.read_f64().map_err(|e| h5err(path, "/frame_ts", e))?.iter().map(|&t| t.round() as i64 + t0).collect();
+                let ts: Vec<i64> = ts_ds
+                    .read_f64()
+                    .map_err(|e| h5err(path, "/frame_ts", e))?
+                    .iter()
+                    .map(|&t| t.round() as i64 + t0)
+                    .collect();
                 if ts.len() as u64 != nf {
-                    return Err(Error::corrupt(path, Position::Whole, format!("{nf} frame timestamps in /frame_ts"), ts.len().to_string()));
+                    return Err(Error::corrupt(
+                        path,
+                        Position::Whole,
+                        format!("{nf} frame timestamps in /frame_ts"),
+                        ts.len().to_string(),
+                    ));
                 }
                 if let Some(k) = (1..ts.len()).find(|&k| ts[k] < ts[k - 1]) {
-                    return Err(Error::corrupt(path, Position::Row(k as u64), "/frame_ts not decreasing", format!("{} after {}", ts[k], ts[k - 1])));
+                    return Err(Error::corrupt(
+                        path,
+                        Position::Row(k as u64),
+                        "/frame_ts not decreasing",
+                        format!("{} after {}", ts[k], ts[k - 1]),
+                    ));
                 }
                 let exp = match file.dataset("frame_exposure_us") {
-                    Ok(d) => d.read_f64().map_err(|e| h5err(path, "/frame_exposure_us", e))?.iter().map(|&v| v.max(0.0) as i64).collect(),
+                    Ok(d) => d
+                        .read_f64()
+                        .map_err(|e| h5err(path, "/frame_exposure_us", e))?
+                        .iter()
+                        .map(|&v| v.max(0.0) as i64)
+                        .collect(),
                     Err(_) => vec![0; ts.len()],
                 };
                 if exp.len() != ts.len() {
-                    return Err(Error::corrupt(path, Position::Whole, format!("{} exposures in /frame_exposure_us", ts.len()), exp.len().to_string()));
+                    return Err(Error::corrupt(
+                        path,
+                        Position::Whole,
+                        format!("{} exposures in /frame_exposure_us", ts.len()),
+                        exp.len().to_string(),
+                    ));
                 }
                 (Some(ds), ts, exp)
             }
@@ -104,7 +155,12 @@ impl E2pdReader {
                 for (name, ds) in [("intensity", &i), ("aolp", &a), ("dolp", &d)] {
                     let s = ds.shape().map_err(|e| h5err(path, name, e))?;
                     if s != [frame_ts.len() as u64, mh as u64, mw as u64] {
-                        return Err(Error::corrupt(path, Position::Whole, format!("/{name} of shape ({}, {mh}, {mw})", frame_ts.len()), format!("{s:?}")));
+                        return Err(Error::corrupt(
+                            path,
+                            Position::Whole,
+                            format!("/{name} of shape ({}, {mh}, {mw})", frame_ts.len()),
+                            format!("{s:?}"),
+                        ));
                     }
                 }
                 Some([i, a, d])
@@ -144,9 +200,17 @@ impl E2pdReader {
     fn refill(&mut self) -> Result<()> {
         let path = &self.info.path;
         let n = ROWS_PER_READ.min(self.n_events - self.next_row);
-        let raw = self.events.read_u32_rows(self.next_row, n).map_err(|e| h5err(path, "/events", e))?;
+        let raw = self
+            .events
+            .read_u32_rows(self.next_row, n)
+            .map_err(|e| h5err(path, "/events", e))?;
         if raw.len() as u64 != 4 * n {
-            return Err(Error::corrupt(path, Position::Row(self.next_row), format!("{} values in /events rows", 4 * n), raw.len().to_string()));
+            return Err(Error::corrupt(
+                path,
+                Position::Row(self.next_row),
+                format!("{} values in /events rows", 4 * n),
+                raw.len().to_string(),
+            ));
         }
         let g = self.info.geometry;
         let mut b = EventBatch::with_capacity(n as usize);
@@ -156,7 +220,10 @@ impl E2pdReader {
             let bad = |expected: String, found: String| Error::corrupt(path, Position::Row(row), expected, found);
             if r[1] >= g.width as u32 || r[2] >= g.height as u32 {
                 self.pending = b;
-                return Err(bad(format!("/events x, y inside {}x{}", g.width, g.height), format!("x={} y={}", r[1], r[2])));
+                return Err(bad(
+                    format!("/events x, y inside {}x{}", g.width, g.height),
+                    format!("x={} y={}", r[1], r[2]),
+                ));
             }
             if r[3] > 1 {
                 self.pending = b;
@@ -164,7 +231,10 @@ impl E2pdReader {
             }
             if self.last_t.is_some_and(|p| t < p) {
                 self.pending = b;
-                return Err(bad("/events timestamps not decreasing".into(), format!("{t} after {}", self.last_t.unwrap_or(0))));
+                return Err(bad(
+                    "/events timestamps not decreasing".into(),
+                    format!("{t} after {}", self.last_t.unwrap_or(0)),
+                ));
             }
             self.last_t = Some(t);
             b.push(Event {
@@ -185,7 +255,12 @@ impl E2pdReader {
         let px = ds.read_u8_rows(k as u64, 1).map_err(|e| h5err(path, "/frame", e))?;
         let g = self.info.geometry;
         if px.len() != g.pixels() {
-            return Err(Error::corrupt(path, Position::Row(k as u64), format!("{} samples in /frame", g.pixels()), px.len().to_string()));
+            return Err(Error::corrupt(
+                path,
+                Position::Row(k as u64),
+                format!("{} samples in /frame", g.pixels()),
+                px.len().to_string(),
+            ));
         }
         let t = self.frame_ts[k];
         let half = self.exposure_us[k] / 2;
@@ -207,7 +282,12 @@ impl E2pdReader {
         let read = |ds: &Dataset, name: &str| -> Result<Vec<u8>> {
             let v = ds.read_u8_rows(k as u64, 1).map_err(|e| h5err(path, name, e))?;
             if v.len() != w * h {
-                return Err(Error::corrupt(path, Position::Row(k as u64), format!("{} values in /{name}", w * h), v.len().to_string()));
+                return Err(Error::corrupt(
+                    path,
+                    Position::Row(k as u64),
+                    format!("{} values in /{name}", w * h),
+                    v.len().to_string(),
+                ));
             }
             Ok(v)
         };
@@ -305,25 +385,32 @@ impl E2pdWriter {
     }
 
     fn origin(&mut self, t: i64) -> i64 {
-        *self.origin_us.get_or_insert(if (0..=u32::MAX as i64).contains(&t) { 0 } else { t })
+        *self
+            .origin_us
+            .get_or_insert(if (0..=u32::MAX as i64).contains(&t) { 0 } else { t })
     }
 
     fn rel(&mut self, t: i64) -> Result<u32> {
         let o = self.origin(t);
-        u32::try_from(t - o).map_err(|_| Error::InvalidData(format!("time {t} µs is outside the E2PD u32 range from origin {o}")))
+        u32::try_from(t - o)
+            .map_err(|_| Error::InvalidData(format!("time {t} µs is outside the E2PD u32 range from origin {o}")))
     }
 
     /// Adds time-ordered events.
     pub fn write_events(&mut self, b: &EventBatch) -> Result<()> {
         for e in b.iter() {
             if e.x >= self.geometry.width || e.y >= self.geometry.height {
-                return Err(Error::InvalidData(format!("event at ({}, {}) outside {}x{}", e.x, e.y, self.geometry.width, self.geometry.height)));
+                return Err(Error::InvalidData(format!(
+                    "event at ({}, {}) outside {}x{}",
+                    e.x, e.y, self.geometry.width, self.geometry.height
+                )));
             }
             if self.event_t.last().is_some_and(|&p| e.t < p) {
                 return Err(Error::InvalidData("events must be written in time order".into()));
             }
             let t = self.rel(e.t)?;
-            self.events.extend_from_slice(&[t, e.x as u32, e.y as u32, e.polarity as u32]);
+            self.events
+                .extend_from_slice(&[t, e.x as u32, e.y as u32, e.polarity as u32]);
             self.event_t.push(e.t);
         }
         Ok(())
@@ -333,7 +420,10 @@ impl E2pdWriter {
     pub fn write_frame(&mut self, f: &Frame) -> Result<()> {
         f.validate()?;
         if f.width != self.geometry.width || f.height != self.geometry.height {
-            return Err(Error::InvalidData(format!("frame of {}x{} on a {}x{} sensor", f.width, f.height, self.geometry.width, self.geometry.height)));
+            return Err(Error::InvalidData(format!(
+                "frame of {}x{} on a {}x{} sensor",
+                f.width, f.height, self.geometry.width, self.geometry.height
+            )));
         }
         if self.frame_t.last().is_some_and(|&p| f.timestamp_us < p) {
             return Err(Error::InvalidData("frames must be written in time order".into()));
@@ -349,7 +439,10 @@ impl E2pdWriter {
     pub fn write_truth(&mut self, t: &Truth) -> Result<()> {
         let (w, h) = self.geometry.macro_size();
         if t.image.width != w || t.image.height != h {
-            return Err(Error::InvalidData(format!("truth of {}x{} for a {w}x{h} macro grid", t.image.width, t.image.height)));
+            return Err(Error::InvalidData(format!(
+                "truth of {}x{} for a {w}x{h} macro grid",
+                t.image.width, t.image.height
+            )));
         }
         self.truth.push(t.clone());
         Ok(())
@@ -362,11 +455,19 @@ impl E2pdWriter {
         let nf = self.frame_t.len();
         let mut fb = FileBuilder::new();
         let n = self.event_t.len() as u64;
-        fb.create_dataset("events").with_u32_data(&self.events).with_shape(&[n, 4]);
+        fb.create_dataset("events")
+            .with_u32_data(&self.events)
+            .with_shape(&[n, 4]);
         if nf > 0 {
             let ts: Vec<u32> = self.frame_t.iter().map(|&t| (t - origin) as u32).collect();
-            let idx: Vec<u64> = self.frame_t.iter().map(|&t| self.event_t.partition_point(|&e| e < t) as u64).collect();
-            fb.create_dataset("frame").with_u8_data(&self.frames).with_shape(&[nf as u64, h, w]);
+            let idx: Vec<u64> = self
+                .frame_t
+                .iter()
+                .map(|&t| self.event_t.partition_point(|&e| e < t) as u64)
+                .collect();
+            fb.create_dataset("frame")
+                .with_u8_data(&self.frames)
+                .with_shape(&[nf as u64, h, w]);
             fb.create_dataset("frame_ts").with_u32_data(&ts);
             fb.create_dataset("frame_idx").with_u64_data(&idx);
             fb.create_dataset("frame_exposure_us").with_u32_data(&self.exposure);
@@ -375,15 +476,25 @@ impl E2pdWriter {
             let (mw, mh) = self.geometry.macro_size();
             let mut enc = [Vec::new(), Vec::new(), Vec::new()];
             for &ft in &self.frame_t {
-                let t = self.truth.iter().find(|t| t.timestamp_us == ft).ok_or_else(|| Error::InvalidData(format!("no ground truth at frame time {ft} µs")))?;
+                let t = self
+                    .truth
+                    .iter()
+                    .find(|t| t.timestamp_us == ft)
+                    .ok_or_else(|| Error::InvalidData(format!("no ground truth at frame time {ft} µs")))?;
                 let img = &t.image;
                 enc[0].extend(img.intensity.iter().map(|&v| unit_to_u8(v as f64)));
-                enc[1].extend(img.aolp.iter().map(|&a| ((a as f64 + FRAC_PI_2) * (255.0 / PI)).clamp(0.0, 255.0) as u8));
+                enc[1].extend(
+                    img.aolp
+                        .iter()
+                        .map(|&a| ((a as f64 + FRAC_PI_2) * (255.0 / PI)).clamp(0.0, 255.0) as u8),
+                );
                 enc[2].extend(img.dolp.iter().map(|&v| unit_to_u8(v as f64)));
             }
             self.truth.clear();
             for (name, data) in ["intensity", "aolp", "dolp"].iter().zip(&enc) {
-                fb.create_dataset(name).with_u8_data(data).with_shape(&[nf as u64, mh as u64, mw as u64]);
+                fb.create_dataset(name)
+                    .with_u8_data(data)
+                    .with_shape(&[nf as u64, mh as u64, mw as u64]);
             }
         }
         fb.set_attr("sensor_resolution", AttrValue::I64Array(vec![w as i64, h as i64]));

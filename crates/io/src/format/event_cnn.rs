@@ -36,17 +36,37 @@ impl EventCnnReader {
         let root = file.root().attrs().map_err(|e| h5err(path, "/ attributes", e))?;
         let geometry = match (options.geometry, attr_ints(&root, "sensor_resolution").as_deref()) {
             (Some(g), _) => g,
-            (None, Some([h, w])) if (1..=u16::MAX as i64).contains(w) && (1..=u16::MAX as i64).contains(h) => SensorGeometry { width: *w as u16, height: *h as u16 },
-            (None, other) => return Err(Error::corrupt(path, Position::Whole, "attribute sensor_resolution = (H, W)", format!("{other:?}"))),
+            (None, Some([h, w])) if (1..=u16::MAX as i64).contains(w) && (1..=u16::MAX as i64).contains(h) => {
+                SensorGeometry {
+                    width: *w as u16,
+                    height: *h as u16,
+                }
+            }
+            (None, other) => {
+                return Err(Error::corrupt(
+                    path,
+                    Position::Whole,
+                    "attribute sensor_resolution = (H, W)",
+                    format!("{other:?}"),
+                ))
+            }
         };
-        let col = |name: &str| file.dataset(&format!("events/{name}")).map_err(|e| h5err(path, &format!("/events/{name}"), e));
+        let col = |name: &str| {
+            file.dataset(&format!("events/{name}"))
+                .map_err(|e| h5err(path, &format!("/events/{name}"), e))
+        };
         let columns = [col("xs")?, col("ys")?, col("ts")?, col("ps")?];
         let mut n_events = None;
         for (c, name) in columns.iter().zip(["xs", "ys", "ts", "ps"]) {
             let s = c.shape().map_err(|e| h5err(path, name, e))?;
             let n = s.first().copied().unwrap_or(0);
             if s.len() != 1 || n_events.is_some_and(|m| m != n) {
-                return Err(Error::corrupt(path, Position::Whole, "events/xs, ys, ts, ps as 1-D columns of one length", format!("events/{name} of shape {s:?}")));
+                return Err(Error::corrupt(
+                    path,
+                    Position::Whole,
+                    "events/xs, ys, ts, ps as 1-D columns of one length",
+                    format!("events/{name} of shape {s:?}"),
+                ));
             }
             n_events = Some(n);
         }
@@ -56,7 +76,9 @@ impl EventCnnReader {
                 let obj = format!("images/{name}");
                 let ds = file.dataset(&obj).map_err(|e| h5err(path, &obj, e))?;
                 let attrs = ds.attrs().map_err(|e| h5err(path, &obj, e))?;
-                let s = attr_f64(&attrs, "timestamp").ok_or_else(|| Error::corrupt(path, Position::Whole, format!("attribute timestamp on /{obj}"), "none"))?;
+                let s = attr_f64(&attrs, "timestamp").ok_or_else(|| {
+                    Error::corrupt(path, Position::Whole, format!("attribute timestamp on /{obj}"), "none")
+                })?;
                 images.push((seconds_to_us(path, &obj, 0, s)?, obj));
             }
         }
@@ -98,7 +120,12 @@ impl EventCnnReader {
         let ts = ct.read_f64_rows(s, n).map_err(|e| h5err(path, "/events/ts", e))?;
         let ps = cp.read_i32_rows(s, n).map_err(|e| h5err(path, "/events/ps", e))?;
         if [xs.len(), ys.len(), ts.len(), ps.len()].iter().any(|&l| l as u64 != n) {
-            return Err(Error::corrupt(path, Position::Row(s), format!("{n} rows in each events column"), "fewer"));
+            return Err(Error::corrupt(
+                path,
+                Position::Row(s),
+                format!("{n} rows in each events column"),
+                "fewer",
+            ));
         }
         let g = self.info.geometry;
         let mut b = EventBatch::with_capacity(n as usize);
@@ -114,11 +141,17 @@ impl EventCnnReader {
             let fail = |expected: String, found: String| Error::corrupt(path, Position::Row(row), expected, found);
             if xs[i] < 0 || ys[i] < 0 || xs[i] >= g.width as i32 || ys[i] >= g.height as i32 {
                 self.pending = b;
-                return Err(fail(format!("events x, y inside {}x{}", g.width, g.height), format!("x={} y={}", xs[i], ys[i])));
+                return Err(fail(
+                    format!("events x, y inside {}x{}", g.width, g.height),
+                    format!("x={} y={}", xs[i], ys[i]),
+                ));
             }
             if self.last_t.is_some_and(|p| t < p) {
                 self.pending = b;
-                return Err(fail("/events/ts not decreasing".into(), format!("{t} µs after {} µs", self.last_t.unwrap_or(0))));
+                return Err(fail(
+                    "/events/ts not decreasing".into(),
+                    format!("{t} µs after {} µs", self.last_t.unwrap_or(0)),
+                ));
             }
             self.last_t = Some(t);
             b.push(Event {
@@ -143,8 +176,18 @@ impl EventCnnReader {
         let (h, w) = (g.height as u64, g.width as u64);
         let grey: Vec<u16> = match shape.as_slice() {
             [sh, sw] if *sh == h && *sw == w => px.into_iter().map(u16::from).collect(),
-            [sh, sw, 3] if *sh == h && *sw == w => px.chunks_exact(3).map(|c| ((114 * c[0] as u32 + 587 * c[1] as u32 + 299 * c[2] as u32 + 500) / 1000) as u16).collect(),
-            other => return Err(Error::corrupt(path, Position::Whole, format!("/{obj} of shape ({h}, {w}) or ({h}, {w}, 3)"), format!("{other:?}"))),
+            [sh, sw, 3] if *sh == h && *sw == w => px
+                .chunks_exact(3)
+                .map(|c| ((114 * c[0] as u32 + 587 * c[1] as u32 + 299 * c[2] as u32 + 500) / 1000) as u16)
+                .collect(),
+            other => {
+                return Err(Error::corrupt(
+                    path,
+                    Position::Whole,
+                    format!("/{obj} of shape ({h}, {w}) or ({h}, {w}, 3)"),
+                    format!("{other:?}"),
+                ))
+            }
         };
         Ok(Frame {
             width: g.width,
@@ -170,7 +213,11 @@ impl RecordingReader for EventCnnReader {
             }
         }
         let failed = self.error.is_some();
-        let image_t = self.images.get(self.next_image).map(|x| x.0).filter(|&f| !failed || self.last_t.is_some_and(|t| f <= t));
+        let image_t = self
+            .images
+            .get(self.next_image)
+            .map(|x| x.0)
+            .filter(|&f| !failed || self.last_t.is_some_and(|t| f <= t));
         let bound = image_t.unwrap_or(i64::MAX);
         if self.pending.first_t().is_some_and(|t| t < bound) {
             let n = self.pending.t.partition_point(|&t| t < bound).min(self.max_batch);

@@ -26,7 +26,11 @@ pub(crate) fn open_file(path: &Path, bytes: Option<Vec<u8>>) -> Result<File> {
 
 /// Opens an HDF5 recording, telling the E2PD layout (`/events` N×4) from event_cnn_minimal
 /// (`/events/xs`, ...).
-pub(crate) fn open_hdf5(path: &Path, bytes: Option<Vec<u8>>, options: &ReaderOptions) -> Result<Box<dyn RecordingReader>> {
+pub(crate) fn open_hdf5(
+    path: &Path,
+    bytes: Option<Vec<u8>>,
+    options: &ReaderOptions,
+) -> Result<Box<dyn RecordingReader>> {
     let size = bytes.as_ref().map(|b| b.len() as u64);
     let file = open_file(path, bytes)?;
     let size = size.unwrap_or_else(|| std::fs::metadata(path).map(|m| m.len()).unwrap_or(0));
@@ -34,7 +38,9 @@ pub(crate) fn open_hdf5(path: &Path, bytes: Option<Vec<u8>>, options: &ReaderOpt
         return Ok(Box::new(e2pd::E2pdReader::from_file(path, file, size, options)?));
     }
     if file.dataset("events/xs").is_ok() {
-        return Ok(Box::new(event_cnn::EventCnnReader::from_file(path, file, size, options)?));
+        return Ok(Box::new(event_cnn::EventCnnReader::from_file(
+            path, file, size, options,
+        )?));
     }
     Err(Error::UnknownFormat {
         path: path.to_path_buf(),
@@ -92,7 +98,12 @@ pub(crate) fn attr_string(attrs: &HashMap<String, AttrValue>, key: &str) -> Opti
 pub(crate) fn seconds_to_us(path: &Path, object: &str, row: u64, s: f64) -> Result<i64> {
     let us = (s * 1e6).round();
     if !us.is_finite() || us.abs() > 9.0e18 {
-        return Err(Error::corrupt(path, Position::Row(row), format!("a finite time in seconds in {object}"), s.to_string()));
+        return Err(Error::corrupt(
+            path,
+            Position::Row(row),
+            format!("a finite time in seconds in {object}"),
+            s.to_string(),
+        ));
     }
     Ok(us as i64)
 }

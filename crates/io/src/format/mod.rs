@@ -167,11 +167,7 @@ pub fn detect(path: &Path, head: &[u8]) -> Result<Format> {
 /// Opens a recording file (or RPG folder), detecting its format from the content.
 pub fn open(path: impl AsRef<Path>, options: &ReaderOptions) -> Result<Box<dyn RecordingReader>> {
     let path = path.as_ref();
-    let head = if path.is_dir() {
-        Vec::new()
-    } else {
-        read_head(path)?
-    };
+    let head = if path.is_dir() { Vec::new() } else { read_head(path)? };
     match detect(path, &head)? {
         Format::Aedat4 => Ok(Box::new(aedat4::Aedat4Reader::open(path, options)?)),
         Format::Aedat3 => Ok(Box::new(aedat3::Aedat3Reader::open(path, options)?)),
@@ -182,14 +178,20 @@ pub fn open(path: impl AsRef<Path>, options: &ReaderOptions) -> Result<Box<dyn R
 }
 
 /// Opens in-memory bytes (fuzzing, tests, embedded samples). RPG text is read as a bare events.txt.
-pub fn open_bytes(name: impl Into<PathBuf>, bytes: Vec<u8>, options: &ReaderOptions) -> Result<Box<dyn RecordingReader>> {
+pub fn open_bytes(
+    name: impl Into<PathBuf>,
+    bytes: Vec<u8>,
+    options: &ReaderOptions,
+) -> Result<Box<dyn RecordingReader>> {
     let name = name.into();
     match detect(&name, &bytes)? {
         Format::Aedat4 => Ok(Box::new(aedat4::Aedat4Reader::from_bytes(name, bytes, options)?)),
         Format::Aedat3 => Ok(Box::new(aedat3::Aedat3Reader::from_bytes(name, bytes, options)?)),
         Format::Aedat2 => Ok(Box::new(aedat2::Aedat2Reader::from_bytes(name, bytes, options)?)),
         Format::E2pd | Format::EventCnn => hdf5_util::open_hdf5(&name, Some(bytes), options),
-        Format::RpgText => Ok(Box::new(rpg_text::RpgTextReader::from_events_bytes(name, bytes, options)?)),
+        Format::RpgText => Ok(Box::new(rpg_text::RpgTextReader::from_events_bytes(
+            name, bytes, options,
+        )?)),
     }
 }
 

@@ -91,7 +91,10 @@ impl TimeOrderer {
     fn push_held(&mut self, h: Held) {
         if h.t() < self.released_until {
             self.late_frames += 1;
-            tracing::warn!(t = h.t(), "frame arrived after later events were released; emitted out of place");
+            tracing::warn!(
+                t = h.t(),
+                "frame arrived after later events were released; emitted out of place"
+            );
         }
         // Keep held items sorted (stable for equal timestamps).
         let t = h.t();

@@ -22,7 +22,10 @@ pub fn parse_seconds_us(s: &str) -> Option<i64> {
         None => (false, s),
     };
     let (int, frac) = s.split_once('.').unwrap_or((s, ""));
-    if (int.is_empty() && frac.is_empty()) || !int.bytes().all(|b| b.is_ascii_digit()) || !frac.bytes().all(|b| b.is_ascii_digit()) {
+    if (int.is_empty() && frac.is_empty())
+        || !int.bytes().all(|b| b.is_ascii_digit())
+        || !frac.bytes().all(|b| b.is_ascii_digit())
+    {
         return None;
     }
     let whole: i64 = if int.is_empty() { 0 } else { int.parse().ok()? };
@@ -67,7 +70,9 @@ pub fn looks_like_events_txt(head: &[u8]) -> bool {
     let mut lines = text.lines().filter(|l| !l.trim().is_empty());
     match lines.next() {
         Some(l) if parse_event(l).is_some() => true,
-        Some(l) if parse_size_line(l).is_some() => lines.next().is_none_or(|l2| parse_event(l2).is_some() || !text.contains('\n')),
+        Some(l) if parse_size_line(l).is_some() => lines
+            .next()
+            .is_none_or(|l2| parse_event(l2).is_some() || !text.contains('\n')),
         _ => false,
     }
 }
@@ -93,12 +98,25 @@ impl RpgTextReader {
         let (dir, events) = if path.is_dir() {
             (path.to_path_buf(), path.join("events.txt"))
         } else {
-            (path.parent().unwrap_or(Path::new(".")).to_path_buf(), path.to_path_buf())
+            (
+                path.parent().unwrap_or(Path::new(".")).to_path_buf(),
+                path.to_path_buf(),
+            )
         };
         let f = std::fs::File::open(&events).map_err(|e| Error::io(&events, "open", e))?;
         let size = f.metadata().map(|m| m.len()).unwrap_or(0);
-        let images = if options.frames { read_images_txt(&dir)? } else { Vec::new() };
-        Self::new(events, Box::new(BufReader::with_capacity(1 << 20, f)), size, images, options)
+        let images = if options.frames {
+            read_images_txt(&dir)?
+        } else {
+            Vec::new()
+        };
+        Self::new(
+            events,
+            Box::new(BufReader::with_capacity(1 << 20, f)),
+            size,
+            images,
+            options,
+        )
     }
 
     /// Reads an in-memory events.txt (no images).
@@ -107,22 +125,34 @@ impl RpgTextReader {
         Self::new(name, Box::new(std::io::Cursor::new(bytes)), size, Vec::new(), options)
     }
 
-    fn new(path: PathBuf, mut lines: Box<dyn BufRead + Send>, size: u64, images: Vec<(i64, PathBuf, u64)>, options: &ReaderOptions) -> Result<Self> {
+    fn new(
+        path: PathBuf,
+        mut lines: Box<dyn BufRead + Send>,
+        size: u64,
+        images: Vec<(i64, PathBuf, u64)>,
+        options: &ReaderOptions,
+    ) -> Result<Self> {
         // Peek at the first line for an optional `W H`.
         let mut first = String::new();
         read_line(&mut lines, &mut first, &path, 1)?;
         let size_line = parse_size_line(first.trim());
-        let geometry = match (options.geometry, size_line) {
-            (Some(g), _) => g,
-            (None, Some((w, h))) => SensorGeometry { width: w, height: h },
-            (None, None) => match images.first() {
-                Some((_, p, _)) => {
-                    let (w, h, _) = png_info(p)?;
-                    SensorGeometry { width: w, height: h }
-                }
-                None => return Err(Error::Unsupported { path, what: "RPG events.txt without a 'W H' first line or images: the sensor size is unknown; pass it".into() }),
-            },
-        };
+        let geometry =
+            match (options.geometry, size_line) {
+                (Some(g), _) => g,
+                (None, Some((w, h))) => SensorGeometry { width: w, height: h },
+                (None, None) => match images.first() {
+                    Some((_, p, _)) => {
+                        let (w, h, _) = png_info(p)?;
+                        SensorGeometry { width: w, height: h }
+                    }
+                    None => return Err(Error::Unsupported {
+                        path,
+                        what:
+                            "RPG events.txt without a 'W H' first line or images: the sensor size is unknown; pass it"
+                                .into(),
+                    }),
+                },
+            };
         let info = RecordingInfo {
             format: Format::RpgText,
             path,
@@ -160,16 +190,38 @@ impl RpgTextReader {
             return Ok(());
         }
         let path = &self.info.path;
-        let (t, x, y, p) = parse_event(l).ok_or_else(|| Error::corrupt(path, Position::Line(line_no), "'t x y p' with t in decimal seconds", l.chars().take(60).collect::<String>()))?;
+        let (t, x, y, p) = parse_event(l).ok_or_else(|| {
+            Error::corrupt(
+                path,
+                Position::Line(line_no),
+                "'t x y p' with t in decimal seconds",
+                l.chars().take(60).collect::<String>(),
+            )
+        })?;
         let g = self.info.geometry;
         if !g.contains(x, y) {
-            return Err(Error::corrupt(path, Position::Line(line_no), format!("x, y inside {}x{}", g.width, g.height), format!("x={x} y={y}")));
+            return Err(Error::corrupt(
+                path,
+                Position::Line(line_no),
+                format!("x, y inside {}x{}", g.width, g.height),
+                format!("x={x} y={y}"),
+            ));
         }
         if !(p == 0 || p == 1 || p == -1) {
-            return Err(Error::corrupt(path, Position::Line(line_no), "polarity 1, 0 or -1", p.to_string()));
+            return Err(Error::corrupt(
+                path,
+                Position::Line(line_no),
+                "polarity 1, 0 or -1",
+                p.to_string(),
+            ));
         }
         if self.last_t.is_some_and(|q| t < q) {
-            return Err(Error::corrupt(path, Position::Line(line_no), format!("timestamps not decreasing (previous {} µs)", self.last_t.unwrap_or(0)), format!("{t} µs")));
+            return Err(Error::corrupt(
+                path,
+                Position::Line(line_no),
+                format!("timestamps not decreasing (previous {} µs)", self.last_t.unwrap_or(0)),
+                format!("{t} µs"),
+            ));
         }
         self.last_t = Some(t);
         self.pending.push(Event {
@@ -202,12 +254,22 @@ impl RpgTextReader {
     fn read_image(&self, k: usize) -> Result<Frame> {
         let (t, p, line) = &self.images[k];
         let (w, h, px) = read_png(p).map_err(|e| match e {
-            Error::Corrupt { expected, found, .. } => Error::corrupt(p, Position::Whole, format!("{expected} (images.txt line {line})"), found),
+            Error::Corrupt { expected, found, .. } => Error::corrupt(
+                p,
+                Position::Whole,
+                format!("{expected} (images.txt line {line})"),
+                found,
+            ),
             other => other,
         })?;
         let g = self.info.geometry;
         if (w, h) != (g.width, g.height) {
-            return Err(Error::corrupt(p, Position::Whole, format!("a {}x{} image (images.txt line {line})", g.width, g.height), format!("{w}x{h}")));
+            return Err(Error::corrupt(
+                p,
+                Position::Whole,
+                format!("a {}x{} image (images.txt line {line})", g.width, g.height),
+                format!("{w}x{h}"),
+            ));
         }
         let (bits, pixels) = px;
         Ok(Frame {
@@ -225,16 +287,30 @@ impl RpgTextReader {
 fn read_line(r: &mut Box<dyn BufRead + Send>, line: &mut String, path: &Path, line_no: u64) -> Result<usize> {
     line.clear();
     let mut raw = Vec::new();
-    let n = r.by_ref().take(1 << 16).read_until(b'\n', &mut raw).map_err(|e| Error::io(path, "read", e))?;
+    let n = r
+        .by_ref()
+        .take(1 << 16)
+        .read_until(b'\n', &mut raw)
+        .map_err(|e| Error::io(path, "read", e))?;
     if n == 1 << 16 && raw.last() != Some(&b'\n') {
-        return Err(Error::corrupt(path, Position::Line(line_no), "a line shorter than 64 KiB", "a longer line"));
+        return Err(Error::corrupt(
+            path,
+            Position::Line(line_no),
+            "a line shorter than 64 KiB",
+            "a longer line",
+        ));
     }
     match String::from_utf8(raw) {
         Ok(s) => {
             *line = s;
             Ok(n)
         }
-        Err(_) => Err(Error::corrupt(path, Position::Line(line_no), "UTF-8 text", "invalid bytes")),
+        Err(_) => Err(Error::corrupt(
+            path,
+            Position::Line(line_no),
+            "UTF-8 text",
+            "invalid bytes",
+        )),
     }
 }
 
@@ -249,10 +325,18 @@ fn read_images_txt(dir: &Path) -> Result<Vec<(i64, PathBuf, u64)>> {
         if l.is_empty() || l.starts_with('#') {
             continue;
         }
-        let (t, file) = l.split_once(char::is_whitespace).ok_or_else(|| Error::corrupt(&p, Position::Line(i as u64 + 1), "'t images/frame_%08d.png'", l))?;
-        let t = parse_seconds_us(t).ok_or_else(|| Error::corrupt(&p, Position::Line(i as u64 + 1), "t in decimal seconds", t))?;
+        let (t, file) = l
+            .split_once(char::is_whitespace)
+            .ok_or_else(|| Error::corrupt(&p, Position::Line(i as u64 + 1), "'t images/frame_%08d.png'", l))?;
+        let t = parse_seconds_us(t)
+            .ok_or_else(|| Error::corrupt(&p, Position::Line(i as u64 + 1), "t in decimal seconds", t))?;
         if out.last().is_some_and(|(q, _, _): &(i64, PathBuf, u64)| t < *q) {
-            return Err(Error::corrupt(&p, Position::Line(i as u64 + 1), "image times not decreasing", t.to_string()));
+            return Err(Error::corrupt(
+                &p,
+                Position::Line(i as u64 + 1),
+                "image times not decreasing",
+                t.to_string(),
+            ));
         }
         out.push((t, dir.join(file.trim()), i as u64 + 1));
     }
@@ -263,7 +347,8 @@ fn png_decoder(p: &Path) -> Result<png::Reader<BufReader<std::fs::File>>> {
     let f = std::fs::File::open(p).map_err(|e| Error::io(p, "open", e))?;
     let mut d = png::Decoder::new(BufReader::new(f));
     d.set_transformations(png::Transformations::IDENTITY);
-    d.read_info().map_err(|e| Error::corrupt(p, Position::Whole, "a PNG image", e.to_string()))
+    d.read_info()
+        .map_err(|e| Error::corrupt(p, Position::Whole, "a PNG image", e.to_string()))
 }
 
 fn png_info(p: &Path) -> Result<(u16, u16, u8)> {
@@ -279,25 +364,58 @@ pub fn read_png(p: &Path) -> Result<(u16, u16, PngPixels)> {
     let mut r = png_decoder(p)?;
     let (w, h) = (r.info().width, r.info().height);
     if w > u16::MAX as u32 || h > u16::MAX as u32 {
-        return Err(Error::corrupt(p, Position::Whole, "an image of at most 65535x65535", format!("{w}x{h}")));
+        return Err(Error::corrupt(
+            p,
+            Position::Whole,
+            "an image of at most 65535x65535",
+            format!("{w}x{h}"),
+        ));
     }
-    let mut buf = vec![0; r.output_buffer_size().ok_or_else(|| Error::corrupt(p, Position::Whole, "a PNG of sane size", "too large"))?];
-    let out = r.next_frame(&mut buf).map_err(|e| Error::corrupt(p, Position::Whole, "PNG image data", e.to_string()))?;
+    let mut buf = vec![
+        0;
+        r.output_buffer_size().ok_or_else(|| Error::corrupt(
+            p,
+            Position::Whole,
+            "a PNG of sane size",
+            "too large"
+        ))?
+    ];
+    let out = r
+        .next_frame(&mut buf)
+        .map_err(|e| Error::corrupt(p, Position::Whole, "PNG image data", e.to_string()))?;
     let data = &buf[..out.buffer_size()];
     let wide = out.bit_depth == png::BitDepth::Sixteen;
-    let samples: Vec<u16> = if wide { data.chunks_exact(2).map(|c| u16::from_be_bytes([c[0], c[1]])).collect() } else if out.bit_depth == png::BitDepth::Eight { data.iter().map(|&v| v as u16).collect() } else {
-        return Err(Error::Unsupported { path: p.to_path_buf(), what: format!("PNG bit depth {:?} (8 or 16 only)", out.bit_depth) });
+    let samples: Vec<u16> = if wide {
+        data.chunks_exact(2).map(|c| u16::from_be_bytes([c[0], c[1]])).collect()
+    } else if out.bit_depth == png::BitDepth::Eight {
+        data.iter().map(|&v| v as u16).collect()
+    } else {
+        return Err(Error::Unsupported {
+            path: p.to_path_buf(),
+            what: format!("PNG bit depth {:?} (8 or 16 only)", out.bit_depth),
+        });
     };
     let ch = match out.color_type {
         png::ColorType::Grayscale => 1,
         png::ColorType::GrayscaleAlpha => 2,
         png::ColorType::Rgb => 3,
         png::ColorType::Rgba => 4,
-        png::ColorType::Indexed => return Err(Error::Unsupported { path: p.to_path_buf(), what: "indexed-colour PNG".into() }),
+        png::ColorType::Indexed => {
+            return Err(Error::Unsupported {
+                path: p.to_path_buf(),
+                what: "indexed-colour PNG".into(),
+            })
+        }
     };
     let grey = samples
         .chunks_exact(ch)
-        .map(|c| if ch >= 3 { ((299 * c[0] as u32 + 587 * c[1] as u32 + 114 * c[2] as u32 + 500) / 1000) as u16 } else { c[0] })
+        .map(|c| {
+            if ch >= 3 {
+                ((299 * c[0] as u32 + 587 * c[1] as u32 + 114 * c[2] as u32 + 500) / 1000) as u16
+            } else {
+                c[0]
+            }
+        })
         .collect();
     Ok((w as u16, h as u16, (if wide { 16 } else { 8 }, grey)))
 }
@@ -312,7 +430,11 @@ impl RecordingReader for RpgTextReader {
             self.fill();
         }
         let failed = self.error.is_some();
-        let image_t = self.images.get(self.next_image).map(|x| x.0).filter(|&f| !failed || self.last_t.is_some_and(|t| f <= t));
+        let image_t = self
+            .images
+            .get(self.next_image)
+            .map(|x| x.0)
+            .filter(|&f| !failed || self.last_t.is_some_and(|t| f <= t));
         let bound = image_t.unwrap_or(i64::MAX);
         if self.pending.first_t().is_some_and(|t| t < bound) {
             let n = self.pending.t.partition_point(|&t| t < bound).min(self.max_batch);

@@ -56,6 +56,12 @@ impl ByteSource {
         self.len
     }
 
+    /// True for an empty source.
+    #[inline]
+    pub fn is_empty(&self) -> bool {
+        self.len == 0
+    }
+
     /// Bytes left after the current position.
     #[inline]
     pub fn remaining(&self) -> u64 {
@@ -117,7 +123,11 @@ impl ByteSource {
             .read_to_end(buf)
             .map_err(|e| Error::io(&self.name, "read", e))?;
         if got as u64 != n {
-            return Err(Error::truncated(&self.name, Position::Byte(self.pos + got as u64), format!("{what} ({n} bytes)")));
+            return Err(Error::truncated(
+                &self.name,
+                Position::Byte(self.pos + got as u64),
+                format!("{what} ({n} bytes)"),
+            ));
         }
         self.pos += n;
         Ok(())
@@ -171,7 +181,11 @@ impl ByteSource {
     /// Skips `n` bytes, failing like a read if fewer are left.
     pub fn skip(&mut self, n: u64, what: &str) -> Result<()> {
         if n > self.remaining() {
-            return Err(Error::truncated(&self.name, Position::Byte(self.pos), format!("{what} ({n} bytes, {} left)", self.remaining())));
+            return Err(Error::truncated(
+                &self.name,
+                Position::Byte(self.pos),
+                format!("{what} ({n} bytes, {} left)", self.remaining()),
+            ));
         }
         self.inner
             .seek_relative(n as i64)

@@ -55,7 +55,8 @@ pub fn decode(c: Compression, input: &[u8], out: &mut Vec<u8>) -> Result<usize, 
         Compression::Lz4 | Compression::Lz4High => lz4_frames(input, out),
         Compression::Zstd | Compression::ZstdHigh => {
             let mut src = input;
-            let d = ruzstd::decoding::StreamingDecoder::new(&mut src).map_err(|e| format!("a valid Zstandard frame: {e}"))?;
+            let d = ruzstd::decoding::StreamingDecoder::new(&mut src)
+                .map_err(|e| format!("a valid Zstandard frame: {e}"))?;
             out.clear();
             d.take(MAX_DECODED + 1)
                 .read_to_end(out)
@@ -86,14 +87,18 @@ fn lz4_frames(input: &[u8], out: &mut Vec<u8>) -> Result<usize, String> {
             continue;
         }
         if magic != LZ4_MAGIC {
-            return Err(format!("the LZ4 frame magic 04 22 4D 18 at byte {p}, found {magic:#010x}"));
+            return Err(format!(
+                "the LZ4 frame magic 04 22 4D 18 at byte {p}, found {magic:#010x}"
+            ));
         }
         let (flg, bd) = match input.get(p + 4..p + 6) {
             Some(b) => (b[0], b[1]),
             None => return Err("a complete LZ4 frame descriptor".into()),
         };
         if flg >> 6 != 1 || flg & 0x02 != 0 || bd & 0x8F != 0 {
-            return Err(format!("an LZ4 frame descriptor of version 01, found FLG {flg:#04x} BD {bd:#04x}"));
+            return Err(format!(
+                "an LZ4 frame descriptor of version 01, found FLG {flg:#04x} BD {bd:#04x}"
+            ));
         }
         let independent = flg & 0x20 != 0;
         let block_checksum = flg & 0x10 != 0;
@@ -117,7 +122,9 @@ fn lz4_frames(input: &[u8], out: &mut Vec<u8>) -> Result<usize, String> {
             if n > max_block {
                 return Err(format!("an LZ4 block of at most {max_block} bytes, found {n}"));
             }
-            let block = input.get(p..p + n).ok_or_else(|| format!("an LZ4 block of {n} bytes at byte {p} of the payload"))?;
+            let block = input
+                .get(p..p + n)
+                .ok_or_else(|| format!("an LZ4 block of {n} bytes at byte {p} of the payload"))?;
             if used + max_block > MAX_DECODED as usize {
                 return Err(format!("a decoded packet of at most {MAX_DECODED} bytes"));
             }
@@ -129,8 +136,13 @@ fn lz4_frames(input: &[u8], out: &mut Vec<u8>) -> Result<usize, String> {
                 used += n;
             } else {
                 let (prev, rest) = out.split_at_mut(used);
-                let dict = if independent { &[][..] } else { &prev[frame_start.max(used.saturating_sub(64 << 10))..] };
-                used += lz4_flex::block::decompress_into_with_dict(block, &mut rest[..max_block], dict).map_err(|e| format!("a valid LZ4 block at byte {p} of the payload: {e}"))?;
+                let dict = if independent {
+                    &[][..]
+                } else {
+                    &prev[frame_start.max(used.saturating_sub(64 << 10))..]
+                };
+                used += lz4_flex::block::decompress_into_with_dict(block, &mut rest[..max_block], dict)
+                    .map_err(|e| format!("a valid LZ4 block at byte {p} of the payload: {e}"))?;
             }
             p += n + if block_checksum { 4 } else { 0 };
         }
@@ -174,10 +186,16 @@ mod tests {
 
     #[test]
     fn lz4_linked_blocks_and_checksums_match_the_reference_decoder() {
-        let data: Vec<u8> = (0..300_000u32).flat_map(|i| ((i / 3) ^ (i >> 9)).to_le_bytes()).collect();
+        let data: Vec<u8> = (0..300_000u32)
+            .flat_map(|i| ((i / 3) ^ (i >> 9)).to_le_bytes())
+            .collect();
         for (linked, checksum) in [(true, true), (true, false), (false, true)] {
             let info = lz4_flex::frame::FrameInfo::new()
-                .block_mode(if linked { lz4_flex::frame::BlockMode::Linked } else { lz4_flex::frame::BlockMode::Independent })
+                .block_mode(if linked {
+                    lz4_flex::frame::BlockMode::Linked
+                } else {
+                    lz4_flex::frame::BlockMode::Independent
+                })
                 .content_checksum(checksum);
             let mut e = lz4_flex::frame::FrameEncoder::with_frame_info(info, Vec::new());
             e.write_all(&data).unwrap();

@@ -48,7 +48,10 @@ impl<'a> Table<'a> {
         let base = if size_prefixed {
             let size = read_u32(buf, 0)? as usize;
             if size.checked_add(4).is_none_or(|n| n > buf.len()) {
-                return err(0, format!("a size prefix of at most {} bytes, found {size}", buf.len() - 4));
+                return err(
+                    0,
+                    format!("a size prefix of at most {} bytes, found {size}", buf.len() - 4),
+                );
             }
             4
         } else {
@@ -79,8 +82,11 @@ impl<'a> Table<'a> {
         let vtable = vtable as usize;
         let vt_len = u16::from_le_bytes(bytes::<2>(buf, vtable)?) as usize;
         let inline_len = u16::from_le_bytes(bytes::<2>(buf, vtable + 2)?) as usize;
-        if vt_len < 4 || vt_len % 2 != 0 || vtable + vt_len > buf.len() || pos + inline_len > buf.len() {
-            return err(vtable, format!("a valid vtable (length {vt_len}, table length {inline_len})"));
+        if vt_len < 4 || !vt_len.is_multiple_of(2) || vtable + vt_len > buf.len() || pos + inline_len > buf.len() {
+            return err(
+                vtable,
+                format!("a valid vtable (length {vt_len}, table length {inline_len})"),
+            );
         }
         Ok(Table {
             buf,
@@ -152,7 +158,10 @@ impl<'a> Table<'a> {
             Some(end) if end <= self.buf.len() => Ok(Some((data, count))),
             _ => err(
                 start,
-                format!("a vector of {count} x {elem_size} bytes inside the {}-byte buffer", self.buf.len()),
+                format!(
+                    "a vector of {count} x {elem_size} bytes inside the {}-byte buffer",
+                    self.buf.len()
+                ),
             ),
         }
     }
@@ -245,7 +254,7 @@ impl Builder {
 
     /// Pads with zeros until `(pos + extra) % align == 0`.
     pub fn align(&mut self, align: usize, extra: usize) {
-        while (self.buf.len() + extra) % align != 0 {
+        while !(self.buf.len() + extra).is_multiple_of(align) {
             self.buf.push(0);
         }
     }

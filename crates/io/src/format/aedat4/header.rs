@@ -88,7 +88,9 @@ pub fn parse_info_node(xml: &str) -> Result<Vec<StreamDesc>, String> {
             .parse()
             .map_err(|_| format!("a numeric stream id in outInfo, found '{name}'"))?;
         let identifier = attr(node, "typeIdentifier").unwrap_or("").to_string();
-        let info = node.children().find(|n| n.has_tag_name("node") && n.attribute("name") == Some("info"));
+        let info = node
+            .children()
+            .find(|n| n.has_tag_name("node") && n.attribute("name") == Some("info"));
         let size = |k: &str| -> Result<Option<u16>, String> {
             match info.and_then(|i| attr(i, k)) {
                 None => Ok(None),
@@ -122,12 +124,16 @@ pub fn parse_info_node(xml: &str) -> Result<Vec<StreamDesc>, String> {
 }
 
 fn escape(s: &str) -> String {
-    s.replace('&', "&amp;").replace('<', "&lt;").replace('>', "&gt;").replace('"', "&quot;")
+    s.replace('&', "&amp;")
+        .replace('<', "&lt;")
+        .replace('>', "&gt;")
+        .replace('"', "&quot;")
 }
 
 /// Builds the infoNode XML for an events stream (id 0) and a frames stream (id 1).
 pub fn info_node_xml(width: u16, height: u16, compression: Compression, source: &str, mosaic: Option<&str>) -> String {
-    let mut x = String::from("<dv version=\"2.0\">\n    <node name=\"outInfo\" path=\"/mainloop/Recorder/outInfo/\">\n");
+    let mut x =
+        String::from("<dv version=\"2.0\">\n    <node name=\"outInfo\" path=\"/mainloop/Recorder/outInfo/\">\n");
     for (id, ident, out, desc) in [
         (0, "EVTS", "events", "Array of events (polarity ON/OFF)."),
         (1, "FRME", "frames", "Standard frame (8-bit image)."),
@@ -145,9 +151,15 @@ pub fn info_node_xml(width: u16, height: u16, compression: Compression, source: 
         x += &format!("            <node name=\"info\" path=\"/mainloop/Recorder/outInfo/{id}/info/\">\n");
         x += &format!("                <attr key=\"sizeX\" type=\"int\">{width}</attr>\n");
         x += &format!("                <attr key=\"sizeY\" type=\"int\">{height}</attr>\n");
-        x += &format!("                <attr key=\"source\" type=\"string\">{}</attr>\n", escape(source));
+        x += &format!(
+            "                <attr key=\"source\" type=\"string\">{}</attr>\n",
+            escape(source)
+        );
         if let Some(m) = mosaic {
-            x += &format!("                <attr key=\"polarizerMosaic\" type=\"string\">{}</attr>\n", escape(m));
+            x += &format!(
+                "                <attr key=\"polarizerMosaic\" type=\"string\">{}</attr>\n",
+                escape(m)
+            );
         }
         x += "                <attr key=\"tsOffset\" type=\"long\">0</attr>\n            </node>\n        </node>\n";
     }

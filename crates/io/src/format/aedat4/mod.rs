@@ -65,31 +65,58 @@ impl Aedat4Reader {
         let mut magic = [0u8; 14];
         src.read_exact(&mut magic, "the AEDAT 4 magic '#!AER-DAT4.0\\r\\n'")?;
         if &magic != header::MAGIC {
-            return Err(Error::corrupt(&path, Position::Byte(0), "'#!AER-DAT4.0\\r\\n'", format!("{:?}", String::from_utf8_lossy(&magic))));
+            return Err(Error::corrupt(
+                &path,
+                Position::Byte(0),
+                "'#!AER-DAT4.0\\r\\n'",
+                format!("{:?}", String::from_utf8_lossy(&magic)),
+            ));
         }
         let len = src.read_u32_le("the IOHeader length")?;
         let hdr_pos = src.pos();
         let hdr = src.read_vec(len as u64, "the IOHeader flatbuffer")?;
-        let io = header::decode(&hdr).map_err(|e| Error::corrupt(&path, Position::Byte(hdr_pos), e, "something else"))?;
+        let io =
+            header::decode(&hdr).map_err(|e| Error::corrupt(&path, Position::Byte(hdr_pos), e, "something else"))?;
         let packets_start = src.pos();
         if let Some(d) = io.data_table_pos {
             if d < packets_start {
-                return Err(Error::corrupt(&path, Position::Byte(hdr_pos), format!("a dataTablePosition after the header (>= {packets_start})"), d.to_string()));
+                return Err(Error::corrupt(
+                    &path,
+                    Position::Byte(hdr_pos),
+                    format!("a dataTablePosition after the header (>= {packets_start})"),
+                    d.to_string(),
+                ));
             }
         }
         let geo_stream = io
             .streams
             .iter()
             .find(|s| s.kind == StreamKind::Events && s.size_x.is_some())
-            .or_else(|| io.streams.iter().find(|s| s.kind == StreamKind::Frames && s.size_x.is_some()));
+            .or_else(|| {
+                io.streams
+                    .iter()
+                    .find(|s| s.kind == StreamKind::Frames && s.size_x.is_some())
+            });
         let geometry = match (geo_stream, options.geometry) {
             (_, Some(g)) => g,
             (Some(s), None) => SensorGeometry {
                 width: s.size_x.unwrap_or(0),
-                height: s.size_y.ok_or_else(|| Error::corrupt(&path, Position::Byte(hdr_pos), format!("sizeY for stream {}", s.id), "none"))?,
+                height: s.size_y.ok_or_else(|| {
+                    Error::corrupt(
+                        &path,
+                        Position::Byte(hdr_pos),
+                        format!("sizeY for stream {}", s.id),
+                        "none",
+                    )
+                })?,
             },
             (None, None) => {
-                return Err(Error::corrupt(&path, Position::Byte(hdr_pos), "an EVTS or FRME stream with sizeX/sizeY in the infoNode", "none"))
+                return Err(Error::corrupt(
+                    &path,
+                    Position::Byte(hdr_pos),
+                    "an EVTS or FRME stream with sizeX/sizeY in the infoNode",
+                    "none",
+                ))
             }
         };
         let jaer = io.streams.iter().any(|s| s.original_module == "jAER");
@@ -101,7 +128,12 @@ impl Aedat4Reader {
         } else {
             Orientation::IDENTITY
         };
-        let file_mosaic = io.streams.iter().find_map(|s| s.mosaic.as_deref()).map(str::parse::<MosaicLayout>).transpose()?;
+        let file_mosaic = io
+            .streams
+            .iter()
+            .find_map(|s| s.mosaic.as_deref())
+            .map(str::parse::<MosaicLayout>)
+            .transpose()?;
         let source = io
             .streams
             .iter()
@@ -172,12 +204,20 @@ impl Aedat4Reader {
         let pos = self.src.pos();
         if pos >= end {
             if pos > self.src.len() || (self.data_table_pos.is_some() && self.src.len() < end) {
-                return Err(Error::truncated(&self.info.path, Position::Byte(self.src.len()), format!("packets up to the data table at byte {end}")));
+                return Err(Error::truncated(
+                    &self.info.path,
+                    Position::Byte(self.src.len()),
+                    format!("packets up to the data table at byte {end}"),
+                ));
             }
             return Ok(None);
         }
         if self.src.at_end() {
-            return Err(Error::truncated(&self.info.path, Position::Byte(pos), format!("packets up to the data table at byte {end}")));
+            return Err(Error::truncated(
+                &self.info.path,
+                Position::Byte(pos),
+                format!("packets up to the data table at byte {end}"),
+            ));
         }
         let mut h = [0u8; 8];
         self.src.read_exact(&mut h, "a packet header (stream id, size)")?;
@@ -185,15 +225,34 @@ impl Aedat4Reader {
         let size = i32::from_le_bytes(h[4..8].try_into().expect("8 bytes"));
         if size < 0 || pos + 8 + size as u64 > end {
             if size >= 0 && pos + 8 + size as u64 > self.src.len() {
-                return Err(Error::truncated(&self.info.path, Position::Byte(pos), format!("a packet payload of {size} bytes")));
+                return Err(Error::truncated(
+                    &self.info.path,
+                    Position::Byte(pos),
+                    format!("a packet payload of {size} bytes"),
+                ));
             }
-            return Err(self.corrupt(pos + 4, format!("a packet size within the {} bytes before byte {end}", end.saturating_sub(pos + 8)), size.to_string()));
+            return Err(self.corrupt(
+                pos + 4,
+                format!(
+                    "a packet size within the {} bytes before byte {end}",
+                    end.saturating_sub(pos + 8)
+                ),
+                size.to_string(),
+            ));
         }
         if !self.streams.iter().any(|s| s.id == stream_id) {
             let ids: Vec<i32> = self.streams.iter().map(|s| s.id).collect();
-            return Err(self.corrupt(pos, format!("a stream id declared in the infoNode {ids:?}"), stream_id.to_string()));
+            return Err(self.corrupt(
+                pos,
+                format!("a stream id declared in the infoNode {ids:?}"),
+                stream_id.to_string(),
+            ));
         }
-        let kind = self.streams.iter().find(|s| s.id == stream_id).map_or(StreamKind::Other, |s| s.kind);
+        let kind = self
+            .streams
+            .iter()
+            .find(|s| s.id == stream_id)
+            .map_or(StreamKind::Other, |s| s.kind);
         let wanted = match kind {
             StreamKind::Events => true,
             StreamKind::Frames => self.frames,
@@ -213,15 +272,32 @@ impl Aedat4Reader {
     }
 
     fn process_packet(&mut self, pos: u64, stream_id: i32) -> Result<()> {
-        let kind = self.streams.iter().find(|s| s.id == stream_id).map_or(StreamKind::Other, |s| s.kind);
+        let kind = self
+            .streams
+            .iter()
+            .find(|s| s.id == stream_id)
+            .map_or(StreamKind::Other, |s| s.kind);
         let fb_err = |this: &Self, what: &str, e: flatbuffer::FbError| {
-            this.corrupt(pos, format!("a valid {what} payload: {} (byte {} of the {}-byte decoded payload)", e.what, e.offset, this.decoded_len), "something else")
+            this.corrupt(
+                pos,
+                format!(
+                    "a valid {what} payload: {} (byte {} of the {}-byte decoded payload)",
+                    e.what, e.offset, this.decoded_len
+                ),
+                "something else",
+            )
         };
         match kind {
             StreamKind::Events => {
                 let mut batch = EventBatch::new();
-                packet::decode_events(self.decoded(), self.info.geometry, self.info.event_orientation, self.last_event_t, &mut batch)
-                    .map_err(|e| fb_err(self, "EVTS", e))?;
+                packet::decode_events(
+                    self.decoded(),
+                    self.info.geometry,
+                    self.info.event_orientation,
+                    self.last_event_t,
+                    &mut batch,
+                )
+                .map_err(|e| fb_err(self, "EVTS", e))?;
                 if let Some(t0) = self.min_t {
                     let _ = batch.split_before(t0);
                 }
@@ -231,10 +307,15 @@ impl Aedat4Reader {
                 self.orderer.push_events(batch);
             }
             StreamKind::Frames if self.frames => {
-                let frame = packet::decode_frame(self.decoded(), self.info.frame_orientation, self.gray16_bits).map_err(|e| fb_err(self, "FRME", e))?;
+                let frame = packet::decode_frame(self.decoded(), self.info.frame_orientation, self.gray16_bits)
+                    .map_err(|e| fb_err(self, "FRME", e))?;
                 if let Some(prev) = self.last_frame_t {
                     if frame.timestamp_us < prev {
-                        return Err(self.corrupt(pos, format!("frame timestamps not decreasing (previous {prev})"), frame.timestamp_us.to_string()));
+                        return Err(self.corrupt(
+                            pos,
+                            format!("frame timestamps not decreasing (previous {prev})"),
+                            frame.timestamp_us.to_string(),
+                        ));
                     }
                 }
                 self.last_frame_t = Some(frame.timestamp_us);
@@ -272,8 +353,15 @@ impl Aedat4Reader {
             this.src.seek_to(d)?;
             let raw = this.src.read_vec(this.src.len() - d, "the file data table")?;
             let mut dec = Vec::new();
-            let n = compression::decode(this.compression, &raw, &mut dec).map_err(|e| this.corrupt(d, e, "undecodable data"))?;
-            packet::decode_table(&dec[..n]).map_err(|e| this.corrupt(d, format!("a valid FTAB payload: {} (byte {})", e.what, e.offset), "something else"))
+            let n = compression::decode(this.compression, &raw, &mut dec)
+                .map_err(|e| this.corrupt(d, e, "undecodable data"))?;
+            packet::decode_table(&dec[..n]).map_err(|e| {
+                this.corrupt(
+                    d,
+                    format!("a valid FTAB payload: {} (byte {})", e.what, e.offset),
+                    "something else",
+                )
+            })
         };
         Some(read(self))
     }
@@ -289,10 +377,16 @@ impl Aedat4Reader {
     fn walk_packets(&mut self) -> Result<Vec<TableEntry>> {
         let mut out = Vec::new();
         while let Some((pos, sid)) = self.read_packet()? {
-            let kind = self.streams.iter().find(|s| s.id == sid).map_or(StreamKind::Other, |s| s.kind);
+            let kind = self
+                .streams
+                .iter()
+                .find(|s| s.id == sid)
+                .map_or(StreamKind::Other, |s| s.kind);
             let span = match kind {
                 StreamKind::Events => packet::event_span(self.decoded()).ok().flatten(),
-                StreamKind::Frames => packet::decode_frame(self.decoded(), Orientation::IDENTITY, 16).ok().map(|f| (1, f.timestamp_us, f.timestamp_us)),
+                StreamKind::Frames => packet::decode_frame(self.decoded(), Orientation::IDENTITY, 16)
+                    .ok()
+                    .map(|f| (1, f.timestamp_us, f.timestamp_us)),
                 _ => None,
             };
             if let Some((n, t0, t1)) = span {
@@ -343,9 +437,22 @@ impl RecordingReader for Aedat4Reader {
 
     fn seek(&mut self, t_us: i64) -> Result<()> {
         let ix = self.index()?;
-        let kinds = |sid: i32| self.streams.iter().find(|s| s.id == sid).map_or(StreamKind::Other, |s| s.kind);
-        let ev = ix.iter().filter(|e| kinds(e.stream_id) == StreamKind::Events && e.t_end >= t_us).map(|e| e.byte_offset.saturating_sub(8)).min();
-        let fr = ix.iter().filter(|e| kinds(e.stream_id) == StreamKind::Frames && e.t_end >= t_us).map(|e| e.byte_offset.saturating_sub(8)).min();
+        let kinds = |sid: i32| {
+            self.streams
+                .iter()
+                .find(|s| s.id == sid)
+                .map_or(StreamKind::Other, |s| s.kind)
+        };
+        let ev = ix
+            .iter()
+            .filter(|e| kinds(e.stream_id) == StreamKind::Events && e.t_end >= t_us)
+            .map(|e| e.byte_offset.saturating_sub(8))
+            .min();
+        let fr = ix
+            .iter()
+            .filter(|e| kinds(e.stream_id) == StreamKind::Frames && e.t_end >= t_us)
+            .map(|e| e.byte_offset.saturating_sub(8))
+            .min();
         let target = ev.into_iter().chain(fr).min().unwrap_or(self.end_of_packets());
         self.src.seek_to(target)?;
         self.orderer = TimeOrderer::new(self.max_lag_us, self.max_batch);

@@ -31,9 +31,18 @@ pub fn decode_events(
     let data = &payload[start..start + n * EVENT_STRIDE];
     let base = out.len();
     // Column by column: simple strided loops that the compiler vectorises; validation follows.
-    out.t.extend(data.chunks_exact(EVENT_STRIDE).map(|e| i64::from_le_bytes(e[0..8].try_into().expect("16-byte chunk"))));
-    out.x.extend(data.chunks_exact(EVENT_STRIDE).map(|e| u16::from_le_bytes([e[8], e[9]])));
-    out.y.extend(data.chunks_exact(EVENT_STRIDE).map(|e| u16::from_le_bytes([e[10], e[11]])));
+    out.t.extend(
+        data.chunks_exact(EVENT_STRIDE)
+            .map(|e| i64::from_le_bytes(e[0..8].try_into().expect("16-byte chunk"))),
+    );
+    out.x.extend(
+        data.chunks_exact(EVENT_STRIDE)
+            .map(|e| u16::from_le_bytes([e[8], e[9]])),
+    );
+    out.y.extend(
+        data.chunks_exact(EVENT_STRIDE)
+            .map(|e| u16::from_le_bytes([e[10], e[11]])),
+    );
     out.polarity.extend(data.chunks_exact(EVENT_STRIDE).map(|e| e[12] != 0));
     let (w, h) = (geometry.width, geometry.height);
     // Negative i16 coordinates read as u16 are >= 32768, so one unsigned comparison covers both ends.
@@ -41,7 +50,8 @@ pub fn decode_events(
     let ys = &out.y[base..];
     let in_range = xs.iter().zip(ys).fold(true, |ok, (&x, &y)| ok & (x < w) & (y < h));
     let ts = &out.t[base..];
-    let ordered = ts.windows(2).fold(true, |ok, p| ok & (p[0] <= p[1])) && prev_t.is_none_or(|p| ts.first().is_none_or(|&t| t >= p));
+    let ordered = ts.windows(2).fold(true, |ok, p| ok & (p[0] <= p[1]))
+        && prev_t.is_none_or(|p| ts.first().is_none_or(|&t| t >= p));
     if !in_range || !ordered {
         let last = prev_t.unwrap_or(i64::MIN);
         for i in 0..n {
@@ -56,7 +66,10 @@ pub fn decode_events(
                 let at = start + i * EVENT_STRIDE;
                 let t = ts[i];
                 truncate(out, base);
-                return fail(at, format!("event {i} timestamps not decreasing, found {t} after {before}"));
+                return fail(
+                    at,
+                    format!("event {i} timestamps not decreasing, found {t} after {before}"),
+                );
             }
         }
     }
@@ -86,7 +99,13 @@ pub fn event_span(payload: &[u8]) -> FbResult<Option<(usize, i64, i64)>> {
     if n == 0 {
         return Ok(None);
     }
-    let ts = |i: usize| i64::from_le_bytes(payload[start + i * 16..start + i * 16 + 8].try_into().expect("in bounds"));
+    let ts = |i: usize| {
+        i64::from_le_bytes(
+            payload[start + i * 16..start + i * 16 + 8]
+                .try_into()
+                .expect("in bounds"),
+        )
+    };
     Ok(Some((n, ts(0), ts(n - 1))))
 }
 
@@ -124,17 +143,28 @@ pub fn decode_frame(payload: &[u8], orientation: Orientation, gray16_bits: u8) -
         return fail(0, format!("a frame of positive size, found {w}x{h}"));
     }
     if px != 0 || py != 0 {
-        return fail(0, format!("a full-sensor frame at position (0, 0), found a region at ({px}, {py})"));
+        return fail(
+            0,
+            format!("a full-sensor frame at position (0, 0), found a region at ({px}, {py})"),
+        );
     }
     let bytes_per = match format {
         FORMAT_GRAY8 => 1,
         FORMAT_GRAY16 => 2,
-        other => return fail(0, format!("a grey 8- or 16-bit frame (format 0 or 2), found format {other}")),
+        other => {
+            return fail(
+                0,
+                format!("a grey 8- or 16-bit frame (format 0 or 2), found format {other}"),
+            )
+        }
     };
     let pixels = t.byte_vector(10)?.unwrap_or(&[]);
     let n = w as usize * h as usize;
     if pixels.len() != n * bytes_per {
-        return fail(0, format!("{} pixel bytes for {w}x{h}, found {}", n * bytes_per, pixels.len()));
+        return fail(
+            0,
+            format!("{} pixel bytes for {w}x{h}, found {}", n * bytes_per, pixels.len()),
+        );
     }
     let (exposure_start_us, exposure_end_us, timestamp_us) = if exp_start != i64::MIN && exp_end >= exp_start {
         (exp_start, exp_end, midpoint(exp_start, exp_end))
@@ -149,10 +179,21 @@ pub fn decode_frame(payload: &[u8], orientation: Orientation, gray16_bits: u8) -
     let mut out: Vec<u16> = if bytes_per == 1 {
         pixels.iter().map(|&v| v as u16).collect()
     } else {
-        pixels.chunks_exact(2).map(|b| u16::from_le_bytes([b[0], b[1]])).collect()
+        pixels
+            .chunks_exact(2)
+            .map(|b| u16::from_le_bytes([b[0], b[1]]))
+            .collect()
     };
     if let Some(i) = (bytes_per == 2).then(|| out.iter().position(|&v| v > max)).flatten() {
-        return fail(0, format!("{gray16_bits}-bit samples, found {} at pixel ({}, {})", out[i], i % w as usize, i / w as usize));
+        return fail(
+            0,
+            format!(
+                "{gray16_bits}-bit samples, found {} at pixel ({}, {})",
+                out[i],
+                i % w as usize,
+                i / w as usize
+            ),
+        );
     }
     if orientation != Orientation::IDENTITY {
         let src = std::mem::take(&mut out);
@@ -284,7 +325,10 @@ mod tests {
         decode_events(&p, g, Orientation::IDENTITY, None, &mut out).unwrap();
         assert_eq!(out, batch);
         assert_eq!(event_span(&p).unwrap(), Some((100, batch.t[0], batch.t[99])));
-        let small = SensorGeometry { width: 100, height: 260 };
+        let small = SensorGeometry {
+            width: 100,
+            height: 260,
+        };
         assert!(decode_events(&p, small, Orientation::IDENTITY, None, &mut out).is_err());
         assert!(decode_events(&p, g, Orientation::IDENTITY, Some(i64::MAX), &mut out).is_err());
     }
@@ -298,7 +342,15 @@ mod tests {
             assert_eq!(g, f);
         }
         let f = Frame::new(2, 2, 8, 0, 10, vec![1, 2, 3, 4]).unwrap();
-        let flipped = decode_frame(&encode_frame(&f), Orientation { flip_x: false, flip_y: true }, 16).unwrap();
+        let flipped = decode_frame(
+            &encode_frame(&f),
+            Orientation {
+                flip_x: false,
+                flip_y: true,
+            },
+            16,
+        )
+        .unwrap();
         assert_eq!(flipped.pixels, vec![3, 4, 1, 2]);
     }
 

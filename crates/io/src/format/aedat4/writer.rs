@@ -49,8 +49,17 @@ impl Aedat4Writer {
     /// Creates `path` (atomically, on [`finish`](Self::finish)).
     pub fn create(path: &Path, geometry: SensorGeometry, options: WriterOptions) -> Result<Self> {
         let mut out = AtomicFile::create(path)?;
-        let mosaic = options.mosaic.filter(|m| *m != MosaicLayout::None).map(|m| m.to_string());
-        let xml = header::info_node_xml(geometry.width, geometry.height, options.compression, &options.source, mosaic.as_deref());
+        let mosaic = options
+            .mosaic
+            .filter(|m| *m != MosaicLayout::None)
+            .map(|m| m.to_string());
+        let xml = header::info_node_xml(
+            geometry.width,
+            geometry.height,
+            options.compression,
+            &options.source,
+            mosaic.as_deref(),
+        );
         // Write a non-default placeholder so the field is present; patched in `finish`.
         let (hdr, field) = header::encode(options.compression, i64::MAX, &xml);
         out.write_all(header::MAGIC)?;
@@ -91,9 +100,13 @@ impl Aedat4Writer {
             return Ok(());
         }
         if !batch.is_time_ordered() || batch.t[0] < self.last_event_t {
-            return Err(Error::InvalidData("events must be written in non-decreasing time order".into()));
+            return Err(Error::InvalidData(
+                "events must be written in non-decreasing time order".into(),
+            ));
         }
-        if let Some(i) = (0..batch.len()).find(|&i| batch.x[i] >= self.geometry.width || batch.y[i] >= self.geometry.height) {
+        if let Some(i) =
+            (0..batch.len()).find(|&i| batch.x[i] >= self.geometry.width || batch.y[i] >= self.geometry.height)
+        {
             return Err(Error::InvalidData(format!(
                 "event {i} at ({}, {}) lies outside the {}x{} sensor",
                 batch.x[i], batch.y[i], self.geometry.width, self.geometry.height

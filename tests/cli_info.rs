@@ -1,0 +1,92 @@
+//! `polfuse info` end to end: the real fixture's numbers in text and JSON, the embedded default, and a
+//! clear error for a damaged file.
+
+use std::path::PathBuf;
+use std::process::Command;
+
+fn polfuse() -> Command {
+    Command::new(env!("CARGO_BIN_EXE_polfuse"))
+}
+
+fn fixtures() -> Option<PathBuf> {
+    let p = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../shared/fixtures");
+    if p.is_dir() {
+        return Some(p);
+    }
+    if std::env::var_os("CI").is_some() {
+        panic!("shared fixtures not found at {} (CI must have them)", p.display());
+    }
+    eprintln!(
+        "NOTE: shared fixtures not found at {}: this fixture test checks nothing on this machine",
+        p.display()
+    );
+    None
+}
+
+#[test]
+fn info_json_on_the_real_street_recording() {
+    let Some(fx) = fixtures() else { return };
+    let out = polfuse()
+        .args(["info", "--json", "--mosaic", "none"])
+        .arg(fx.join("real/davis346_street.aedat4"))
+        .output()
+        .unwrap();
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    assert_eq!(v["format"], "aedat4");
+    assert_eq!((v["width"].as_u64(), v["height"].as_u64()), (Some(346), Some(260)));
+    assert_eq!(v["events"], 78_830);
+    assert_eq!(
+        v["on_events"].as_u64().unwrap() + v["off_events"].as_u64().unwrap(),
+        78_830
+    );
+    assert_eq!(v["frames"], 59);
+    assert_eq!(v["frame_rate_hz"].as_f64(), Some(25.0));
+    assert_eq!(v["exposure_us"], 500);
+    let span = v["t_end_us"].as_i64().unwrap() - v["t_start_us"].as_i64().unwrap();
+    assert!((v["duration_s"].as_f64().unwrap() - span as f64 / 1e6).abs() < 1e-9);
+    assert!((2.3..2.4).contains(&v["duration_s"].as_f64().unwrap()));
+}
+
+#[test]
+fn info_text_on_the_real_street_recording() {
+    let Some(fx) = fixtures() else { return };
+    let out = polfuse()
+        .args(["info", "--mosaic", "none"])
+        .arg(fx.join("real/davis346_street.aedat4"))
+        .output()
+        .unwrap();
+    let text = String::from_utf8(out.stdout).unwrap();
+    for want in ["346x260", "78830", "frames      59", "25.000 Hz", "500 µs"] {
+        assert!(text.contains(want), "missing {want:?} in\n{text}");
+    }
+}
+
+#[test]
+fn info_runs_on_the_embedded_default() {
+    let out = polfuse().args(["info", "--json"]).output().unwrap();
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    assert_eq!(v["mosaic"], "90,45,135,0");
+    assert!(v["events"].as_u64().unwrap() > 100_000);
+    assert_eq!(v["frames"], 25);
+    let ch = &v["channels"]["fraction"];
+    for a in ["0", "45", "90", "135"] {
+        assert!((ch[a].as_f64().unwrap() - 0.25).abs() < 0.05, "channel {a}: {ch}");
+    }
+}
+
+#[test]
+fn info_on_a_damaged_file_names_file_and_offset() {
+    let dir = tempfile::tempdir().unwrap();
+    let p = dir.path().join("cut.aedat4");
+    let bytes = polfuse::sample::BYTES;
+    std::fs::write(&p, &bytes[..bytes.len() / 2]).unwrap();
+    let out = polfuse().arg("info").arg(&p).output().unwrap();
+    assert!(!out.status.success());
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(
+        err.contains("cut.aedat4") && err.contains("byte offset") && err.contains("truncated"),
+        "{err}"
+    );
+}
