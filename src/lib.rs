@@ -9,6 +9,7 @@ module per subcommand under [`cli`].
 */
 
 pub mod cli;
+pub mod eval;
 pub mod sample;
 
 pub use polfuse_io as io;

@@ -1,6 +1,9 @@
 //! Command-line definitions and dispatch. One module per subcommand; [`reader_args`] holds the flags
 //! every command that reads a recording shares, validated into `polfuse_io::ReaderOptions`.
 
+pub mod calibrate;
+pub mod eval;
+pub mod filter_args;
 pub mod info;
 pub mod reader_args;
 
@@ -22,6 +25,10 @@ pub struct Cli {
 pub enum Command {
     /// Describe a recording: format, size, counts, time span, frame rate, exposure, event rates.
     Info(info::InfoArgs),
+    /// Estimate ON/OFF contrast thresholds per polarizer channel and save them for `--thresholds FILE`.
+    Calibrate(calibrate::CalibrateArgs),
+    /// Score a method on a recording (real-data protocol: hold out every other frame).
+    Eval(eval::EvalArgs),
 }
 
 /// Sets up `tracing` on stderr.
@@ -44,5 +51,7 @@ pub fn init_logging(verbose: u8) {
 pub fn run(cli: Cli) -> anyhow::Result<()> {
     match cli.command {
         Command::Info(a) => info::run(&a),
+        Command::Eval(a) => eval::run(&a),
+        Command::Calibrate(a) => calibrate::run(&a),
     }
 }

@@ -1,0 +1,279 @@
+//! Contrast-threshold calibration per polarizer channel from frame pairs and the events between them.
+//!
+//! For each pair of consecutive frames, a pixel gives an ON sample θ = ΔL / (N_on − N_off) when both
+//! frames are well exposed, ΔL ≥ `min_delta`, the net count is at least `min_net_events` and ON events
+//! dominate OFF ones by `dominance`; OFF samples mirror this. Per channel, samples beyond 3 scaled MADs
+//! of the median are rejected and the estimate is the median of the rest, with the standard error of a
+//! median (1.2533·σ/√n, σ = 1.4826·MAD). ΔL is in the filter's log domain, so the thresholds absorb
+//! bandwidth and refractory effects as seen at frame rate. See `cf.md`.
+
+use crate::log_domain::LogDomain;
+use crate::thresholds::{OnOff, Thresholds};
+use polfuse_io::{EventBatch, Frame, MosaicLayout, PolarizerAngle, SensorGeometry};
+use serde::Serialize;
+
+/// Gating of the calibration samples.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct CalibrationOptions {
+    pub domain: LogDomain,
+    /// Well-exposed range in 8-bit-scaled DN.
+    pub min_dn8: f64,
+    pub max_dn8: f64,
+    /// Smallest |ΔL| between the frames of a pair.
+    pub min_delta: f64,
+    /// Smallest net event count.
+    pub min_net_events: u32,
+    /// The sign's events must outnumber the other sign's by this factor.
+    pub dominance: f64,
+}
+
+impl Default for CalibrationOptions {
+    fn default() -> Self {
+        Self {
+            domain: LogDomain::default(),
+            min_dn8: 15.0,
+            max_dn8: 240.0,
+            min_delta: 0.15,
+            min_net_events: 2,
+            dominance: 2.0,
+        }
+    }
+}
+
+/// A robust estimate with its uncertainty.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct Estimate {
+    pub value: f64,
+    pub stderr: f64,
+    pub samples: usize,
+    pub rejected: usize,
+}
+
+/// ON and OFF estimates of one channel (`angle` None for a plain sensor).
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct ChannelCalibration {
+    pub angle_deg: Option<u16>,
+    pub on: Option<Estimate>,
+    pub off: Option<Estimate>,
+}
+
+/// The result of a calibration run.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct Calibration {
+    pub domain: LogDomain,
+    pub mosaic: String,
+    pub frame_pairs: usize,
+    pub channels: Vec<ChannelCalibration>,
+}
+
+impl Calibration {
+    /// Thresholds for the filter; channels without enough samples take `fallback`'s values.
+    pub fn thresholds(&self, fallback: &Thresholds) -> Thresholds {
+        let mut t = fallback.clone();
+        t.domain = self.domain;
+        let all = self.channels.len() == 1;
+        for (i, c) in self.channels.iter().enumerate() {
+            let targets: Vec<usize> = if all { (0..4).collect() } else { vec![i] };
+            for k in targets {
+                let f = fallback.channels[k];
+                t.channels[k] = OnOff {
+                    on: c.on.map_or(f.on, |e| e.value),
+                    off: c.off.map_or(f.off, |e| e.value),
+                };
+            }
+        }
+        t
+    }
+}
+
+/// Streaming calibrator: feed it time-ordered events and the frames to use, then [`finish`](Self::finish).
+pub struct Calibrator {
+    geometry: SensorGeometry,
+    mosaic: MosaicLayout,
+    opts: CalibrationOptions,
+    on: Vec<u32>,
+    off: Vec<u32>,
+    prev: Option<(Vec<f32>, Vec<f32>)>,
+    samples: Vec<[Vec<f32>; 2]>,
+    pairs: usize,
+}
+
+impl Calibrator {
+    pub fn new(geometry: SensorGeometry, mosaic: MosaicLayout, opts: CalibrationOptions) -> Self {
+        let n = if mosaic == MosaicLayout::None { 1 } else { 4 };
+        Self {
+            geometry,
+            mosaic,
+            opts,
+            on: vec![0; geometry.pixels()],
+            off: vec![0; geometry.pixels()],
+            prev: None,
+            samples: (0..n).map(|_| [Vec::new(), Vec::new()]).collect(),
+            pairs: 0,
+        }
+    }
+
+    /// Counts events (coordinates outside the sensor are ignored).
+    pub fn events(&mut self, b: &EventBatch) {
+        let w = self.geometry.width as usize;
+        for i in 0..b.len() {
+            if b.x[i] >= self.geometry.width || b.y[i] >= self.geometry.height {
+                continue;
+            }
+            let idx = b.y[i] as usize * w + b.x[i] as usize;
+            if b.polarity[i] {
+                self.on[idx] += 1;
+            } else {
+                self.off[idx] += 1;
+            }
+        }
+    }
+
+    /// Closes the pair ending at `frame` and starts the next one.
+    pub fn frame(&mut self, frame: &Frame) {
+        if frame.width != self.geometry.width || frame.height != self.geometry.height {
+            return;
+        }
+        let mut log = Vec::new();
+        self.opts.domain.log_frame(frame, &mut log);
+        let s = LogDomain::dn8_scale(frame);
+        let dn8: Vec<f32> = frame.pixels.iter().map(|&v| (v as f64 * s) as f32).collect();
+        if let Some((plog, pdn)) = &self.prev {
+            self.pairs += 1;
+            let o = &self.opts;
+            let w = self.geometry.width as usize;
+            for i in 0..log.len() {
+                let ok = |d: f32| (o.min_dn8..=o.max_dn8).contains(&(d as f64));
+                if !ok(pdn[i]) || !ok(dn8[i]) {
+                    continue;
+                }
+                let dl = (log[i] - plog[i]) as f64;
+                let (n_on, n_off) = (self.on[i] as f64, self.off[i] as f64);
+                let ch = self
+                    .mosaic
+                    .angle_at((i % w) as u16, (i / w) as u16)
+                    .map_or(0, PolarizerAngle::channel);
+                if dl >= o.min_delta && n_on - n_off >= o.min_net_events as f64 && n_on > o.dominance * n_off {
+                    self.samples[ch][0].push((dl / (n_on - n_off)) as f32);
+                } else if -dl >= o.min_delta && n_off - n_on >= o.min_net_events as f64 && n_off > o.dominance * n_on {
+                    self.samples[ch][1].push((-dl / (n_off - n_on)) as f32);
+                }
+            }
+        }
+        self.on.iter_mut().for_each(|v| *v = 0);
+        self.off.iter_mut().for_each(|v| *v = 0);
+        self.prev = Some((log, dn8));
+    }
+
+    /// The estimates.
+    pub fn finish(self) -> Calibration {
+        let channels = self
+            .samples
+            .iter()
+            .enumerate()
+            .map(|(i, s)| ChannelCalibration {
+                angle_deg: (self.mosaic != MosaicLayout::None).then(|| PolarizerAngle::ALL[i].degrees()),
+                on: robust(&s[0]),
+                off: robust(&s[1]),
+            })
+            .collect();
+        Calibration {
+            domain: self.opts.domain,
+            mosaic: self.mosaic.to_string(),
+            frame_pairs: self.pairs,
+            channels,
+        }
+    }
+}
+
+fn median(v: &mut [f32]) -> f64 {
+    v.sort_by(|a, b| a.total_cmp(b));
+    let n = v.len();
+    if n % 2 == 1 {
+        v[n / 2] as f64
+    } else {
+        (v[n / 2 - 1] as f64 + v[n / 2] as f64) / 2.0
+    }
+}
+
+/// Median with 3-MAD outlier rejection; None below 10 samples.
+pub fn robust(samples: &[f32]) -> Option<Estimate> {
+    let mut v: Vec<f32> = samples.iter().copied().filter(|x| x.is_finite()).collect();
+    if v.len() < 10 {
+        return None;
+    }
+    let m = median(&mut v);
+    let mut dev: Vec<f32> = v.iter().map(|&x| (x as f64 - m).abs() as f32).collect();
+    let mad = median(&mut dev).max(1e-12);
+    let mut kept: Vec<f32> = v
+        .iter()
+        .copied()
+        .filter(|&x| (x as f64 - m).abs() <= 3.0 * 1.4826 * mad)
+        .collect();
+    let rejected = v.len() - kept.len();
+    let value = median(&mut kept);
+    let mut dev: Vec<f32> = kept.iter().map(|&x| (x as f64 - value).abs() as f32).collect();
+    let sigma = 1.4826 * median(&mut dev);
+    Some(Estimate {
+        value,
+        stderr: 1.2533 * sigma / (kept.len() as f64).sqrt(),
+        samples: kept.len(),
+        rejected,
+    })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn robust_ignores_outliers() {
+        let mut v: Vec<f32> = (0..100).map(|i| 0.3 + 0.001 * (i % 7) as f32).collect();
+        v.extend([10.0, 50.0, -3.0]);
+        let e = robust(&v).unwrap();
+        assert!((e.value - 0.303).abs() < 0.002, "{e:?}");
+        assert_eq!(e.rejected, 3);
+        assert!(e.stderr < 0.001);
+        assert!(robust(&v[..5]).is_none());
+    }
+
+    #[test]
+    fn recovers_a_known_threshold_per_channel() {
+        // Each pixel brightens by a known ΔL between two frames and fires ΔL/c events of its channel's c.
+        let g = SensorGeometry { width: 40, height: 40 };
+        let mosaic = MosaicLayout::E2P;
+        let opts = CalibrationOptions::default();
+        let c = [0.2, 0.25, 0.3, 0.35];
+        let mut cal = Calibrator::new(g, mosaic, opts);
+        // Dark enough that even 4 steps of the largest threshold stay below saturation.
+        let dn0 = 30.0f64;
+        let f0 = Frame::new(40, 40, 8, 0, 1000, vec![dn0 as u16; 1600]).unwrap();
+        cal.frame(&f0);
+        let mut px = vec![0u16; 1600];
+        let mut ev = EventBatch::new();
+        for y in 0..40u16 {
+            for x in 0..40u16 {
+                let ch = mosaic.angle_at(x, y).unwrap().channel();
+                let n = 2 + ((x + 2 * y) % 3) as i32;
+                let l1 = (dn0 + 10.0).ln() + n as f64 * c[ch];
+                px[y as usize * 40 + x as usize] = ((l1.exp() - 10.0).round()).min(255.0) as u16;
+                for k in 0..n {
+                    ev.push(polfuse_io::Event {
+                        t: 100 + k as i64,
+                        x,
+                        y,
+                        polarity: true,
+                    });
+                }
+            }
+        }
+        ev.t.sort_unstable();
+        cal.events(&ev);
+        cal.frame(&Frame::new(40, 40, 8, 40_000, 41_000, px).unwrap());
+        let r = cal.finish();
+        for (ch, want) in c.iter().enumerate() {
+            let on = r.channels[ch].on.unwrap();
+            assert!((on.value - want).abs() < 0.01, "channel {ch}: {on:?} vs {want}");
+        }
+    }
+}

@@ -1,0 +1,467 @@
+//! The per-pixel complementary filter of Scheerlinck, Barnes & Mahony (ACCV 2018), run on every raw pixel
+//! of the mosaic as in the PDAVIS work. See `cf.md`.
+//!
+//! Per pixel p: dL̂/dt = E(p, t) − α(p)·(L̂ − L^F). Between events the ODE is solved exactly, so an event
+//! (t, σ) costs O(1): β = exp(−α·(t − t_last)), L̂ ← β·L̂ + (1 − β)·L^F + σ·c, t_last ← t. A frame enters
+//! at its exposure midpoint in the paper's order: events up to it first, then every pixel is propagated
+//! with the old L^F, then L^F is replaced by the new log frame (L̂ does not jump) and α(p) recomputed from
+//! the adaptive gain. The first frame initialises L̂ = L^F. With no frames (the events-only high-pass
+//! variant) L^F stays 0 and α is the high-pass cutoff.
+//!
+//! Time is integer µs; L̂ is kept in f64 so that hours of pure integration do not drift. Time going
+//! backwards is an error, never a silent reset.
+
+use crate::error::{Error, Result};
+use crate::thresholds::Thresholds;
+use polfuse_io::{EventBatch, Frame, MosaicLayout, SensorGeometry};
+use std::f64::consts::PI;
+
+/// The adaptive gain of the paper: less frame weight near under- and over-exposure.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct AdaptiveGain {
+    /// Fraction of α kept at the extremes.
+    pub lambda: f64,
+    /// Width of the reduced-gain margins as a fraction of the log range.
+    pub kappa: f64,
+}
+
+impl Default for AdaptiveGain {
+    fn default() -> Self {
+        Self {
+            lambda: 0.1,
+            kappa: 0.05,
+        }
+    }
+}
+
+impl AdaptiveGain {
+    /// α(p) for a log frame value `lf` in the range [lmin, lmax].
+    pub fn alpha(&self, alpha: f64, lf: f64, lmin: f64, lmax: f64) -> f64 {
+        let span = lmax - lmin;
+        if span <= 0.0 {
+            return alpha;
+        }
+        let (l1, l2) = (lmin + self.kappa * span, lmax - self.kappa * span);
+        let lf = lf.clamp(lmin, lmax);
+        if lf < l1 {
+            alpha * (self.lambda + (1.0 - self.lambda) * (lf - lmin) / (l1 - lmin))
+        } else if lf > l2 {
+            alpha * (self.lambda + (1.0 - self.lambda) * (lf - lmax) / (l2 - lmax))
+        } else {
+            alpha
+        }
+    }
+}
+
+/// Settings of the filter.
+#[derive(Debug, Clone, PartialEq)]
+pub struct CfConfig {
+    /// Crossover α in rad/s (time constant 1/α); default 2π (1 Hz).
+    pub alpha_rad_s: f64,
+    /// Adaptive gain, or None for a constant α.
+    pub adaptive: Option<AdaptiveGain>,
+    pub thresholds: Thresholds,
+    /// Polarizer layout, for per-channel thresholds.
+    pub mosaic: MosaicLayout,
+    /// Below this |L̂ − L^F| a pixel counts as settled and leaves the incremental readout.
+    pub settle_tolerance: f64,
+}
+
+impl Default for CfConfig {
+    fn default() -> Self {
+        Self {
+            alpha_rad_s: 2.0 * PI,
+            adaptive: Some(AdaptiveGain::default()),
+            thresholds: Thresholds::default(),
+            mosaic: MosaicLayout::E2P,
+            settle_tolerance: 1e-6,
+        }
+    }
+}
+
+/// One pixel's state, 32 bytes (two per cache line).
+#[derive(Debug, Clone, Copy, Default)]
+#[repr(C)]
+struct Pixel {
+    l: f64,
+    t_last: i64,
+    lf: f32,
+    alpha: f32,
+    c_on: f32,
+    c_off: f32,
+}
+
+/// exp(−x) for x ≥ 0: a 4th-order series below 0.03 (error < 2.1e-10), `exp` above.
+#[inline(always)]
+pub fn decay(x: f64) -> f64 {
+    if x < 0.03 {
+        1.0 - x * (1.0 - x * (0.5 - x * (1.0 / 6.0 - x * (1.0 / 24.0))))
+    } else if x < 700.0 {
+        (-x).exp()
+    } else {
+        0.0
+    }
+}
+
+/// The filter over a whole sensor.
+pub struct ComplementaryFilter {
+    geometry: SensorGeometry,
+    config: CfConfig,
+    px: Vec<Pixel>,
+    /// α·1e-6 per pixel, so that the event path multiplies by dt in µs directly.
+    t_latest: i64,
+    exposure_term: f64,
+    has_frame: bool,
+    log_scratch: Vec<f32>,
+    active: Vec<u32>,
+    is_active: Vec<bool>,
+    events_seen: u64,
+}
+
+impl ComplementaryFilter {
+    /// A filter with L̂ = L^F = 0 everywhere.
+    pub fn new(geometry: SensorGeometry, config: CfConfig) -> Result<Self> {
+        if !(config.alpha_rad_s.is_finite() && config.alpha_rad_s >= 0.0) {
+            return Err(Error::Setting(format!(
+                "alpha {} rad/s must be finite and >= 0",
+                config.alpha_rad_s
+            )));
+        }
+        config.thresholds.validate(geometry)?;
+        let mut px = vec![Pixel::default(); geometry.pixels()];
+        for y in 0..geometry.height {
+            for x in 0..geometry.width {
+                let c = config.thresholds.at(x, y, geometry.width, config.mosaic);
+                let p = &mut px[y as usize * geometry.width as usize + x as usize];
+                p.c_on = c.on as f32;
+                p.c_off = c.off as f32;
+                p.alpha = (config.alpha_rad_s * 1e-6) as f32;
+                p.t_last = i64::MIN;
+            }
+        }
+        Ok(Self {
+            geometry,
+            px,
+            t_latest: i64::MIN,
+            exposure_term: 0.0,
+            has_frame: false,
+            log_scratch: Vec::new(),
+            active: Vec::new(),
+            is_active: vec![false; geometry.pixels()],
+            events_seen: 0,
+            config,
+        })
+    }
+
+    /// The sensor.
+    pub fn geometry(&self) -> SensorGeometry {
+        self.geometry
+    }
+
+    /// The settings.
+    pub fn config(&self) -> &CfConfig {
+        &self.config
+    }
+
+    /// Latest time the filter has seen, µs.
+    pub fn time_us(&self) -> i64 {
+        self.t_latest
+    }
+
+    /// Events processed so far.
+    pub fn events_seen(&self) -> u64 {
+        self.events_seen
+    }
+
+    /// ln(exposure_ms) of the current frame (0 before any frame).
+    pub fn exposure_term(&self) -> f64 {
+        self.exposure_term
+    }
+
+    fn check_time(&self, t: i64, what: &'static str) -> Result<()> {
+        if t < self.t_latest {
+            return Err(Error::TimeWentBackwards {
+                what,
+                t_us: t,
+                last_us: self.t_latest,
+            });
+        }
+        Ok(())
+    }
+
+    /// Applies time-ordered events. O(1) per event.
+    pub fn events(&mut self, batch: &EventBatch) -> Result<()> {
+        let Some(first) = batch.first_t() else { return Ok(()) };
+        self.check_time(first, "event")?;
+        if !batch.is_time_ordered() {
+            let i = batch.t.windows(2).position(|w| w[1] < w[0]).expect("unordered pair") + 1;
+            return Err(Error::TimeWentBackwards {
+                what: "event",
+                t_us: batch.t[i],
+                last_us: batch.t[i - 1],
+            });
+        }
+        let (w, h) = (self.geometry.width, self.geometry.height);
+        if let Some(i) = (0..batch.len()).find(|&i| batch.x[i] >= w || batch.y[i] >= h) {
+            return Err(Error::Size(format!(
+                "event at ({}, {}) outside the {w}x{h} sensor",
+                batch.x[i], batch.y[i]
+            )));
+        }
+        let w = w as usize;
+        for i in 0..batch.len() {
+            let idx = batch.y[i] as usize * w + batch.x[i] as usize;
+            let t = batch.t[i];
+            let p = &mut self.px[idx];
+            let dt = if p.t_last == i64::MIN { 0 } else { t - p.t_last };
+            let beta = decay(p.alpha as f64 * dt as f64);
+            let step = if batch.polarity[i] { p.c_on } else { -p.c_off };
+            p.l = beta * p.l + (1.0 - beta) * p.lf as f64 + step as f64;
+            p.t_last = t;
+            if !self.is_active[idx] {
+                self.is_active[idx] = true;
+                self.active.push(idx as u32);
+            }
+        }
+        self.events_seen += batch.len() as u64;
+        self.t_latest = batch.t[batch.len() - 1];
+        Ok(())
+    }
+
+    /// Enters a frame at its exposure midpoint (call after all events before it). O(pixels).
+    pub fn frame(&mut self, frame: &Frame) -> Result<()> {
+        if frame.width != self.geometry.width || frame.height != self.geometry.height {
+            return Err(Error::Size(format!(
+                "frame of {}x{} on a {}x{} filter",
+                frame.width, frame.height, self.geometry.width, self.geometry.height
+            )));
+        }
+        let t = frame.timestamp_us;
+        self.check_time(t, "frame")?;
+        let domain = self.config.thresholds.domain;
+        let mut lf = std::mem::take(&mut self.log_scratch);
+        domain.log_frame(frame, &mut lf);
+        self.exposure_term = domain.exposure_term(frame);
+        let (lmin, lmax) = domain.range(self.exposure_term);
+        let alpha = self.config.alpha_rad_s;
+        let gain = self.config.adaptive;
+        let first = !self.has_frame;
+        for (p, &new) in self.px.iter_mut().zip(&lf) {
+            if first {
+                p.l = new as f64;
+            } else if p.t_last != i64::MIN {
+                let beta = decay(p.alpha as f64 * (t - p.t_last) as f64);
+                p.l = beta * p.l + (1.0 - beta) * p.lf as f64;
+            } else {
+                p.l = p.lf as f64;
+            }
+            p.t_last = t;
+            p.lf = new;
+            let a = gain.map_or(alpha, |g| g.alpha(alpha, new as f64, lmin, lmax));
+            p.alpha = (a * 1e-6) as f32;
+        }
+        self.log_scratch = lf;
+        self.has_frame = true;
+        self.t_latest = t;
+        self.active.clear();
+        self.active.extend(0..self.px.len() as u32);
+        self.is_active.iter_mut().for_each(|a| *a = true);
+        Ok(())
+    }
+
+    /// True once a frame has been entered.
+    pub fn has_frame(&self) -> bool {
+        self.has_frame
+    }
+
+    /// L̂ of pixel `idx` at time `t` (≥ its last update), without changing the state.
+    #[inline]
+    pub fn log_at(&self, idx: usize, t: i64) -> f64 {
+        let p = &self.px[idx];
+        if p.t_last == i64::MIN {
+            return p.l;
+        }
+        let beta = decay(p.alpha as f64 * (t - p.t_last).max(0) as f64);
+        beta * p.l + (1.0 - beta) * p.lf as f64
+    }
+
+    /// The log estimate of every pixel at `t` into `out` (resized).
+    pub fn readout_log(&self, t: i64, out: &mut Vec<f32>) -> Result<()> {
+        self.check_time(t, "readout")?;
+        out.clear();
+        out.extend((0..self.px.len()).map(|i| self.log_at(i, t) as f32));
+        Ok(())
+    }
+
+    /// Incremental readout at `t`: updates in `out` only the pixels that changed since the previous
+    /// incremental readout (events, or still settling after a frame). `out` must hold the previous
+    /// readout (or be empty: then every pixel is written). Returns the number of pixels written.
+    pub fn readout_log_incremental(&mut self, t: i64, out: &mut Vec<f32>) -> Result<usize> {
+        self.check_time(t, "readout")?;
+        if out.len() != self.px.len() {
+            out.clear();
+            out.extend((0..self.px.len()).map(|i| self.log_at(i, t) as f32));
+            return Ok(self.px.len());
+        }
+        let tol = self.config.settle_tolerance;
+        let mut keep = 0;
+        let n = self.active.len();
+        for k in 0..n {
+            let idx = self.active[k] as usize;
+            let v = self.log_at(idx, t);
+            out[idx] = v as f32;
+            if (v - self.px[idx].lf as f64).abs() > tol {
+                self.active[keep] = idx as u32;
+                keep += 1;
+            } else {
+                self.is_active[idx] = false;
+            }
+        }
+        self.active.truncate(keep);
+        Ok(n)
+    }
+
+    /// Pixels that an incremental readout would touch now.
+    pub fn active_pixels(&self) -> usize {
+        self.active.len()
+    }
+
+    /// Linear estimate (8-bit-scaled DN, ≥ 0) of every pixel at `t`.
+    pub fn readout_linear(&self, t: i64, out: &mut Vec<f32>) -> Result<()> {
+        self.readout_log(t, out)?;
+        let d = self.config.thresholds.domain;
+        let e = self.exposure_term;
+        out.iter_mut().for_each(|v| *v = d.dn8_of(*v as f64, e) as f32);
+        Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use polfuse_io::Event;
+
+    fn one_pixel(alpha: f64) -> ComplementaryFilter {
+        let cfg = CfConfig {
+            alpha_rad_s: alpha,
+            adaptive: None,
+            thresholds: Thresholds::uniform(0.1, 0.2),
+            mosaic: MosaicLayout::None,
+            ..Default::default()
+        };
+        ComplementaryFilter::new(SensorGeometry { width: 1, height: 1 }, cfg).unwrap()
+    }
+
+    fn ev(t: i64, on: bool) -> EventBatch {
+        std::iter::once(Event {
+            t,
+            x: 0,
+            y: 0,
+            polarity: on,
+        })
+        .collect()
+    }
+
+    fn frame(t: i64, dn: u16) -> Frame {
+        Frame::new(1, 1, 8, t - 500, t + 500, vec![dn]).unwrap()
+    }
+
+    #[test]
+    fn decay_matches_exp() {
+        for x in [0.0, 1e-9, 1e-4, 0.01, 0.0299, 0.03, 0.5, 10.0, 800.0] {
+            assert!((decay(x) - (-x).exp()).abs() < 3e-10, "{x}");
+        }
+    }
+
+    #[test]
+    fn pure_integrator_sums_thresholds() {
+        let mut f = one_pixel(0.0);
+        f.events(&ev(10, true)).unwrap();
+        f.events(&ev(20, true)).unwrap();
+        f.events(&ev(30, false)).unwrap();
+        assert!((f.log_at(0, 1_000_000) - 0.0).abs() < 1e-12);
+    }
+
+    #[test]
+    fn exact_decay_toward_the_frame() {
+        let mut f = one_pixel(2.0 * PI);
+        f.frame(&frame(0, 100)).unwrap();
+        let lf = LogDomain::default().log_dn8(100.0, LogDomain::default().exposure_term(&frame(0, 100)));
+        assert!((f.log_at(0, 0) - lf).abs() < 1e-6);
+        f.events(&ev(1000, true)).unwrap();
+        // One time constant later the event's step has decayed by e.
+        let tau_us = (1e6 / (2.0 * PI)) as i64;
+        let v = f.log_at(0, 1000 + tau_us) - lf;
+        assert!((v - 0.1 / std::f64::consts::E).abs() < 1e-6, "{v}");
+    }
+
+    #[test]
+    fn new_frame_acts_through_alpha_only() {
+        let mut f = one_pixel(2.0 * PI);
+        f.frame(&frame(0, 100)).unwrap();
+        let before = f.log_at(0, 40_000);
+        f.frame(&frame(40_000, 200)).unwrap();
+        assert!((f.log_at(0, 40_000) - before).abs() < 1e-9, "no jump at the frame");
+        assert!(
+            f.log_at(0, 10_000_000) > before + 0.5,
+            "then it converges to the new frame"
+        );
+    }
+
+    #[test]
+    fn time_backwards_is_an_error() {
+        let mut f = one_pixel(1.0);
+        f.events(&ev(100, true)).unwrap();
+        assert!(matches!(f.events(&ev(50, true)), Err(Error::TimeWentBackwards { .. })));
+        assert!(f.frame(&frame(10, 3)).is_err());
+        let mut v = Vec::new();
+        assert!(f.readout_log(99, &mut v).is_err());
+    }
+
+    #[test]
+    fn adaptive_gain_follows_the_table() {
+        let g = AdaptiveGain::default();
+        let (a, lmin, lmax) = (1.0, 0.0, 10.0);
+        assert_eq!(g.alpha(a, 5.0, lmin, lmax), 1.0);
+        assert!((g.alpha(a, 0.0, lmin, lmax) - 0.1).abs() < 1e-12);
+        assert!((g.alpha(a, 10.0, lmin, lmax) - 0.1).abs() < 1e-12);
+        assert!((g.alpha(a, 0.25, lmin, lmax) - 0.55).abs() < 1e-12);
+        assert!((g.alpha(a, 9.75, lmin, lmax) - 0.55).abs() < 1e-12);
+    }
+
+    #[test]
+    fn incremental_readout_matches_full_and_skips_settled_pixels() {
+        let g = SensorGeometry { width: 8, height: 4 };
+        let cfg = CfConfig {
+            alpha_rad_s: 50.0,
+            adaptive: None,
+            ..Default::default()
+        };
+        let mut f = ComplementaryFilter::new(g, cfg).unwrap();
+        let fr = Frame::new(8, 4, 8, 0, 1000, (0..32).map(|i| i * 7).collect()).unwrap();
+        f.frame(&fr).unwrap();
+        let mut inc = Vec::new();
+        assert_eq!(f.readout_log_incremental(500, &mut inc).unwrap(), 32);
+        let e: EventBatch = [Event {
+            t: 600,
+            x: 3,
+            y: 1,
+            polarity: true,
+        }]
+        .into_iter()
+        .collect();
+        f.events(&e).unwrap();
+        let n = f.readout_log_incremental(700, &mut inc).unwrap();
+        assert!(n <= 32);
+        let mut full = Vec::new();
+        f.readout_log(700, &mut full).unwrap();
+        assert_eq!(inc, full);
+        // Much later the pixel has settled: the next readouts touch nothing.
+        f.readout_log_incremental(5_000_000, &mut inc).unwrap();
+        assert_eq!(f.readout_log_incremental(6_000_000, &mut inc).unwrap(), 0);
+        f.readout_log(6_000_000, &mut full).unwrap();
+        for (a, b) in inc.iter().zip(&full) {
+            assert!((a - b).abs() < 1e-5);
+        }
+    }
+}

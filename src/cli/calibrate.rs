@@ -1,0 +1,99 @@
+//! `polfuse calibrate`: contrast thresholds per polarizer channel from frame pairs and events.
+
+use super::reader_args::ReaderArgs;
+use anyhow::Context;
+use clap::Args;
+use polfuse_fusion::calibration::{CalibrationOptions, Calibrator};
+use polfuse_fusion::{LogDomain, Thresholds};
+use polfuse_io::Item;
+use std::path::PathBuf;
+
+/// Arguments of `polfuse calibrate`.
+#[derive(Debug, Args)]
+pub struct CalibrateArgs {
+    /// Recording with frames and events (default: the embedded sample).
+    pub file: Option<PathBuf>,
+    /// Where to save the thresholds (JSON, accepted by `--thresholds FILE`).
+    #[arg(short, long, default_value = "thresholds.json")]
+    pub out: PathBuf,
+    /// Offset of the log domain ln(DN₈ + offset) − ln(exposure_ms) the thresholds are stated in.
+    #[arg(long, default_value_t = 10.0)]
+    pub log_offset: f64,
+    /// Print the result as JSON.
+    #[arg(long)]
+    pub json: bool,
+    #[command(flatten)]
+    pub reader: ReaderArgs,
+}
+
+/// Runs `polfuse calibrate`.
+pub fn run(args: &CalibrateArgs) -> anyhow::Result<()> {
+    let options = args.reader.options()?;
+    let mut r = match &args.file {
+        Some(p) => polfuse_io::open(p, &options).with_context(|| format!("cannot open {}", p.display()))?,
+        None => crate::sample::open(&options)?,
+    };
+    let info = r.info().clone();
+    let domain = LogDomain {
+        offset: args.log_offset,
+        ..LogDomain::default()
+    };
+    let mut cal = Calibrator::new(
+        info.geometry,
+        info.mosaic,
+        CalibrationOptions {
+            domain,
+            ..Default::default()
+        },
+    );
+    let mut started = false;
+    while let Some(item) = r.next_item()? {
+        match item {
+            Item::Events(b) if started => cal.events(&b),
+            Item::Frame(f) => {
+                cal.frame(&f);
+                started = true;
+            }
+            _ => {}
+        }
+    }
+    let c = cal.finish();
+    anyhow::ensure!(
+        c.frame_pairs > 0,
+        "{}: calibration needs at least two frames",
+        info.path.display()
+    );
+    let fallback = Thresholds {
+        domain,
+        ..Thresholds::default()
+    };
+    let thresholds = c.thresholds(&fallback);
+    let doc =
+        serde_json::json!({ "source": info.path.display().to_string(), "calibration": c, "thresholds": thresholds });
+    let text = serde_json::to_string_pretty(&doc)?;
+    polfuse_io::format::atomic::write_atomic(&args.out, text.as_bytes())?;
+    if args.json {
+        println!("{text}");
+        return Ok(());
+    }
+    println!(
+        "{} frame pairs, log domain ln(DN8 + {}) - ln(exposure_ms)",
+        c.frame_pairs, args.log_offset
+    );
+    let fmt = |e: &Option<polfuse_fusion::calibration::Estimate>| match e {
+        Some(e) => format!(
+            "{:.4} ± {:.4} ({} px, {} rejected)",
+            e.value, e.stderr, e.samples, e.rejected
+        ),
+        None => format!(
+            "too few samples (default {})",
+            polfuse_fusion::thresholds::DEFAULT_THRESHOLD
+        ),
+    };
+    for ch in &c.channels {
+        let name = ch.angle_deg.map_or("all pixels".to_string(), |a| format!("{a:>3}°"));
+        println!("{name:>10}  ON {}   OFF {}", fmt(&ch.on), fmt(&ch.off));
+    }
+    println!("saved to {}", args.out.display());
+    Ok(())
+}

@@ -1,0 +1,64 @@
+//! Flags of the complementary filter shared by `eval` and later the fusion commands.
+
+use anyhow::Context;
+use clap::Args;
+use polfuse_fusion::{AdaptiveGain, CfConfig, LogDomain, Thresholds};
+use std::path::PathBuf;
+
+/// Complementary-filter settings.
+#[derive(Debug, Clone, Args)]
+pub struct FilterArgs {
+    /// Crossover frequency α in rad/s (default 2π, i.e. 1 Hz).
+    #[arg(long, default_value_t = 2.0 * std::f64::consts::PI)]
+    pub alpha: f64,
+    /// Constant α instead of the paper's adaptive gain.
+    #[arg(long)]
+    pub no_adaptive_gain: bool,
+    /// Thresholds: a number c (ON = OFF = c, ln units), a JSON file from `polfuse calibrate`, or `auto`
+    /// (calibrate on the data the method is allowed to see). Default 0.25.
+    #[arg(long, value_name = "C|FILE|auto")]
+    pub thresholds: Option<String>,
+    /// Offset of the log domain ln(DN₈ + offset) − ln(exposure_ms).
+    #[arg(long, default_value_t = 10.0)]
+    pub log_offset: f64,
+}
+
+impl FilterArgs {
+    /// The filter settings, and whether thresholds are to be calibrated.
+    pub fn config(&self, mosaic: polfuse_io::MosaicLayout) -> anyhow::Result<(CfConfig, bool)> {
+        let domain = LogDomain {
+            offset: self.log_offset,
+            ..LogDomain::default()
+        };
+        anyhow::ensure!(
+            self.log_offset > 0.0 && self.log_offset.is_finite(),
+            "--log-offset must be positive"
+        );
+        let (mut thresholds, auto) = match self.thresholds.as_deref() {
+            None => (Thresholds::default(), false),
+            Some("auto") => (Thresholds::default(), true),
+            Some(s) => match s.parse::<f64>() {
+                Ok(c) => (Thresholds::uniform(c, c), false),
+                Err(_) => (
+                    Thresholds::load(&PathBuf::from(s)).with_context(|| format!("--thresholds {s}"))?,
+                    false,
+                ),
+            },
+        };
+        if self
+            .thresholds
+            .as_deref()
+            .is_none_or(|s| s == "auto" || s.parse::<f64>().is_ok())
+        {
+            thresholds.domain = domain;
+        }
+        let config = CfConfig {
+            alpha_rad_s: self.alpha,
+            adaptive: (!self.no_adaptive_gain).then(AdaptiveGain::default),
+            thresholds,
+            mosaic,
+            ..CfConfig::default()
+        };
+        Ok((config, auto))
+    }
+}

@@ -1,0 +1,154 @@
+//! The held-out-frame protocol of `cf.md` for real recordings without ground truth: feed the filter every
+//! other frame (even k) plus all events after the first frame; at each held-out frame time (odd k)
+//! compare the filter's log estimate with the log of the held-out frame on the pixels whose log
+//! intensity changed (|L_k − L_{k−1}| > `changed_threshold`); the baseline is a zero-order hold of the
+//! previous fed frame. Errors are per-frame mean absolute log errors over the changed pixels, averaged
+//! over the held-out frames. With `calibrate`, thresholds come from a first pass over the fed frames and
+//! the events only, so the held-out frames never inform the settings.
+
+use polfuse_fusion::calibration::{Calibration, CalibrationOptions, Calibrator};
+use polfuse_fusion::{CfConfig, ComplementaryFilter};
+use polfuse_io::{Item, RecordingReader};
+use serde::Serialize;
+
+/// Settings of the protocol.
+#[derive(Debug, Clone)]
+pub struct HoldoutSettings {
+    pub filter: CfConfig,
+    /// Estimate thresholds from the fed frames first (see the module documentation).
+    pub calibrate: bool,
+    /// A pixel counts as changed when its log differs by more than this between frames k−1 and k.
+    pub changed_threshold: f64,
+}
+
+impl Default for HoldoutSettings {
+    fn default() -> Self {
+        Self {
+            filter: CfConfig::default(),
+            calibrate: false,
+            changed_threshold: 0.15,
+        }
+    }
+}
+
+/// What the protocol reports.
+#[derive(Debug, Clone, Serialize)]
+pub struct HoldoutResult {
+    pub cf_error: f64,
+    pub zoh_error: f64,
+    pub ratio: f64,
+    pub frames_evaluated: usize,
+    pub frames_fed: usize,
+    pub mean_changed_pixels: f64,
+    pub events: u64,
+    pub thresholds_on: [f64; 4],
+    pub thresholds_off: [f64; 4],
+    pub alpha_rad_s: f64,
+    pub adaptive_gain: bool,
+    pub log_offset: f64,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub calibration: Option<Calibration>,
+}
+
+/// Runs the protocol; `open` is called once per pass (twice with calibration).
+pub fn run(
+    mut open: impl FnMut() -> anyhow::Result<Box<dyn RecordingReader>>,
+    settings: &HoldoutSettings,
+) -> anyhow::Result<HoldoutResult> {
+    let mut config = settings.filter.clone();
+    let mut calibration = None;
+    if settings.calibrate {
+        let mut r = open()?;
+        let g = r.info().geometry;
+        let opts = CalibrationOptions {
+            domain: config.thresholds.domain,
+            ..Default::default()
+        };
+        let mut cal = Calibrator::new(g, config.mosaic, opts);
+        let mut k = 0usize;
+        let mut started = false;
+        while let Some(item) = r.next_item()? {
+            match item {
+                Item::Events(b) if started => cal.events(&b),
+                Item::Frame(f) => {
+                    if k % 2 == 0 {
+                        cal.frame(&f);
+                        started = true;
+                    }
+                    k += 1;
+                }
+                _ => {}
+            }
+        }
+        let c = cal.finish();
+        config.thresholds = c.thresholds(&config.thresholds);
+        calibration = Some(c);
+    }
+    let mut r = open()?;
+    let g = r.info().geometry;
+    let mut cf = ComplementaryFilter::new(g, config.clone())?;
+    let domain = config.thresholds.domain;
+    let mut k = 0usize;
+    let mut prev_log: Vec<f32> = Vec::new();
+    let mut zoh_log: Vec<f32> = Vec::new();
+    let mut cur_log = Vec::new();
+    let mut est = Vec::new();
+    let (mut cf_sum, mut zoh_sum, mut evaluated, mut fed, mut changed_sum) = (0.0, 0.0, 0usize, 0usize, 0usize);
+    let mut events = 0u64;
+    while let Some(item) = r.next_item()? {
+        match item {
+            Item::Events(b) if cf.has_frame() => {
+                events += b.len() as u64;
+                cf.events(&b)?;
+            }
+            Item::Frame(f) => {
+                domain.log_frame(&f, &mut cur_log);
+                if k % 2 == 0 {
+                    cf.frame(&f)?;
+                    zoh_log.clone_from(&cur_log);
+                    fed += 1;
+                } else if cf.has_frame() {
+                    cf.readout_log(f.timestamp_us, &mut est)?;
+                    let (mut n, mut e_cf, mut e_zoh) = (0usize, 0.0f64, 0.0f64);
+                    for i in 0..cur_log.len() {
+                        if ((cur_log[i] - prev_log[i]) as f64).abs() > settings.changed_threshold {
+                            n += 1;
+                            e_cf += ((est[i] - cur_log[i]) as f64).abs();
+                            e_zoh += ((zoh_log[i] - cur_log[i]) as f64).abs();
+                        }
+                    }
+                    if n > 0 {
+                        cf_sum += e_cf / n as f64;
+                        zoh_sum += e_zoh / n as f64;
+                        changed_sum += n;
+                        evaluated += 1;
+                    }
+                }
+                std::mem::swap(&mut prev_log, &mut cur_log);
+                k += 1;
+            }
+            _ => {}
+        }
+    }
+    anyhow::ensure!(
+        evaluated > 0,
+        "no held-out frame had changed pixels (frames: {k}); nothing to score"
+    );
+    let (cf_error, zoh_error) = (cf_sum / evaluated as f64, zoh_sum / evaluated as f64);
+    let t = &config.thresholds;
+    Ok(HoldoutResult {
+        cf_error,
+        zoh_error,
+        ratio: cf_error / zoh_error,
+        frames_evaluated: evaluated,
+        frames_fed: fed,
+        mean_changed_pixels: changed_sum as f64 / evaluated as f64,
+        events,
+        thresholds_on: t.channels.map(|c| c.on),
+        thresholds_off: t.channels.map(|c| c.off),
+        alpha_rad_s: config.alpha_rad_s,
+        adaptive_gain: config.adaptive.is_some(),
+        log_offset: domain.offset,
+        calibration,
+    })
+}

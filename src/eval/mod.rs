@@ -1,0 +1,3 @@
+//! Evaluation protocols that score methods against data. See `metrics.md` and `cf.md`.
+
+pub mod holdout;
