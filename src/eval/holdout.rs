@@ -71,7 +71,7 @@ pub fn run(
             match item {
                 Item::Events(b) if started => cal.events(&b),
                 Item::Frame(f) => {
-                    if k % 2 == 0 {
+                    if k.is_multiple_of(2) {
                         cal.frame(&f);
                         started = true;
                     }
@@ -103,7 +103,7 @@ pub fn run(
             }
             Item::Frame(f) => {
                 domain.log_frame(&f, &mut cur_log);
-                if k % 2 == 0 {
+                if k.is_multiple_of(2) {
                     cf.frame(&f)?;
                     zoh_log.clone_from(&cur_log);
                     fed += 1;

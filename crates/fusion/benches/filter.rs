@@ -1,1 +1,245 @@
-fn main() {}
+//! Complementary-filter throughput on one core: events per second on the real street fixture and on a
+//! dense synthetic stream over the whole sensor, and the cost of a frame update, each with a naive peer
+//! in the same run (separate f64 arrays and `f64::exp` per event) for a ratio.
+//!
+//! `cargo bench -p polfuse-fusion --bench filter`
+
+use criterion::{Criterion, Throughput};
+use polfuse_fusion::{CfConfig, ComplementaryFilter};
+use polfuse_io::{EventBatch, Frame, Item, MosaicLayout, ReaderOptions, SensorGeometry};
+use std::hint::black_box;
+use std::time::Instant;
+
+/// The textbook form: one `exp` per event, separate arrays.
+struct NaiveCf {
+    w: usize,
+    l: Vec<f64>,
+    lf: Vec<f64>,
+    t_last: Vec<i64>,
+    alpha: f64,
+    c: f64,
+}
+
+impl NaiveCf {
+    fn new(g: SensorGeometry) -> Self {
+        let n = g.pixels();
+        Self {
+            w: g.width as usize,
+            l: vec![0.0; n],
+            lf: vec![0.0; n],
+            t_last: vec![0; n],
+            alpha: 2.0 * std::f64::consts::PI,
+            c: 0.25,
+        }
+    }
+    fn events(&mut self, b: &EventBatch) {
+        for i in 0..b.len() {
+            let k = b.y[i] as usize * self.w + b.x[i] as usize;
+            let beta = (-self.alpha * (b.t[i] - self.t_last[k]) as f64 * 1e-6).exp();
+            self.l[k] = beta * self.l[k] + (1.0 - beta) * self.lf[k] + if b.polarity[i] { self.c } else { -self.c };
+            self.t_last[k] = b.t[i];
+        }
+    }
+}
+
+fn street() -> Option<(EventBatch, Vec<Frame>)> {
+    let p =
+        std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../../shared/fixtures/real/davis346_street.aedat4");
+    if !p.is_file() {
+        eprintln!("NOTE: shared fixtures absent: the real-recording benchmark is skipped");
+        return None;
+    }
+    let mut r = polfuse_io::open(
+        &p,
+        &ReaderOptions {
+            mosaic: Some(MosaicLayout::None),
+            ..Default::default()
+        },
+    )
+    .unwrap();
+    let (mut ev, mut fr) = (EventBatch::new(), Vec::new());
+    while let Some(i) = r.next_item().unwrap() {
+        match i {
+            Item::Events(b) => ev.extend_from(&b),
+            Item::Frame(f) => fr.push(f),
+            _ => {}
+        }
+    }
+    Some((ev, fr))
+}
+
+/// `reps` copies of `ev`, shifted in time so that the stream stays ordered.
+fn repeat(ev: &EventBatch, reps: usize) -> EventBatch {
+    let span = ev.last_t().unwrap() - ev.first_t().unwrap() + 1;
+    let mut out = EventBatch::with_capacity(ev.len() * reps);
+    for r in 0..reps {
+        for e in ev.iter() {
+            out.push(polfuse_io::Event {
+                t: e.t + r as i64 * span,
+                ..e
+            });
+        }
+    }
+    out
+}
+
+fn time_best(f: &mut dyn FnMut()) -> f64 {
+    (0..5)
+        .map(|_| {
+            let t = Instant::now();
+            f();
+            t.elapsed().as_secs_f64()
+        })
+        .fold(f64::MAX, f64::min)
+}
+
+fn main() {
+    let g = SensorGeometry::DAVIS346;
+    let mut c = Criterion::default().configure_from_args();
+    let (dense, _) = polfuse_io::testing::pattern(g, 0, 10_000_000, 4_000_000, 0, 8, 0, 5);
+    let mut cases = vec![("dense-4M", dense)];
+    let mut frame = Frame::new(
+        g.width,
+        g.height,
+        8,
+        0,
+        500,
+        (0..g.pixels()).map(|i| (i * 7 % 256) as u16).collect(),
+    )
+    .unwrap();
+    if let Some((ev, fr)) = street() {
+        cases.insert(0, ("street-x40", repeat(&ev, 40)));
+        frame = fr[0].clone();
+    }
+    for (name, ev) in &cases {
+        let mut grp = c.benchmark_group(format!("cf-events-{name}"));
+        grp.throughput(Throughput::Elements(ev.len() as u64));
+        grp.bench_function("polfuse", |b| {
+            b.iter_batched_ref(
+                || {
+                    let mut cf = ComplementaryFilter::new(
+                        g,
+                        CfConfig {
+                            mosaic: MosaicLayout::None,
+                            ..Default::default()
+                        },
+                    )
+                    .unwrap();
+                    cf.frame(&Frame {
+                        timestamp_us: ev.t[0] - 1,
+                        ..frame.clone()
+                    })
+                    .unwrap();
+                    cf
+                },
+                |cf| cf.events(ev).unwrap(),
+                criterion::BatchSize::LargeInput,
+            )
+        });
+        grp.bench_function("naive", |b| {
+            b.iter_batched_ref(|| NaiveCf::new(g), |n| n.events(ev), criterion::BatchSize::LargeInput)
+        });
+        grp.finish();
+    }
+    let mut grp = c.benchmark_group("cf-frame-update-346x260");
+    grp.bench_function("polfuse", |b| {
+        let mut cf = ComplementaryFilter::new(
+            g,
+            CfConfig {
+                mosaic: MosaicLayout::None,
+                ..Default::default()
+            },
+        )
+        .unwrap();
+        let mut t = 0;
+        b.iter(|| {
+            t += 40_000;
+            cf.frame(&Frame {
+                timestamp_us: t,
+                exposure_start_us: t - 250,
+                exposure_end_us: t + 250,
+                ..frame.clone()
+            })
+            .unwrap();
+        })
+    });
+    grp.finish();
+    c.final_summary();
+    println!("\nsame-run best of 5, one core:");
+    for (name, ev) in &cases {
+        let mut chunks = ev.clone();
+        let mut batches = Vec::new();
+        while !chunks.is_empty() {
+            batches.push(chunks.split_first(8192));
+        }
+        let fresh = || {
+            let mut f = ComplementaryFilter::new(
+                g,
+                CfConfig {
+                    mosaic: MosaicLayout::None,
+                    ..Default::default()
+                },
+            )
+            .unwrap();
+            f.frame(&Frame {
+                timestamp_us: ev.t[0] - 1,
+                ..frame.clone()
+            })
+            .unwrap();
+            f
+        };
+        // Filters are built before the clock starts: only event processing is timed.
+        let mut t_ours = f64::MAX;
+        let mut t_naive = f64::MAX;
+        for _ in 0..3 {
+            let mut pool: Vec<ComplementaryFilter> = (0..5).map(|_| fresh()).collect();
+            t_ours = t_ours.min(time_best(&mut || {
+                let mut f = pool.pop().unwrap_or_else(fresh);
+                for b in &batches {
+                    f.events(b).unwrap();
+                }
+                black_box(f.log_at(0, ev.t[0]));
+            }));
+            let mut naive_pool: Vec<NaiveCf> = (0..5).map(|_| NaiveCf::new(g)).collect();
+            t_naive = t_naive.min(time_best(&mut || {
+                let mut n = naive_pool.pop().unwrap_or_else(|| NaiveCf::new(g));
+                for b in &batches {
+                    n.events(b);
+                }
+                black_box(n.l[0]);
+            }));
+        }
+        let n = ev.len() as f64;
+        println!(
+            "  {name:>11}: polfuse {:6.1} Mev/s, naive {:6.1} Mev/s, time ratio polfuse/naive = {:.2} (8192-event batches)",
+            n / t_ours / 1e6,
+            n / t_naive / 1e6,
+            t_ours / t_naive
+        );
+    }
+    let mut cf = ComplementaryFilter::new(
+        g,
+        CfConfig {
+            mosaic: MosaicLayout::None,
+            ..Default::default()
+        },
+    )
+    .unwrap();
+    let mut t = 0;
+    let per_frame = time_best(&mut || {
+        for _ in 0..20 {
+            t += 40_000;
+            cf.frame(&Frame {
+                timestamp_us: t,
+                exposure_start_us: t - 250,
+                exposure_end_us: t + 250,
+                ..frame.clone()
+            })
+            .unwrap();
+        }
+    }) / 20.0;
+    println!(
+        "  frame update 346x260: {:.0} µs (incl. the frame copy)",
+        per_frame * 1e6
+    );
+}

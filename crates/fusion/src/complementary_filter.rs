@@ -12,6 +12,8 @@
 //! backwards is an error, never a silent reset.
 
 use crate::error::{Error, Result};
+#[cfg(test)]
+use crate::log_domain::LogDomain;
 use crate::thresholds::Thresholds;
 use polfuse_io::{EventBatch, Frame, MosaicLayout, SensorGeometry};
 use std::f64::consts::PI;
@@ -91,16 +93,24 @@ struct Pixel {
     c_off: f32,
 }
 
-/// exp(−x) for x ≥ 0: a 4th-order series below 0.03 (error < 2.1e-10), `exp` above.
+/// exp(−x) for x ≥ 0, branch-free and without libm (real per-pixel Δt makes any branch unpredictable,
+/// and `exp` dominated the event path on real data). With y = −x·log₂e rounded to n by the 1.5·2⁵²
+/// trick, exp(−x) = 2ⁿ·e^g, g = (y − n)·ln 2 ∈ [−ln2/2, ln2/2], e^g from a degree-7 series in Estrin
+/// form (relative error < 1e-8) and 2ⁿ from the exponent bits. Below 2^−1020 the result is that tiny
+/// constant rather than 0, which no state can tell apart.
 #[inline(always)]
 pub fn decay(x: f64) -> f64 {
-    if x < 0.03 {
-        1.0 - x * (1.0 - x * (0.5 - x * (1.0 / 6.0 - x * (1.0 / 24.0))))
-    } else if x < 700.0 {
-        (-x).exp()
-    } else {
-        0.0
-    }
+    const SHIFT: f64 = 6_755_399_441_055_744.0; // 1.5·2⁵²: adding it rounds to an integer
+    let y = (-x * std::f64::consts::LOG2_E).max(-1020.0);
+    let t = y + SHIFT;
+    let n = t - SHIFT;
+    let g = (y - n) * std::f64::consts::LN_2;
+    let g2 = g * g;
+    let p = (1.0 + g)
+        + g2 * (0.5 + g * (1.0 / 6.0))
+        + g2 * g2 * ((1.0 / 24.0 + g * (1.0 / 120.0)) + g2 * (1.0 / 720.0 + g * (1.0 / 5040.0)));
+    let k = t.to_bits() as i64 - SHIFT.to_bits() as i64;
+    p * f64::from_bits(((k + 1023) as u64) << 52)
 }
 
 /// The filter over a whole sensor.
@@ -113,8 +123,14 @@ pub struct ComplementaryFilter {
     exposure_term: f64,
     has_frame: bool,
     log_scratch: Vec<f32>,
+    /// Pixels still settling after the last frame or readout (deduplicated).
     active: Vec<u32>,
     is_active: Vec<bool>,
+    /// Pixels hit by events since the last incremental readout, with repeats (a sequential push keeps
+    /// the event path cheap); folded into `active` at readout. Past `pixels()` entries it is dropped and
+    /// `all_dirty` set instead, which bounds its memory.
+    touched: Vec<u32>,
+    all_dirty: bool,
     events_seen: u64,
 }
 
@@ -136,7 +152,6 @@ impl ComplementaryFilter {
                 p.c_on = c.on as f32;
                 p.c_off = c.off as f32;
                 p.alpha = (config.alpha_rad_s * 1e-6) as f32;
-                p.t_last = i64::MIN;
             }
         }
         Ok(Self {
@@ -148,6 +163,8 @@ impl ComplementaryFilter {
             log_scratch: Vec::new(),
             active: Vec::new(),
             is_active: vec![false; geometry.pixels()],
+            touched: Vec::new(),
+            all_dirty: false,
             events_seen: 0,
             config,
         })
@@ -193,35 +210,62 @@ impl ComplementaryFilter {
     pub fn events(&mut self, batch: &EventBatch) -> Result<()> {
         let Some(first) = batch.first_t() else { return Ok(()) };
         self.check_time(first, "event")?;
-        if !batch.is_time_ordered() {
-            let i = batch.t.windows(2).position(|w| w[1] < w[0]).expect("unordered pair") + 1;
-            return Err(Error::TimeWentBackwards {
-                what: "event",
-                t_us: batch.t[i],
-                last_us: batch.t[i - 1],
-            });
+        // Sign bits of the successive differences, OR-ed: vectorises even on baseline x86-64.
+        let n = batch.len();
+        let backwards = batch.t[1..]
+            .iter()
+            .zip(&batch.t[..n - 1])
+            .fold(0u64, |acc, (&b, &a)| acc | (b.wrapping_sub(a) as u64 >> 63));
+        // The flag can also fire on an overflowing difference (times ±2⁶³ apart); re-check exactly. A
+        // backwards pair that far apart could slip through, and Δt is clamped at 0 below for that case.
+        if backwards != 0 {
+            if let Some(i) = batch.t.windows(2).position(|w| w[1] < w[0]) {
+                return Err(Error::TimeWentBackwards {
+                    what: "event",
+                    t_us: batch.t[i + 1],
+                    last_us: batch.t[i],
+                });
+            }
         }
         let (w, h) = (self.geometry.width, self.geometry.height);
-        if let Some(i) = (0..batch.len()).find(|&i| batch.x[i] >= w || batch.y[i] >= h) {
+        // Validate the whole batch first (branch-free, vectorised) so that a bad batch changes nothing.
+        let inside = batch
+            .x
+            .iter()
+            .zip(&batch.y)
+            .fold(true, |ok, (&x, &y)| ok & (x < w) & (y < h));
+        if !inside {
+            let i = (0..batch.len())
+                .find(|&i| batch.x[i] >= w || batch.y[i] >= h)
+                .expect("an outside event");
             return Err(Error::Size(format!(
                 "event at ({}, {}) outside the {w}x{h} sensor",
                 batch.x[i], batch.y[i]
             )));
         }
         let w = w as usize;
+        let track = !self.all_dirty && self.touched.len() + batch.len() <= self.px.len();
+        if !track {
+            self.all_dirty = true;
+            self.touched.clear();
+        }
         for i in 0..batch.len() {
             let idx = batch.y[i] as usize * w + batch.x[i] as usize;
             let t = batch.t[i];
             let p = &mut self.px[idx];
-            let dt = if p.t_last == i64::MIN { 0 } else { t - p.t_last };
-            let beta = decay(p.alpha as f64 * dt as f64);
+            let beta = decay(p.alpha as f64 * t.saturating_sub(p.t_last).max(0) as f64);
             let step = if batch.polarity[i] { p.c_on } else { -p.c_off };
             p.l = beta * p.l + (1.0 - beta) * p.lf as f64 + step as f64;
             p.t_last = t;
-            if !self.is_active[idx] {
-                self.is_active[idx] = true;
-                self.active.push(idx as u32);
-            }
+        }
+        if track {
+            self.touched.extend(
+                batch
+                    .x
+                    .iter()
+                    .zip(&batch.y)
+                    .map(|(&x, &y)| (y as usize * w + x as usize) as u32),
+            );
         }
         self.events_seen += batch.len() as u64;
         self.t_latest = batch.t[batch.len() - 1];
@@ -249,11 +293,9 @@ impl ComplementaryFilter {
         for (p, &new) in self.px.iter_mut().zip(&lf) {
             if first {
                 p.l = new as f64;
-            } else if p.t_last != i64::MIN {
+            } else {
                 let beta = decay(p.alpha as f64 * (t - p.t_last) as f64);
                 p.l = beta * p.l + (1.0 - beta) * p.lf as f64;
-            } else {
-                p.l = p.lf as f64;
             }
             p.t_last = t;
             p.lf = new;
@@ -266,6 +308,8 @@ impl ComplementaryFilter {
         self.active.clear();
         self.active.extend(0..self.px.len() as u32);
         self.is_active.iter_mut().for_each(|a| *a = true);
+        self.touched.clear();
+        self.all_dirty = false;
         Ok(())
     }
 
@@ -278,9 +322,6 @@ impl ComplementaryFilter {
     #[inline]
     pub fn log_at(&self, idx: usize, t: i64) -> f64 {
         let p = &self.px[idx];
-        if p.t_last == i64::MIN {
-            return p.l;
-        }
         let beta = decay(p.alpha as f64 * (t - p.t_last).max(0) as f64);
         beta * p.l + (1.0 - beta) * p.lf as f64
     }
@@ -303,6 +344,18 @@ impl ComplementaryFilter {
             out.extend((0..self.px.len()).map(|i| self.log_at(i, t) as f32));
             return Ok(self.px.len());
         }
+        if std::mem::take(&mut self.all_dirty) {
+            self.active.clear();
+            self.active.extend(0..self.px.len() as u32);
+            self.is_active.iter_mut().for_each(|a| *a = true);
+        }
+        for &idx in &self.touched {
+            if !self.is_active[idx as usize] {
+                self.is_active[idx as usize] = true;
+                self.active.push(idx);
+            }
+        }
+        self.touched.clear();
         let tol = self.config.settle_tolerance;
         let mut keep = 0;
         let n = self.active.len();
@@ -321,9 +374,13 @@ impl ComplementaryFilter {
         Ok(n)
     }
 
-    /// Pixels that an incremental readout would touch now.
+    /// Pixels that an incremental readout would touch now (an upper bound while events are pending).
     pub fn active_pixels(&self) -> usize {
-        self.active.len()
+        if self.all_dirty {
+            self.px.len()
+        } else {
+            self.active.len() + self.touched.len()
+        }
     }
 
     /// Linear estimate (8-bit-scaled DN, ≥ 0) of every pixel at `t`.
@@ -368,8 +425,17 @@ mod tests {
 
     #[test]
     fn decay_matches_exp() {
-        for x in [0.0, 1e-9, 1e-4, 0.01, 0.0299, 0.03, 0.5, 10.0, 800.0] {
-            assert!((decay(x) - (-x).exp()).abs() < 3e-10, "{x}");
+        for x in [0.0, 1e-12, 1e-9, 1e-4, 0.01, 0.0299, 0.03, 0.5, 1.0, 10.0, 100.0, 690.0] {
+            let (got, want) = (decay(x), (-x).exp());
+            assert!((got / want - 1.0).abs() < 1e-8, "{x}: {got} vs {want}");
+        }
+        assert_eq!(decay(0.0), 1.0);
+        for x in [800.0, 1e12, f64::INFINITY] {
+            assert!((0.0..1e-300).contains(&decay(x)), "{x}");
+        }
+        for k in 0..200_000 {
+            let x = k as f64 * 1e-4;
+            assert!((decay(x) / (-x).exp() - 1.0).abs() < 1e-8, "{x}");
         }
     }
 

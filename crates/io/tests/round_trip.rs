@@ -273,3 +273,76 @@ fn rpg_text_folder_reads_events_and_images() {
         assert_eq!(fr2[1].timestamp_us, frames[1].timestamp_us);
     }
 }
+
+#[test]
+fn jaer_written_aedat4_is_bottom_left_with_10_bit_frames() {
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("jaer.aedat4");
+    let (ev, frames) = pattern(G, 0, 200_000, 1_000, 2, 10, 1_000, 31);
+    // Store the data as jAER does: rows counted from the bottom.
+    let mut stored = ev.clone();
+    stored.y.iter_mut().for_each(|y| *y = G.height - 1 - *y);
+    let mut w = Aedat4Writer::create(
+        &path,
+        G,
+        WriterOptions {
+            module: "jAER".into(),
+            ..Default::default()
+        },
+    )
+    .unwrap();
+    w.write_events(&stored).unwrap();
+    for f in &frames {
+        let mut flipped = f.clone();
+        for y in 0..G.height as usize {
+            let src = (G.height as usize - 1 - y) * G.width as usize;
+            flipped.pixels[y * G.width as usize..(y + 1) * G.width as usize]
+                .copy_from_slice(&f.pixels[src..src + G.width as usize]);
+        }
+        w.write_frame(&flipped).unwrap();
+    }
+    w.finish().unwrap();
+    let mut r = polfuse_io::open(&path, &opts()).unwrap();
+    assert_eq!(
+        r.info().event_orientation,
+        polfuse_io::Orientation {
+            flip_x: false,
+            flip_y: true
+        }
+    );
+    let (ev2, fr2, _) = common::collect(&read_all(r.as_mut()).unwrap());
+    assert_eq!(ev2, ev);
+    assert_eq!(fr2[1].pixels, frames[1].pixels);
+    assert_eq!(fr2[1].bit_depth, 10);
+}
+
+#[test]
+fn aedat2_skips_imu_words_and_external_events() {
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("x.aedat");
+    let (ev, _) = pattern(G, 1_000, 10_000, 200, 0, 8, 0, 32);
+    let mut w = Aedat2Writer::new(&path, G, "eu.seebetter.ini.chips.davis.Davis346B");
+    w.write_events(&ev).unwrap();
+    w.finish().unwrap();
+    let data = std::fs::read(&path).unwrap();
+    let body = data.len() - 200 * 8;
+    let (head, records) = data.split_at(body);
+    let mut out = head.to_vec();
+    for (k, rec) in records.chunks_exact(8).enumerate() {
+        out.extend_from_slice(rec);
+        if k % 10 == 0 {
+            let t = &rec[4..8];
+            // Seven IMU words (type 11 with bit 31) and one external DVS event (bit 10), same timestamp.
+            for i in 0..7u32 {
+                out.extend_from_slice(&(0x8000_0C00u32 | (i << 28) | (0x1234 << 12)).to_be_bytes());
+                out.extend_from_slice(t);
+            }
+            out.extend_from_slice(&((3u32 << 22) | (5u32 << 12) | (1 << 10)).to_be_bytes());
+            out.extend_from_slice(t);
+        }
+    }
+    let mut r = open_bytes("x.aedat", out, &opts()).unwrap();
+    let (ev2, fr2, _) = common::collect(&read_all(r.as_mut()).unwrap());
+    assert_eq!(ev2, ev);
+    assert!(fr2.is_empty());
+}

@@ -131,7 +131,14 @@ fn escape(s: &str) -> String {
 }
 
 /// Builds the infoNode XML for an events stream (id 0) and a frames stream (id 1).
-pub fn info_node_xml(width: u16, height: u16, compression: Compression, source: &str, mosaic: Option<&str>) -> String {
+pub fn info_node_xml(
+    width: u16,
+    height: u16,
+    compression: Compression,
+    source: &str,
+    module: &str,
+    mosaic: Option<&str>,
+) -> String {
     let mut x =
         String::from("<dv version=\"2.0\">\n    <node name=\"outInfo\" path=\"/mainloop/Recorder/outInfo/\">\n");
     for (id, ident, out, desc) in [
@@ -141,7 +148,7 @@ pub fn info_node_xml(width: u16, height: u16, compression: Compression, source: 
         x += &format!("        <node name=\"{id}\" path=\"/mainloop/Recorder/outInfo/{id}/\">\n");
         for (k, v) in [
             ("compression", compression.name()),
-            ("originalModuleName", "polfuse"),
+            ("originalModuleName", module),
             ("originalOutputName", out),
             ("typeDescription", desc),
             ("typeIdentifier", ident),
@@ -192,7 +199,14 @@ mod tests {
 
     #[test]
     fn header_round_trip() {
-        let xml = info_node_xml(346, 260, Compression::Lz4, "test & <sim>", Some("90,45,135,0"));
+        let xml = info_node_xml(
+            346,
+            260,
+            Compression::Lz4,
+            "test & <sim>",
+            "polfuse",
+            Some("90,45,135,0"),
+        );
         let (buf, field) = encode(Compression::Lz4, 12345, &xml);
         assert_eq!(i64::from_le_bytes(buf[field..field + 8].try_into().unwrap()), 12345);
         let h = decode(&buf).unwrap();

@@ -21,6 +21,9 @@ pub struct WriterOptions {
     pub source: String,
     /// Polarizer layout recorded in the infoNode (`polarizerMosaic`), or None for a plain DAVIS.
     pub mosaic: Option<MosaicLayout>,
+    /// `originalModuleName` of the streams. Readers treat "jAER" as a bottom-left source with 10-bit
+    /// samples in 16-bit frames, so only set that when the data is laid out that way (tests, exchange).
+    pub module: String,
 }
 
 impl Default for WriterOptions {
@@ -30,6 +33,7 @@ impl Default for WriterOptions {
             events_per_packet: 8192,
             source: "polfuse".into(),
             mosaic: None,
+            module: "polfuse".into(),
         }
     }
 }
@@ -58,6 +62,7 @@ impl Aedat4Writer {
             geometry.height,
             options.compression,
             &options.source,
+            &options.module,
             mosaic.as_deref(),
         );
         // Write a non-default placeholder so the field is present; patched in `finish`.
