@@ -6,6 +6,7 @@ pub mod eval;
 pub mod filter_args;
 pub mod info;
 pub mod reader_args;
+pub mod simulate;
 
 use clap::{Parser, Subcommand};
 
@@ -27,6 +28,8 @@ pub enum Command {
     Info(info::InfoArgs),
     /// Estimate ON/OFF contrast thresholds per polarizer channel and save them for `--thresholds FILE`.
     Calibrate(calibrate::CalibrateArgs),
+    /// Simulate a PDAVIS recording with exact ground truth (see --list for the scenes).
+    Simulate(simulate::SimulateArgs),
     /// Score a method on a recording (real-data protocol: hold out every other frame).
     Eval(eval::EvalArgs),
 }
@@ -53,5 +56,6 @@ pub fn run(cli: Cli) -> anyhow::Result<()> {
         Command::Info(a) => info::run(&a),
         Command::Eval(a) => eval::run(&a),
         Command::Calibrate(a) => calibrate::run(&a),
+        Command::Simulate(a) => simulate::run(&a),
     }
 }

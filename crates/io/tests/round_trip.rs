@@ -92,6 +92,22 @@ fn aedat4_16_bit_frames_and_seek_on_own_file() {
     assert_eq!(fr2.len(), 4);
     assert_eq!(fr2[1].pixels, frames[1].pixels);
     assert_eq!(fr2[1].bit_depth, 16, "16-bit container from a non-jAER writer");
+    // With the bit depth recorded, 10-bit frames come back as 10-bit.
+    let p10 = dir.path().join("x10.aedat4");
+    let mut w = Aedat4Writer::create(
+        &p10,
+        G,
+        WriterOptions {
+            frame_bit_depth: Some(10),
+            ..Default::default()
+        },
+    )
+    .unwrap();
+    w.write_frame(&frames[0]).unwrap();
+    w.finish().unwrap();
+    let mut r = polfuse_io::open(&p10, &opts()).unwrap();
+    let (_, fr3, _) = common::collect(&read_all(r.as_mut()).unwrap());
+    assert_eq!(fr3[0], frames[0]);
     let mut rec = polfuse_io::Recording::open(&path, &opts()).unwrap();
     rec.seek(500_000).unwrap();
     let (ev3, _, _) = common::collect(&rec.collect::<Result<Vec<_>, _>>().unwrap());

@@ -448,6 +448,14 @@ impl E2pdWriter {
         Ok(())
     }
 
+    /// Drops ground-truth samples that are not at a frame time, then writes the file.
+    pub fn finish_frame_truth_only(mut self) -> Result<()> {
+        let frames = std::mem::take(&mut self.frame_t);
+        self.truth.retain(|t| frames.binary_search(&t.timestamp_us).is_ok());
+        self.frame_t = frames;
+        self.finish()
+    }
+
     /// Writes the file.
     pub fn finish(mut self) -> Result<()> {
         let origin = self.origin_us.unwrap_or(0);

@@ -40,6 +40,8 @@ pub struct StreamDesc {
     pub original_module: String,
     /// polfuse extension: the polarizer layout of a PDAVIS stream (`polarizerMosaic`).
     pub mosaic: Option<String>,
+    /// polfuse extension: significant bits of 16-bit frame samples (`frameBitDepth`).
+    pub frame_bits: Option<u8>,
 }
 
 /// The decoded IOHeader.
@@ -114,6 +116,10 @@ pub fn parse_info_node(xml: &str) -> Result<Vec<StreamDesc>, String> {
             source: info.and_then(|i| attr(i, "source")).unwrap_or("").to_string(),
             original_module: attr(node, "originalModuleName").unwrap_or("").to_string(),
             mosaic: info.and_then(|i| attr(i, "polarizerMosaic")).map(str::to_string),
+            frame_bits: info
+                .and_then(|i| attr(i, "frameBitDepth"))
+                .and_then(|v| v.trim().parse().ok())
+                .filter(|b| (1..=16).contains(b)),
             identifier,
         });
     }
@@ -138,6 +144,7 @@ pub fn info_node_xml(
     source: &str,
     module: &str,
     mosaic: Option<&str>,
+    frame_bits: Option<u8>,
 ) -> String {
     let mut x =
         String::from("<dv version=\"2.0\">\n    <node name=\"outInfo\" path=\"/mainloop/Recorder/outInfo/\">\n");
@@ -167,6 +174,9 @@ pub fn info_node_xml(
                 "                <attr key=\"polarizerMosaic\" type=\"string\">{}</attr>\n",
                 escape(m)
             );
+        }
+        if let (1, Some(b)) = (id, frame_bits) {
+            x += &format!("                <attr key=\"frameBitDepth\" type=\"int\">{b}</attr>\n");
         }
         x += "                <attr key=\"tsOffset\" type=\"long\">0</attr>\n            </node>\n        </node>\n";
     }
@@ -206,6 +216,7 @@ mod tests {
             "test & <sim>",
             "polfuse",
             Some("90,45,135,0"),
+            Some(10),
         );
         let (buf, field) = encode(Compression::Lz4, 12345, &xml);
         assert_eq!(i64::from_le_bytes(buf[field..field + 8].try_into().unwrap()), 12345);
@@ -217,5 +228,6 @@ mod tests {
         assert_eq!(h.streams[1].size_y, Some(260));
         assert_eq!(h.streams[0].source, "test & <sim>");
         assert_eq!(h.streams[0].mosaic.as_deref(), Some("90,45,135,0"));
+        assert_eq!((h.streams[0].frame_bits, h.streams[1].frame_bits), (None, Some(10)));
     }
 }

@@ -140,6 +140,11 @@ impl Aedat4Reader {
             .find(|s| !s.source.is_empty())
             .map(|s| format!("{} ({})", s.source, s.original_module))
             .unwrap_or_default();
+        let gray16_bits = io
+            .streams
+            .iter()
+            .find_map(|s| s.frame_bits)
+            .unwrap_or(if jaer { 10 } else { 16 });
         let info = RecordingInfo {
             format: Format::Aedat4,
             path,
@@ -157,7 +162,7 @@ impl Aedat4Reader {
             streams: io.streams,
             packets_start,
             data_table_pos: io.data_table_pos,
-            gray16_bits: if jaer { 10 } else { 16 },
+            gray16_bits,
             frames: options.frames,
             orderer: TimeOrderer::new(options.max_frame_lag_us, options.max_batch_events),
             max_lag_us: options.max_frame_lag_us,

@@ -24,6 +24,8 @@ pub struct WriterOptions {
     /// `originalModuleName` of the streams. Readers treat "jAER" as a bottom-left source with 10-bit
     /// samples in 16-bit frames, so only set that when the data is laid out that way (tests, exchange).
     pub module: String,
+    /// Significant bits of the frames, recorded for 16-bit storage (`frameBitDepth`), e.g. 10 for APS.
+    pub frame_bit_depth: Option<u8>,
 }
 
 impl Default for WriterOptions {
@@ -34,6 +36,7 @@ impl Default for WriterOptions {
             source: "polfuse".into(),
             mosaic: None,
             module: "polfuse".into(),
+            frame_bit_depth: None,
         }
     }
 }
@@ -64,6 +67,7 @@ impl Aedat4Writer {
             &options.source,
             &options.module,
             mosaic.as_deref(),
+            options.frame_bit_depth,
         );
         // Write a non-default placeholder so the field is present; patched in `finish`.
         let (hdr, field) = header::encode(options.compression, i64::MAX, &xml);
@@ -139,6 +143,12 @@ impl Aedat4Writer {
             return Err(Error::InvalidData(format!(
                 "frame of {}x{} on a {}x{} sensor",
                 frame.width, frame.height, self.geometry.width, self.geometry.height
+            )));
+        }
+        if self.options.frame_bit_depth.is_some_and(|b| frame.bit_depth > b) {
+            return Err(Error::InvalidData(format!(
+                "a {}-bit frame in a file declared {:?}-bit",
+                frame.bit_depth, self.options.frame_bit_depth
             )));
         }
         let payload = packet::encode_frame(frame);

@@ -1,0 +1,315 @@
+//! Named, deterministic (per seed) scenes with their sensor settings, for tests, benchmarks and training.
+
+use crate::aps::ApsConfig;
+use crate::dvs::DvsConfig;
+use crate::error::{Error, Result};
+use crate::rng::Rng;
+use crate::scene::image::ImageScene;
+use crate::scene::procedural::{Material, Object, ProceduralScene, Shape, Sky, Texture};
+use crate::scene::{Camera, Rect, Scene};
+use polfuse_io::{MosaicLayout, SensorGeometry};
+use std::f64::consts::{FRAC_PI_2, PI};
+use std::path::Path;
+
+/// A scene with the sensor settings it is meant to be seen with.
+pub struct Preset {
+    pub name: String,
+    pub description: &'static str,
+    pub scene: Box<dyn Scene>,
+    pub dvs: DvsConfig,
+    pub aps: ApsConfig,
+}
+
+/// Names and one-line descriptions of the procedural presets.
+pub const PRESETS: &[(&str, &str)] = &[
+    ("static", "camera and scene still: only sensor noise changes"),
+    (
+        "slow-pan",
+        "textured scene with polarized objects, camera panning at 20 px/s",
+    ),
+    (
+        "fast-motion",
+        "camera panning at 400 px/s with shake over a polarized scene",
+    ),
+    (
+        "hdr",
+        "dark (0.003) and bright (30) regions spanning 10^4, polarized objects crossing both",
+    ),
+    (
+        "polarized-objects",
+        "highly polarized windows, spheres and a rotating polarizer on a low-DoLP background",
+    ),
+    (
+        "mixed",
+        "still camera over a static street-like background with passing cars (like the real fixture)",
+    ),
+    ("low-light", "the mixed scene at 2 % light with strong shot noise"),
+];
+
+fn background(seed: u64, base: f64) -> Texture {
+    Texture::new(base, 0.6, 24.0, seed)
+}
+
+fn car(x: f64, y: f64, vx: f64, body: f64, rng: &mut Rng) -> Vec<Object> {
+    let n = 1.4 + 0.2 * rng.uniform();
+    let incidence = (50.0 + 15.0 * rng.uniform()).to_radians();
+    vec![
+        Object {
+            shape: Shape::Rect {
+                half_w: 34.0,
+                half_h: 13.0,
+            },
+            material: Material::Sphere {
+                intensity: body,
+                n,
+                specular: 0.0,
+            },
+            pos0: (x, y),
+            velocity: (vx, 0.0),
+        },
+        Object {
+            shape: Shape::Rect {
+                half_w: 18.0,
+                half_h: 6.0,
+            },
+            material: Material::Window {
+                interior: 0.05,
+                sky: 1.6,
+                n: 1.5,
+                incidence,
+                normal_azimuth: FRAC_PI_2,
+            },
+            pos0: (x, y - 9.0),
+            velocity: (vx, 0.0),
+        },
+        Object {
+            shape: Shape::Disk { radius: 5.0 },
+            material: Material::Matte { intensity: 0.03 },
+            pos0: (x - 20.0, y + 13.0),
+            velocity: (vx, 0.0),
+        },
+        Object {
+            shape: Shape::Disk { radius: 5.0 },
+            material: Material::Matte { intensity: 0.03 },
+            pos0: (x + 20.0, y + 13.0),
+            velocity: (vx, 0.0),
+        },
+    ]
+}
+
+fn sphere(x: f64, y: f64, r: f64, v: (f64, f64)) -> Object {
+    Object {
+        shape: Shape::Disk { radius: r },
+        material: Material::Sphere {
+            intensity: 0.5,
+            n: 1.5,
+            specular: 0.9,
+        },
+        pos0: (x, y),
+        velocity: v,
+    }
+}
+
+fn polarizer(x: f64, y: f64, r: f64, omega: f64) -> Object {
+    Object {
+        shape: Shape::Disk { radius: r },
+        material: Material::Polarizer {
+            intensity: 0.3,
+            dolp: 0.95,
+            aolp0: 0.0,
+            omega,
+        },
+        pos0: (x, y),
+        velocity: (0.0, 0.0),
+    }
+}
+
+fn sky(g: SensorGeometry, brightness: f64) -> Sky {
+    Sky {
+        horizon_y: g.height as f64 * 0.28,
+        brightness,
+        p_max: 0.75,
+        gamma_left: 40f64.to_radians(),
+        gamma_right: 100f64.to_radians(),
+        width: g.width as f64,
+        sun_azimuth: 0.3,
+    }
+}
+
+fn procedural(g: SensorGeometry, seed: u64, base: f64) -> ProceduralScene {
+    ProceduralScene {
+        background: background(seed, base),
+        background_dolp: 0.03,
+        glare: None,
+        sky: None,
+        objects: Vec::new(),
+        camera: Camera {
+            center: (g.width as f64 / 2.0, g.height as f64 / 2.0),
+            ..Camera::default()
+        },
+        size: (g.width as f64, g.height as f64),
+    }
+}
+
+/// Builds a preset by name: one of [`PRESETS`], or `image:PATH` for an image-based scene over a raw
+/// IMX250MZR-layout mosaic (slow pan and roll).
+pub fn preset(name: &str, seed: u64, g: SensorGeometry) -> Result<Preset> {
+    let mut rng = Rng::new(seed, 10);
+    let (w, h) = (g.width as f64, g.height as f64);
+    let mut dvs = DvsConfig::default();
+    let mut aps = ApsConfig::default();
+    if let Some(path) = name.strip_prefix("image:") {
+        let mut s = ImageScene::from_mosaic_png(Path::new(path), MosaicLayout::E2P, 2)?;
+        let (tw, th) = s.texture_size();
+        s.size = (w, h);
+        s.scale = (w / tw as f64).max(h / th as f64) * 1.3;
+        s.origin = (-(tw as f64 * s.scale - w) / 2.0, -(th as f64 * s.scale - h) / 2.0);
+        s.camera = Camera {
+            pan_px_s: (12.0, 4.0),
+            roll_rad_s: 0.05,
+            center: (w / 2.0, h / 2.0),
+            ..Camera::default()
+        };
+        return Ok(Preset {
+            name: name.into(),
+            description: "image-based: real polarization mosaic under a slow pan and roll",
+            scene: Box::new(s),
+            dvs,
+            aps,
+        });
+    }
+    let (description, scene): (&str, ProceduralScene) = match name {
+        "static" => {
+            let mut s = procedural(g, seed, 0.35);
+            s.objects = vec![
+                sphere(0.3 * w, 0.5 * h, 40.0, (0.0, 0.0)),
+                polarizer(0.75 * w, 0.4 * h, 30.0, 0.0),
+            ];
+            s.objects.extend(car(0.6 * w, 0.75 * h, 0.0, 0.4, &mut rng));
+            ("", s)
+        }
+        "slow-pan" => {
+            let mut s = procedural(g, seed, 0.35);
+            s.objects = vec![
+                sphere(0.3 * w, 0.5 * h, 40.0, (0.0, 0.0)),
+                polarizer(0.75 * w, 0.4 * h, 30.0, 0.0),
+            ];
+            s.camera.pan_px_s = (20.0, 0.0);
+            ("", s)
+        }
+        "fast-motion" => {
+            let mut s = procedural(g, seed, 0.35);
+            s.objects = vec![
+                sphere(0.3 * w, 0.5 * h, 40.0, (0.0, 0.0)),
+                polarizer(0.75 * w, 0.4 * h, 30.0, 0.0),
+            ];
+            s.objects.extend(car(0.6 * w, 0.75 * h, 0.0, 0.4, &mut rng));
+            s.camera.pan_px_s = (400.0, 0.0);
+            s.camera.shake_px = 3.0;
+            s.camera.shake_hz = 8.0;
+            aps.exposure_us = 10_000;
+            ("", s)
+        }
+        "hdr" => {
+            let mut s = procedural(g, seed, 0.003);
+            s.glare = Some((
+                Rect {
+                    x0: 0.5 * w,
+                    y0: 0.0,
+                    x1: w,
+                    y1: h,
+                },
+                30.0,
+            ));
+            s.objects = vec![
+                Object {
+                    shape: Shape::Disk { radius: 28.0 },
+                    material: Material::Polarizer {
+                        intensity: 0.02,
+                        dolp: 0.9,
+                        aolp0: 0.3,
+                        omega: 2.0,
+                    },
+                    pos0: (0.2 * w, 0.3 * h),
+                    velocity: (60.0, 0.0),
+                },
+                Object {
+                    shape: Shape::Disk { radius: 28.0 },
+                    material: Material::Polarizer {
+                        intensity: 20.0,
+                        dolp: 0.6,
+                        aolp0: -0.4,
+                        omega: -1.5,
+                    },
+                    pos0: (0.8 * w, 0.7 * h),
+                    velocity: (-60.0, 0.0),
+                },
+            ];
+            ("", s)
+        }
+        "polarized-objects" => {
+            let mut s = procedural(g, seed, 0.3);
+            s.background.contrast = 0.3;
+            s.sky = Some(sky(g, 0.8));
+            s.objects = vec![
+                sphere(0.22 * w, 0.62 * h, 38.0, (25.0, -5.0)),
+                polarizer(0.55 * w, 0.55 * h, 32.0, PI),
+            ];
+            s.objects.extend(car(0.8 * w, 0.8 * h, -40.0, 0.35, &mut rng));
+            ("", s)
+        }
+        "mixed" | "low-light" => {
+            let base = if name == "low-light" { 0.35 * 0.02 } else { 0.35 };
+            let mut s = procedural(g, seed, base);
+            s.sky = Some(sky(g, if name == "low-light" { 0.016 } else { 0.8 }));
+            let k = if name == "low-light" { 0.02 } else { 1.0 };
+            s.objects.push(sphere(0.15 * w, 0.45 * h, 22.0, (0.0, 0.0)));
+            let lanes = [(0.62 * h, 90.0), (0.85 * h, -130.0)];
+            for (lane, v) in lanes {
+                for j in 0..2 {
+                    let x = if v > 0.0 {
+                        -60.0 - 260.0 * j as f64 - 80.0 * rng.uniform()
+                    } else {
+                        w + 60.0 + 260.0 * j as f64 + 80.0 * rng.uniform()
+                    };
+                    let mut c = car(x, lane, v, 0.3 + 0.3 * rng.uniform(), &mut rng);
+                    for o in &mut c {
+                        scale(&mut o.material, k);
+                    }
+                    s.objects.extend(c);
+                }
+            }
+            if name == "low-light" {
+                dvs.shot_noise_hz = 5.0;
+                dvs.leak_hz = 0.1;
+                aps.exposure_us = 20_000;
+            }
+            ("", s)
+        }
+        other => return Err(Error::UnknownScene(other.into())),
+    };
+    let description = if description.is_empty() {
+        PRESETS.iter().find(|p| p.0 == name).map_or("", |p| p.1)
+    } else {
+        description
+    };
+    Ok(Preset {
+        name: name.into(),
+        description,
+        scene: Box::new(scene),
+        dvs,
+        aps,
+    })
+}
+
+fn scale(m: &mut Material, k: f64) {
+    match m {
+        Material::Matte { intensity } | Material::Sphere { intensity, .. } | Material::Polarizer { intensity, .. } => {
+            *intensity *= k
+        }
+        Material::Window { interior, sky, .. } => {
+            *interior *= k;
+            *sky *= k;
+        }
+    }
+}

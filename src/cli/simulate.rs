@@ -1,0 +1,136 @@
+//! `polfuse simulate`: PDAVIS recordings with exact ground truth.
+
+use anyhow::Context;
+use clap::Args;
+use indicatif::{ProgressBar, ProgressStyle};
+use polfuse_io::format::aedat4::{Aedat4Writer, WriterOptions};
+use polfuse_io::format::e2pd::E2pdWriter;
+use polfuse_io::{Item, MosaicLayout, SensorGeometry};
+use polfuse_sim::{preset, SimConfig, Simulator, PRESETS};
+use std::path::PathBuf;
+
+/// Arguments of `polfuse simulate`.
+#[derive(Debug, Args)]
+pub struct SimulateArgs {
+    /// Scene preset (see --list), or image:PATH for a raw IMX250MZR-layout polarization mosaic.
+    #[arg(long, default_value = "mixed")]
+    pub scene: String,
+    /// Simulated duration in seconds.
+    #[arg(long, default_value_t = 2.0)]
+    pub seconds: f64,
+    #[arg(long, default_value_t = 0)]
+    pub seed: u64,
+    /// Output: .aedat4 (events and frames, streamed) or .h5 (E2PD layout with ground truth).
+    #[arg(long, short)]
+    pub out: Option<PathBuf>,
+    /// Ground truth also every this many milliseconds (E2PD output keeps the frame-time samples).
+    #[arg(long)]
+    pub truth_every_ms: Option<f64>,
+    /// Polarizer extinction ratio (default: ideal polarizers).
+    #[arg(long)]
+    pub extinction_ratio: Option<f64>,
+    /// List the presets and exit.
+    #[arg(long)]
+    pub list: bool,
+}
+
+/// Runs `polfuse simulate`.
+pub fn run(args: &SimulateArgs) -> anyhow::Result<()> {
+    if args.list {
+        for (name, d) in PRESETS {
+            println!("{name:<18} {d}");
+        }
+        println!(
+            "{:<18} {}",
+            "image:PATH", "real polarization mosaic (fixtures/polarization/*.png) under a slow pan and roll"
+        );
+        return Ok(());
+    }
+    let out = args.out.clone().context("--out FILE is required (or --list)")?;
+    anyhow::ensure!(
+        args.seconds > 0.0 && args.seconds.is_finite(),
+        "--seconds must be positive"
+    );
+    let g = SensorGeometry::DAVIS346;
+    let p = preset(&args.scene, args.seed, g)?;
+    let cfg = SimConfig {
+        dvs: p.dvs,
+        aps: p.aps,
+        seed: args.seed,
+        extinction_ratio: args.extinction_ratio,
+        truth_every_us: args.truth_every_ms.map(|ms| (ms * 1000.0).round() as i64),
+        ..SimConfig::default()
+    };
+    let end = (args.seconds * 1e6).round() as i64;
+    let mut sim = Simulator::new(p.scene.as_ref(), cfg)?;
+    let bar = ProgressBar::new(end as u64);
+    bar.set_style(
+        ProgressStyle::with_template("{bar:40} {percent}% of simulated time, {msg} [{elapsed} / ~{eta}]")
+            .expect("static template"),
+    );
+    let source = format!("polfuse simulate --scene {} --seed {}", args.scene, args.seed);
+    let ext = out
+        .extension()
+        .and_then(|e| e.to_str())
+        .unwrap_or("")
+        .to_ascii_lowercase();
+    let mut events = 0u64;
+    let mut progress = |t: i64, n: usize| {
+        events += n as u64;
+        bar.set_position(t.max(0) as u64);
+        bar.set_message(format!("{events} events"));
+    };
+    let map = |e: polfuse_io::Error| polfuse_sim::Error::Sink(e.to_string());
+    match ext.as_str() {
+        "h5" | "hdf5" => {
+            let mut w = E2pdWriter::new(&out, g, Some(0), &source);
+            sim.run(end, &mut |item| {
+                match &item {
+                    Item::Events(b) => {
+                        progress(b.last_t().unwrap_or(0), b.len());
+                        w.write_events(b).map_err(map)?
+                    }
+                    Item::Frame(f) => w.write_frame(f).map_err(map)?,
+                    Item::Truth(t) => w.write_truth(t).map_err(map)?,
+                }
+                Ok(())
+            })?;
+            // Extra truth samples off the frame times are not part of the E2PD layout: keep frame-time ones.
+            w.finish_frame_truth_only()
+                .with_context(|| format!("writing {}", out.display()))?;
+        }
+        "aedat4" => {
+            let opts = WriterOptions {
+                source,
+                mosaic: Some(MosaicLayout::E2P),
+                frame_bit_depth: Some(p.aps.bits),
+                ..Default::default()
+            };
+            let mut w = Aedat4Writer::create(&out, g, opts)?;
+            sim.run(end, &mut |item| {
+                match &item {
+                    Item::Events(b) => {
+                        progress(b.last_t().unwrap_or(0), b.len());
+                        w.write_events(b).map_err(map)?
+                    }
+                    Item::Frame(f) => w.write_frame(f).map_err(map)?,
+                    Item::Truth(_) => {}
+                }
+                Ok(())
+            })?;
+            w.finish().with_context(|| format!("writing {}", out.display()))?;
+        }
+        other => anyhow::bail!("{}: output must end in .aedat4 or .h5, not '.{other}'", out.display()),
+    }
+    bar.finish_and_clear();
+    let s = &sim.stats;
+    eprintln!(
+        "{}: {} events, {} frames, {} truth samples, {} steps",
+        out.display(),
+        s.events,
+        s.frames,
+        s.truth,
+        s.steps
+    );
+    Ok(())
+}
