@@ -267,10 +267,11 @@ pub fn preset(name: &str, seed: u64, g: SensorGeometry) -> Result<Preset> {
             let lanes = [(0.62 * h, 90.0), (0.85 * h, -130.0)];
             for (lane, v) in lanes {
                 for j in 0..2 {
+                    // The first car of each lane is in view from the start; the second enters later.
                     let x = if v > 0.0 {
-                        -60.0 - 260.0 * j as f64 - 80.0 * rng.uniform()
+                        0.25 * w - 300.0 * j as f64 - 40.0 * rng.uniform()
                     } else {
-                        w + 60.0 + 260.0 * j as f64 + 80.0 * rng.uniform()
+                        0.7 * w + 300.0 * j as f64 + 40.0 * rng.uniform()
                     };
                     let mut c = car(x, lane, v, 0.3 + 0.3 * rng.uniform(), &mut rng);
                     for o in &mut c {
