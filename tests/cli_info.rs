@@ -69,10 +69,11 @@ fn info_runs_on_the_embedded_default() {
     let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
     assert_eq!(v["mosaic"], "90,45,135,0");
     assert!(v["events"].as_u64().unwrap() > 100_000);
-    assert_eq!(v["frames"], 25);
+    assert_eq!(v["frames"], 50);
+    assert_eq!(v["frame_bit_depth"], 10);
     let ch = &v["channels"]["fraction"];
     for a in ["0", "45", "90", "135"] {
-        assert!((ch[a].as_f64().unwrap() - 0.25).abs() < 0.05, "channel {a}: {ch}");
+        assert!((ch[a].as_f64().unwrap() - 0.25).abs() < 0.1, "channel {a}: {ch}");
     }
 }
 

@@ -11,6 +11,8 @@ use std::path::PathBuf;
 pub enum Protocol {
     /// Hold out every other frame and predict it (real data without ground truth; see cf.md).
     HoldoutFrames,
+    /// Simulate a preset (--scene) and score against its exact ground truth, with the frame baseline.
+    Truth,
 }
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
@@ -31,6 +33,15 @@ pub struct EvalArgs {
     /// Print one JSON object.
     #[arg(long)]
     pub json: bool,
+    /// Truth protocol: the simulator preset, duration, seed and truth sampling interval.
+    #[arg(long, default_value = "mixed")]
+    pub scene: String,
+    #[arg(long, default_value_t = 1.0)]
+    pub seconds: f64,
+    #[arg(long, default_value_t = 0)]
+    pub seed: u64,
+    #[arg(long, default_value_t = 5.0)]
+    pub truth_every_ms: f64,
     #[command(flatten)]
     pub filter: FilterArgs,
     #[command(flatten)]
@@ -46,9 +57,42 @@ pub fn run(args: &EvalArgs) -> anyhow::Result<()> {
             None => crate::sample::open(&options)?,
         })
     };
+    if args.protocol == Protocol::Truth {
+        let (filter, calibrate) = args.filter.config(polfuse_io::MosaicLayout::E2P)?;
+        anyhow::ensure!(
+            !calibrate,
+            "--thresholds auto is for recordings; with --protocol truth give a value or a file"
+        );
+        let r = crate::eval::truth::run(
+            &args.scene,
+            args.seconds,
+            args.seed,
+            &filter,
+            (args.truth_every_ms * 1000.0).round() as i64,
+        )?;
+        if args.json {
+            println!("{}", serde_json::to_string_pretty(&r)?);
+        } else {
+            println!(
+                "scene {} ({} s, seed {}), {} truth samples, {} events",
+                r.scene, r.seconds, r.seed, r.samples, r.events
+            );
+            println!(
+                "{:<8} {:>16} {:>16} {:>10}",
+                "method", "intensity |Δln|", "AoLP (w) deg", "DoLP MAE"
+            );
+            for (name, e) in [("cf", r.cf), ("frames", r.frames)] {
+                println!(
+                    "{name:<8} {:>16.4} {:>16.2} {:>10.4}",
+                    e.intensity_log_mae, e.aolp_weighted_mae_deg, e.dolp_mae
+                );
+            }
+        }
+        return Ok(());
+    }
     let mosaic = open()?.info().mosaic;
     let (filter, calibrate) = args.filter.config(mosaic)?;
-    let (Protocol::HoldoutFrames, Method::Cf) = (args.protocol, args.method);
+    let Method::Cf = args.method;
     let settings = HoldoutSettings {
         filter,
         calibrate,

@@ -3,7 +3,7 @@
 use anyhow::Context;
 use clap::Args;
 use indicatif::{ProgressBar, ProgressStyle};
-use polfuse_io::format::aedat4::{Aedat4Writer, WriterOptions};
+use polfuse_io::format::aedat4::{Aedat4Writer, Compression, WriterOptions};
 use polfuse_io::format::e2pd::E2pdWriter;
 use polfuse_io::{Item, MosaicLayout, SensorGeometry};
 use polfuse_sim::{preset, SimConfig, Simulator, PRESETS};
@@ -29,6 +29,9 @@ pub struct SimulateArgs {
     /// Polarizer extinction ratio (default: ideal polarizers).
     #[arg(long)]
     pub extinction_ratio: Option<f64>,
+    /// AEDAT 4 packet compression: lz4, zstd or none.
+    #[arg(long, default_value = "lz4")]
+    pub compression: String,
     /// List the presets and exit.
     #[arg(long)]
     pub list: bool,
@@ -41,8 +44,8 @@ pub fn run(args: &SimulateArgs) -> anyhow::Result<()> {
             println!("{name:<18} {d}");
         }
         println!(
-            "{:<18} {}",
-            "image:PATH", "real polarization mosaic (fixtures/polarization/*.png) under a slow pan and roll"
+            "{:<18} real polarization mosaic (fixtures/polarization/*.png) under a slow pan and roll",
+            "image:PATH"
         );
         return Ok(());
     }
@@ -100,10 +103,17 @@ pub fn run(args: &SimulateArgs) -> anyhow::Result<()> {
                 .with_context(|| format!("writing {}", out.display()))?;
         }
         "aedat4" => {
+            let compression = match args.compression.as_str() {
+                "lz4" => Compression::Lz4,
+                "zstd" => Compression::Zstd,
+                "none" => Compression::None,
+                other => anyhow::bail!("--compression {other}: expected lz4, zstd or none"),
+            };
             let opts = WriterOptions {
                 source,
                 mosaic: Some(MosaicLayout::E2P),
                 frame_bit_depth: Some(p.aps.bits),
+                compression,
                 ..Default::default()
             };
             let mut w = Aedat4Writer::create(&out, g, opts)?;

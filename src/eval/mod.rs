@@ -1,3 +1,4 @@
 //! Evaluation protocols that score methods against data. See `metrics.md` and `cf.md`.
 
 pub mod holdout;
+pub mod truth;

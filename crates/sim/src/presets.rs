@@ -5,7 +5,7 @@ use crate::dvs::DvsConfig;
 use crate::error::{Error, Result};
 use crate::rng::Rng;
 use crate::scene::image::ImageScene;
-use crate::scene::procedural::{Material, Object, ProceduralScene, Shape, Sky, Texture};
+use crate::scene::procedural::{Material, Object, ProceduralScene, Road, Shape, Sky, Texture};
 use crate::scene::{Camera, Rect, Scene};
 use polfuse_io::{MosaicLayout, SensorGeometry};
 use std::f64::consts::{FRAC_PI_2, PI};
@@ -66,6 +66,7 @@ fn car(x: f64, y: f64, vx: f64, body: f64, rng: &mut Rng) -> Vec<Object> {
             },
             pos0: (x, y),
             velocity: (vx, 0.0),
+            growth: 0.0,
         },
         Object {
             shape: Shape::Rect {
@@ -81,18 +82,21 @@ fn car(x: f64, y: f64, vx: f64, body: f64, rng: &mut Rng) -> Vec<Object> {
             },
             pos0: (x, y - 9.0),
             velocity: (vx, 0.0),
+            growth: 0.0,
         },
         Object {
             shape: Shape::Disk { radius: 5.0 },
             material: Material::Matte { intensity: 0.03 },
             pos0: (x - 20.0, y + 13.0),
             velocity: (vx, 0.0),
+            growth: 0.0,
         },
         Object {
             shape: Shape::Disk { radius: 5.0 },
             material: Material::Matte { intensity: 0.03 },
             pos0: (x + 20.0, y + 13.0),
             velocity: (vx, 0.0),
+            growth: 0.0,
         },
     ]
 }
@@ -107,6 +111,7 @@ fn sphere(x: f64, y: f64, r: f64, v: (f64, f64)) -> Object {
         },
         pos0: (x, y),
         velocity: v,
+        growth: 0.0,
     }
 }
 
@@ -121,6 +126,7 @@ fn polarizer(x: f64, y: f64, r: f64, omega: f64) -> Object {
         },
         pos0: (x, y),
         velocity: (0.0, 0.0),
+        growth: 0.0,
     }
 }
 
@@ -142,6 +148,7 @@ fn procedural(g: SensorGeometry, seed: u64, base: f64) -> ProceduralScene {
         background_dolp: 0.03,
         glare: None,
         sky: None,
+        road: None,
         objects: Vec::new(),
         camera: Camera {
             center: (g.width as f64 / 2.0, g.height as f64 / 2.0),
@@ -232,6 +239,7 @@ pub fn preset(name: &str, seed: u64, g: SensorGeometry) -> Result<Preset> {
                     },
                     pos0: (0.2 * w, 0.3 * h),
                     velocity: (60.0, 0.0),
+                    growth: 0.0,
                 },
                 Object {
                     shape: Shape::Disk { radius: 28.0 },
@@ -243,6 +251,7 @@ pub fn preset(name: &str, seed: u64, g: SensorGeometry) -> Result<Preset> {
                     },
                     pos0: (0.8 * w, 0.7 * h),
                     velocity: (-60.0, 0.0),
+                    growth: 0.0,
                 },
             ];
             ("", s)
@@ -263,6 +272,16 @@ pub fn preset(name: &str, seed: u64, g: SensorGeometry) -> Result<Preset> {
             let mut s = procedural(g, seed, base);
             s.sky = Some(sky(g, if name == "low-light" { 0.016 } else { 0.8 }));
             let k = if name == "low-light" { 0.02 } else { 1.0 };
+            s.road = Some(Road {
+                top_y: 0.5 * h,
+                bottom_y: h,
+                asphalt: 0.18 * k,
+                sky: 0.8 * k,
+                wetness: 0.8,
+                n: 1.33,
+                grazing: 85f64.to_radians(),
+                near: 60f64.to_radians(),
+            });
             s.objects.push(sphere(0.15 * w, 0.45 * h, 22.0, (0.0, 0.0)));
             let lanes = [(0.62 * h, 90.0), (0.85 * h, -130.0)];
             for (lane, v) in lanes {

@@ -47,7 +47,8 @@ impl Rng {
 
     /// Poisson with mean `m` (≥ 0).
     pub fn poisson(&mut self, m: f64) -> u64 {
-        if !(m > 0.0) {
+        // Also catches NaN.
+        if m.is_nan() || m <= 0.0 {
             return 0;
         }
         if m < 30.0 {

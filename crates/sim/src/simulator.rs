@@ -82,7 +82,11 @@ pub struct Simulator<'a> {
 
 impl<'a> Simulator<'a> {
     pub fn new(scene: &'a dyn Scene, cfg: SimConfig) -> Result<Self> {
-        if !(cfg.aps.fps > 0.0) || cfg.aps.exposure_us <= 0 || cfg.aps.exposure_us as f64 > 1e6 / cfg.aps.fps {
+        if cfg.aps.fps.is_nan()
+            || cfg.aps.fps <= 0.0
+            || cfg.aps.exposure_us <= 0
+            || cfg.aps.exposure_us as f64 > 1e6 / cfg.aps.fps
+        {
             return Err(Error::Setting(format!(
                 "frame rate {} Hz with exposure {} µs",
                 cfg.aps.fps, cfg.aps.exposure_us
@@ -170,10 +174,10 @@ impl<'a> Simulator<'a> {
             .map(|(band, irr)| {
                 let mut out = Vec::new();
                 let mut evals = 0u64;
-                for k in 0..band.len() {
+                for (k, irr_k) in irr.iter_mut().enumerate().take(band.len()) {
                     let i = band.first + k;
                     if dirty.as_ref().is_some_and(|d| !d[i]) {
-                        band.update(k, t0, t1, irr[k] * 255.0, &mut out);
+                        band.update(k, t0, t1, *irr_k * 255.0, &mut out);
                         continue;
                     }
                     let at = |t_us: i64| {
@@ -183,7 +187,7 @@ impl<'a> Simulator<'a> {
                     let v1 = at(t1);
                     evals += 1;
                     // Depth-first bisection: split while the log irradiance changes too much.
-                    let mut stack = vec![(t0, irr[k], t1, v1)];
+                    let mut stack = vec![(t0, *irr_k, t1, v1)];
                     while let Some((a, va, b, vb)) = stack.pop() {
                         // |Δ ln| > limit as a ratio test (the lin-log knee at 20 DN bounds the ratio below).
                         let (x, y) = ((va * 255.0).max(20.0), (vb * 255.0).max(20.0));
@@ -198,7 +202,7 @@ impl<'a> Simulator<'a> {
                             band.update(k, a, b, vb * 255.0, &mut out);
                         }
                     }
-                    irr[k] = v1;
+                    *irr_k = v1;
                 }
                 (out, evals)
             })

@@ -112,6 +112,7 @@ fn window_scene(incidence: f64) -> ProceduralScene {
         background_dolp: 0.0,
         glare: None,
         sky: None,
+        road: None,
         objects: vec![Object {
             shape: Shape::Rect {
                 half_w: 40.0,
@@ -126,6 +127,7 @@ fn window_scene(incidence: f64) -> ProceduralScene {
             },
             pos0: (32.0, 24.0),
             velocity: (0.0, 0.0),
+            growth: 0.0,
         }],
         camera: Camera::default(),
         size: (64.0, 48.0),
@@ -303,4 +305,65 @@ fn image_based_scene_from_a_real_mosaic() {
     let (ev, frames, _) = run(pr.scene.as_ref(), cfg, 100_000);
     assert!(!ev.is_empty());
     assert_eq!(frames.len(), 3);
+}
+
+#[test]
+fn wet_road_glare_is_horizontally_polarized_and_objects_move_in_depth() {
+    let g = SensorGeometry::DAVIS346;
+    let p = preset("mixed", 3, g).unwrap();
+    let gt = polfuse_sim::truth::ground_truth(p.scene.as_ref(), g, 0);
+    // Bottom-left corner of the road (no car there at t = 0 for this seed is not guaranteed: use the
+    // median over a bottom band): the glare's AoLP is near 0 (horizontal) and its DoLP clearly above
+    // the unpolarized asphalt's.
+    let (w, h) = g.macro_size();
+    let band: Vec<usize> = (h - 8..h).flat_map(|v| (0..w).map(move |u| v * w + u)).collect();
+    let mut d: Vec<f32> = band.iter().map(|&i| gt.dolp[i]).collect();
+    d.sort_by(|a, b| a.total_cmp(b));
+    assert!(d[d.len() / 2] > 0.05, "road DoLP median {}", d[d.len() / 2]);
+    let horizontal = band.iter().filter(|&&i| gt.aolp[i].abs() < 0.1).count();
+    assert!(
+        horizontal > band.len() / 2,
+        "{horizontal} of {} road macro-pixels horizontal",
+        band.len()
+    );
+    // An approaching sphere grows: its polarized area increases over time.
+    let p = preset("polarized-objects", 0, g).unwrap();
+    let area = |t: i64| {
+        polfuse_sim::truth::ground_truth(p.scene.as_ref(), g, t)
+            .dolp
+            .iter()
+            .filter(|&&d| d > 0.1)
+            .count()
+    };
+    assert!(area(1_000_000) > area(0), "{} vs {}", area(1_000_000), area(0));
+}
+
+#[test]
+fn car_bodies_are_polarized_dielectrics() {
+    let scene = ProceduralScene {
+        background: Texture::new(0.2, 0.0, 20.0, 1),
+        background_dolp: 0.0,
+        glare: None,
+        sky: None,
+        road: None,
+        objects: vec![Object::new(
+            Shape::Rect {
+                half_w: 30.0,
+                half_h: 20.0,
+            },
+            Material::Sphere {
+                intensity: 0.4,
+                n: 1.5,
+                specular: 0.8,
+            },
+            (32.0, 24.0),
+            (0.0, 0.0),
+        )],
+        camera: Camera::default(),
+        size: (64.0, 48.0),
+    };
+    let gt = polfuse_sim::truth::ground_truth(&scene, G, 0);
+    // Near the top and bottom edges of the body the surface is steep: clearly polarized; at the middle not.
+    assert!(gt.dolp[3 * 32 + 16] > 0.1, "edge DoLP {}", gt.dolp[3 * 32 + 16]);
+    assert!(gt.dolp[12 * 32 + 16] < 0.05, "centre DoLP {}", gt.dolp[12 * 32 + 16]);
 }

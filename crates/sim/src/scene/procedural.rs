@@ -109,24 +109,43 @@ impl Shape {
     }
 }
 
-/// A moving object: centre `pos0 + velocity·t` (scene px, px/s).
+/// A moving object: centre `pos0 + velocity·t` (scene px, px/s), scaled by `1 + growth·t` (motion in
+/// depth: > 0 approaching, < 0 receding; never below 5 % of its size).
 #[derive(Debug, Clone, PartialEq)]
 pub struct Object {
     pub shape: Shape,
     pub material: Material,
     pub pos0: (f64, f64),
     pub velocity: (f64, f64),
+    pub growth: f64,
 }
 
 impl Object {
+    /// An object at rest in depth.
+    pub fn new(shape: Shape, material: Material, pos0: (f64, f64), velocity: (f64, f64)) -> Self {
+        Self {
+            shape,
+            material,
+            pos0,
+            velocity,
+            growth: 0.0,
+        }
+    }
+
     fn center(&self, t: f64) -> (f64, f64) {
         (self.pos0.0 + self.velocity.0 * t, self.pos0.1 + self.velocity.1 * t)
+    }
+
+    fn scale(&self, t: f64) -> f64 {
+        (1.0 + self.growth * t).max(0.05)
     }
 
     /// Local offset from the centre if (x, y) lies on the object at `t`.
     fn hit(&self, x: f64, y: f64, t: f64) -> Option<(f64, f64)> {
         let (cx, cy) = self.center(t);
-        let (dx, dy) = (x - cx, y - cy);
+        // Local coordinates in the object's own size (so shading follows the object as it scales).
+        let k = self.scale(t);
+        let (dx, dy) = ((x - cx) / k, (y - cy) / k);
         let inside = match self.shape {
             Shape::Disk { radius } => dx * dx + dy * dy < radius * radius,
             Shape::Rect { half_w, half_h } => dx.abs() < half_w && dy.abs() < half_h,
@@ -135,7 +154,9 @@ impl Object {
     }
 
     fn bounds(&self, t0: f64, t1: f64) -> Rect {
+        let k = self.scale(t0).max(self.scale(t1));
         let (hw, hh) = self.shape.half_extent();
+        let (hw, hh) = (hw * k, hh * k);
         let (a, b) = (self.center(t0), self.center(t1));
         Rect {
             x0: a.0.min(b.0) - hw,
@@ -146,7 +167,9 @@ impl Object {
     }
 
     fn is_dynamic(&self) -> bool {
-        self.velocity != (0.0, 0.0) || matches!(self.material, Material::Polarizer { omega, .. } if omega != 0.0)
+        self.velocity != (0.0, 0.0)
+            || self.growth != 0.0
+            || matches!(self.material, Material::Polarizer { omega, .. } if omega != 0.0)
     }
 
     fn stokes(&self, dx: f64, dy: f64, t: f64) -> Stokes {
@@ -159,12 +182,16 @@ impl Object {
                 omega,
             } => Stokes::from_polarization(intensity, aolp0 + omega * t, dolp),
             Material::Sphere { intensity, n, specular } => {
-                let Shape::Disk { radius } = self.shape else {
-                    return Stokes::from_polarization(intensity, 0.0, 0.0);
+                // A sphere on a disk; on a rectangle, a horizontal cylinder (a car body): the normal tilts
+                // with the vertical offset and points up or down in the image.
+                let (r, azimuth) = match self.shape {
+                    Shape::Disk { radius } => (((dx * dx + dy * dy).sqrt() / radius).min(0.999), (-dy).atan2(dx)),
+                    Shape::Rect { half_h, .. } => (
+                        (dy.abs() / half_h).min(0.999),
+                        if dy < 0.0 { FRAC_PI_2 } else { -FRAC_PI_2 },
+                    ),
                 };
-                let r = ((dx * dx + dy * dy).sqrt() / radius).min(0.999);
                 let theta = r.asin();
-                let azimuth = (-dy).atan2(dx);
                 let diffuse = Stokes::from_polarization(intensity * theta.cos(), azimuth, diffuse_dolp(theta, n));
                 let spec = Stokes::from_polarization(
                     specular * specular_reflectance(theta, n),
@@ -204,6 +231,21 @@ pub struct Sky {
     pub sun_azimuth: f64,
 }
 
+/// A wet road below `top_y` (scene rows): the asphalt texture plus the sky's Fresnel reflection off
+/// water (index `n`), at an incidence that falls from `grazing` at the top edge to `near` at the bottom
+/// row `bottom_y`. The road is horizontal, so the glare is polarized horizontally (AoLP 0).
+#[derive(Debug, Clone, PartialEq)]
+pub struct Road {
+    pub top_y: f64,
+    pub bottom_y: f64,
+    pub asphalt: f64,
+    pub sky: f64,
+    pub wetness: f64,
+    pub n: f64,
+    pub grazing: f64,
+    pub near: f64,
+}
+
 /// See the module documentation.
 #[derive(Debug, Clone, PartialEq)]
 pub struct ProceduralScene {
@@ -213,6 +255,7 @@ pub struct ProceduralScene {
     /// A bright region (HDR presets): rectangle and brightness.
     pub glare: Option<(Rect, f64)>,
     pub sky: Option<Sky>,
+    pub road: Option<Road>,
     pub objects: Vec<Object>,
     pub camera: Camera,
     /// Image size, for speed bounds.
@@ -235,6 +278,22 @@ impl ProceduralScene {
                     sky.sun_azimuth + FRAC_PI_2,
                     rayleigh_dolp(gamma, sky.p_max),
                 );
+            }
+        }
+        if let Some(road) = &self.road {
+            if y >= road.top_y {
+                let f = ((y - road.top_y) / (road.bottom_y - road.top_y).max(1.0)).clamp(0.0, 1.0);
+                let theta = road.grazing + f * (road.near - road.grazing);
+                let glare = Stokes::from_polarization(
+                    road.wetness * road.sky * specular_reflectance(theta, road.n),
+                    0.0,
+                    specular_dolp(theta, road.n),
+                );
+                return Stokes::from_polarization(
+                    road.asphalt * self.background.at(x, y) / self.background.base.max(1e-12),
+                    0.0,
+                    0.0,
+                ) + glare;
             }
         }
         if let Some((r, b)) = &self.glare {
@@ -282,7 +341,10 @@ impl Scene for ProceduralScene {
         let objects = self
             .objects
             .iter()
-            .map(|o| o.velocity.0.hypot(o.velocity.1))
+            .map(|o| {
+                let (hw, hh) = o.shape.half_extent();
+                o.velocity.0.hypot(o.velocity.1) + o.growth.abs() * hw.max(hh) * 2.0
+            })
             .fold(0.0, f64::max);
         let spin = self
             .objects
