@@ -2,6 +2,7 @@
 //! every command that reads a recording shares, validated into `polfuse_io::ReaderOptions`.
 
 pub mod calibrate;
+pub mod convert_weights;
 pub mod eval;
 pub mod filter_args;
 pub mod info;
@@ -28,6 +29,8 @@ pub enum Command {
     Info(info::InfoArgs),
     /// Estimate ON/OFF contrast thresholds per polarizer channel and save them for `--thresholds FILE`.
     Calibrate(calibrate::CalibrateArgs),
+    /// Convert an upstream torch checkpoint (E2P, FireNet) to safetensors.
+    ConvertWeights(convert_weights::ConvertArgs),
     /// Simulate a PDAVIS recording with exact ground truth (see --list for the scenes).
     Simulate(simulate::SimulateArgs),
     /// Score a method on a recording (real-data protocol: hold out every other frame).
@@ -57,5 +60,6 @@ pub fn run(cli: Cli) -> anyhow::Result<()> {
         Command::Eval(a) => eval::run(&a),
         Command::Calibrate(a) => calibrate::run(&a),
         Command::Simulate(a) => simulate::run(&a),
+        Command::ConvertWeights(a) => convert_weights::run(&a),
     }
 }

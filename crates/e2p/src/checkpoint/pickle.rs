@@ -1,0 +1,331 @@
+//! A small pickle virtual machine for torch checkpoints (protocols 2–4). Tensors come out as records
+//! (`_rebuild_tensor_v2`), storages as persistent-id references, `OrderedDict` as a dict, and every other
+//! class (ConfigParser, PosixPath, ...) as an inert placeholder; nothing is ever executed. Errors give the
+//! byte offset inside the pickle.
+
+/// A decoded pickle value.
+#[derive(Debug, Clone, PartialEq)]
+pub enum Value {
+    None,
+    Bool(bool),
+    Int(i64),
+    Float(f64),
+    Str(String),
+    Bytes(Vec<u8>),
+    Tuple(Vec<Value>),
+    List(Vec<Value>),
+    Dict(Vec<(Value, Value)>),
+    /// A `module.name` global.
+    Global(String, String),
+    /// An instance of a class we do not model.
+    Object(String, String),
+    /// `('storage', type, key, location, numel, ...)`.
+    Storage {
+        dtype: String,
+        key: String,
+        numel: usize,
+    },
+    /// A tensor view onto a storage.
+    Tensor {
+        storage: Box<Value>,
+        offset: usize,
+        size: Vec<usize>,
+        stride: Vec<usize>,
+    },
+}
+
+impl Value {
+    /// Dict lookup by string key.
+    pub fn get(&self, key: &str) -> Option<&Value> {
+        match self {
+            Value::Dict(items) => items
+                .iter()
+                .find(|(k, _)| matches!(k, Value::Str(s) if s == key))
+                .map(|(_, v)| v),
+            _ => None,
+        }
+    }
+}
+
+enum Item {
+    Mark,
+    V(Value),
+}
+
+fn as_usizes(v: &Value) -> Option<Vec<usize>> {
+    match v {
+        Value::Tuple(x) | Value::List(x) => x
+            .iter()
+            .map(|e| {
+                if let Value::Int(i) = e {
+                    usize::try_from(*i).ok()
+                } else {
+                    None
+                }
+            })
+            .collect(),
+        _ => None,
+    }
+}
+
+/// Runs the pickle in `data` from `pos`; returns the value and the position after STOP.
+pub fn load(data: &[u8], mut pos: usize) -> Result<(Value, usize), (u64, String)> {
+    let mut stack: Vec<Item> = Vec::new();
+    let mut memo: std::collections::HashMap<u32, Value> = std::collections::HashMap::new();
+    let fail = |p: usize, what: &str| Err((p as u64, what.to_string()));
+    macro_rules! take {
+        ($n:expr) => {{
+            let n: usize = $n;
+            let s = data
+                .get(pos..pos + n)
+                .ok_or((pos as u64, format!("{n} more pickle bytes")))?;
+            pos += n;
+            s
+        }};
+    }
+    macro_rules! pop {
+        () => {
+            match stack.pop() {
+                Some(Item::V(v)) => v,
+                _ => return fail(pos, "a value on the pickle stack"),
+            }
+        };
+    }
+    macro_rules! pop_mark {
+        () => {{
+            let i = stack
+                .iter()
+                .rposition(|x| matches!(x, Item::Mark))
+                .ok_or((pos as u64, "a MARK on the pickle stack".to_string()))?;
+            let items: Vec<Value> = stack
+                .drain(i + 1..)
+                .map(|x| if let Item::V(v) = x { v } else { Value::None })
+                .collect();
+            stack.pop();
+            items
+        }};
+    }
+    loop {
+        let at = pos;
+        let op = take!(1)[0];
+        match op {
+            0x80 => {
+                take!(1);
+            }
+            0x95 => {
+                take!(8);
+            }
+            b'.' => {
+                let v = pop!();
+                return Ok((v, pos));
+            }
+            b'(' => stack.push(Item::Mark),
+            b'}' => stack.push(Item::V(Value::Dict(Vec::new()))),
+            b']' => stack.push(Item::V(Value::List(Vec::new()))),
+            b')' => stack.push(Item::V(Value::Tuple(Vec::new()))),
+            b't' => {
+                let items = pop_mark!();
+                stack.push(Item::V(Value::Tuple(items)));
+            }
+            b'l' => {
+                let items = pop_mark!();
+                stack.push(Item::V(Value::List(items)));
+            }
+            b'd' => {
+                let items = pop_mark!();
+                let pairs = items.chunks_exact(2).map(|c| (c[0].clone(), c[1].clone())).collect();
+                stack.push(Item::V(Value::Dict(pairs)));
+            }
+            0x85..=0x87 => {
+                let n = (op - 0x84) as usize;
+                if stack.len() < n {
+                    return fail(at, "tuple items on the pickle stack");
+                }
+                let items: Vec<Value> = stack
+                    .drain(stack.len() - n..)
+                    .map(|x| if let Item::V(v) = x { v } else { Value::None })
+                    .collect();
+                stack.push(Item::V(Value::Tuple(items)));
+            }
+            b's' | b'u' => {
+                let pairs: Vec<(Value, Value)> = if op == b's' {
+                    let v = pop!();
+                    let k = pop!();
+                    vec![(k, v)]
+                } else {
+                    let items = pop_mark!();
+                    items.chunks_exact(2).map(|c| (c[0].clone(), c[1].clone())).collect()
+                };
+                match stack.last_mut() {
+                    Some(Item::V(Value::Dict(d))) => d.extend(pairs),
+                    Some(Item::V(Value::Object(..))) => {}
+                    _ => return fail(at, "a dict under SETITEM(S)"),
+                }
+            }
+            b'a' | b'e' => {
+                let items = if op == b'a' { vec![pop!()] } else { pop_mark!() };
+                match stack.last_mut() {
+                    Some(Item::V(Value::List(l))) => l.extend(items),
+                    Some(Item::V(Value::Object(..))) => {}
+                    _ => return fail(at, "a list under APPEND(S)"),
+                }
+            }
+            b'X' | 0x8c | 0x8d | b'T' | b'U' | b'B' | b'C' | 0x8e => {
+                let n = match op {
+                    b'X' | b'T' | b'B' => u32::from_le_bytes(take!(4).try_into().expect("4 bytes")) as usize,
+                    0x8d | 0x8e => u64::from_le_bytes(take!(8).try_into().expect("8 bytes")) as usize,
+                    _ => take!(1)[0] as usize,
+                };
+                let s = take!(n);
+                let v = if matches!(op, b'B' | b'C' | 0x8e) {
+                    Value::Bytes(s.to_vec())
+                } else {
+                    Value::Str(String::from_utf8_lossy(s).into_owned())
+                };
+                stack.push(Item::V(v));
+            }
+            b'J' => stack.push(Item::V(Value::Int(
+                i32::from_le_bytes(take!(4).try_into().expect("4 bytes")) as i64,
+            ))),
+            b'K' => stack.push(Item::V(Value::Int(take!(1)[0] as i64))),
+            b'M' => stack.push(Item::V(Value::Int(
+                u16::from_le_bytes(take!(2).try_into().expect("2 bytes")) as i64,
+            ))),
+            0x8a => {
+                let n = take!(1)[0] as usize;
+                let b = take!(n);
+                if n > 8 {
+                    // Big integers (the legacy format's magic number) are kept opaque.
+                    stack.push(Item::V(Value::Bytes(b.to_vec())));
+                    continue;
+                }
+                let mut v: i64 = 0;
+                for (i, &x) in b.iter().enumerate() {
+                    v |= (x as i64) << (8 * i);
+                }
+                if n > 0 && n < 8 && b[n - 1] & 0x80 != 0 {
+                    v -= 1i64 << (8 * n);
+                }
+                stack.push(Item::V(Value::Int(v)));
+            }
+            b'G' => stack.push(Item::V(Value::Float(f64::from_be_bytes(
+                take!(8).try_into().expect("8 bytes"),
+            )))),
+            b'N' => stack.push(Item::V(Value::None)),
+            0x88 => stack.push(Item::V(Value::Bool(true))),
+            0x89 => stack.push(Item::V(Value::Bool(false))),
+            b'c' => {
+                let mut line = || -> Result<String, (u64, String)> {
+                    let end = data[pos..]
+                        .iter()
+                        .position(|&b| b == b'\n')
+                        .ok_or((pos as u64, "a newline after a GLOBAL name".to_string()))?;
+                    let s = String::from_utf8_lossy(&data[pos..pos + end]).into_owned();
+                    pos += end + 1;
+                    Ok(s)
+                };
+                let (m, n) = (line()?, line()?);
+                stack.push(Item::V(Value::Global(m, n)));
+            }
+            0x93 => {
+                let n = pop!();
+                let m = pop!();
+                match (m, n) {
+                    (Value::Str(m), Value::Str(n)) => stack.push(Item::V(Value::Global(m, n))),
+                    _ => return fail(at, "STACK_GLOBAL module and name strings"),
+                }
+            }
+            b'R' | 0x81 => {
+                let args = pop!();
+                let callable = pop!();
+                let v = match (&callable, &args) {
+                    (Value::Global(m, n), Value::Tuple(a))
+                        if m == "torch._utils" && n == "_rebuild_tensor_v2" && a.len() >= 4 =>
+                    {
+                        let offset = if let Value::Int(o) = a[1] {
+                            o.max(0) as usize
+                        } else {
+                            return fail(at, "a tensor storage offset");
+                        };
+                        let size = as_usizes(&a[2]).ok_or((at as u64, "a tensor size tuple".to_string()))?;
+                        let stride = as_usizes(&a[3]).ok_or((at as u64, "a tensor stride tuple".to_string()))?;
+                        Value::Tensor {
+                            storage: Box::new(a[0].clone()),
+                            offset,
+                            size,
+                            stride,
+                        }
+                    }
+                    (Value::Global(m, n), _) if m == "collections" && n == "OrderedDict" => Value::Dict(Vec::new()),
+                    (Value::Global(m, n), _) => Value::Object(m.clone(), n.clone()),
+                    _ => Value::Object(String::new(), String::new()),
+                };
+                stack.push(Item::V(v));
+            }
+            b'b' => {
+                let _state = pop!();
+                if !matches!(stack.last(), Some(Item::V(_))) {
+                    return fail(at, "an object under BUILD");
+                }
+            }
+            b'Q' => {
+                let pid = pop!();
+                let v = match &pid {
+                    Value::Tuple(p) if p.len() >= 5 && p[0] == Value::Str("storage".into()) => {
+                        let dtype = match &p[1] {
+                            Value::Global(_, n) | Value::Str(n) => n.clone(),
+                            _ => return fail(at, "a storage type"),
+                        };
+                        let key = match &p[2] {
+                            Value::Str(k) => k.clone(),
+                            Value::Int(i) => i.to_string(),
+                            _ => return fail(at, "a storage key"),
+                        };
+                        let numel = if let Value::Int(n) = p[4] {
+                            n.max(0) as usize
+                        } else {
+                            return fail(at, "a storage element count");
+                        };
+                        Value::Storage { dtype, key, numel }
+                    }
+                    _ => return fail(at, "a ('storage', ...) persistent id"),
+                };
+                stack.push(Item::V(v));
+            }
+            b'q' | b'r' | 0x94 => {
+                let idx = match op {
+                    b'q' => take!(1)[0] as u32,
+                    b'r' => u32::from_le_bytes(take!(4).try_into().expect("4 bytes")),
+                    _ => memo.len() as u32,
+                };
+                match stack.last() {
+                    Some(Item::V(v)) => {
+                        memo.insert(idx, v.clone());
+                    }
+                    _ => return fail(at, "a value to memoize"),
+                }
+            }
+            b'h' | b'j' => {
+                let idx = if op == b'h' {
+                    take!(1)[0] as u32
+                } else {
+                    u32::from_le_bytes(take!(4).try_into().expect("4 bytes"))
+                };
+                let v = memo
+                    .get(&idx)
+                    .cloned()
+                    .ok_or((at as u64, format!("memo entry {idx}")))?;
+                stack.push(Item::V(v));
+            }
+            b'0' => {
+                stack.pop();
+            }
+            b'2' => {
+                let v = pop!();
+                stack.push(Item::V(v.clone()));
+                stack.push(Item::V(v));
+            }
+            other => return fail(at, &format!("a supported pickle opcode, found {other:#04x}")),
+        }
+    }
+}
