@@ -9,7 +9,9 @@ and shapes on error. The engine and the networks are the next part (issue 5). Se
 */
 
 pub mod checkpoint;
+pub mod engine;
 pub mod error;
+pub mod nets;
 pub mod voxel;
 
 pub use checkpoint::{StateDict, Tensor};

@@ -1,0 +1,217 @@
+//! 2-D convolution (cross-correlation, as `nn.Conv2d`), with stride and asymmetric zero padding
+//! (left, right, top, bottom), as im2col + `gemm`: out[o, p] = bias[o] + Σ_k W[o, k]·col[k, p].
+//! 1x1 stride-1 convolutions skip im2col.
+
+use super::Tensor;
+use crate::checkpoint::StateDict;
+use crate::error::Result;
+
+/// A convolution layer with its weights.
+#[derive(Debug, Clone)]
+pub struct Conv2d {
+    pub out_c: usize,
+    pub in_c: usize,
+    pub k: usize,
+    pub stride: usize,
+    /// (left, right, top, bottom).
+    pub pad: (usize, usize, usize, usize),
+    pub weight: Vec<f32>,
+    pub bias: Vec<f32>,
+}
+
+impl Conv2d {
+    /// Loads `{prefix}.weight` (out, in, k, k) and `{prefix}.bias` (out).
+    pub fn load(
+        sd: &StateDict,
+        prefix: &str,
+        in_c: usize,
+        out_c: usize,
+        k: usize,
+        stride: usize,
+        pad: (usize, usize, usize, usize),
+    ) -> Result<Self> {
+        let w = sd.expect(&format!("{prefix}.weight"), &[out_c, in_c, k, k])?;
+        let b = sd.expect(&format!("{prefix}.bias"), &[out_c])?;
+        Ok(Self {
+            out_c,
+            in_c,
+            k,
+            stride,
+            pad,
+            weight: w.data.clone(),
+            bias: b.data.clone(),
+        })
+    }
+
+    /// Symmetric padding `p`.
+    pub fn load_sym(
+        sd: &StateDict,
+        prefix: &str,
+        in_c: usize,
+        out_c: usize,
+        k: usize,
+        stride: usize,
+        p: usize,
+    ) -> Result<Self> {
+        Self::load(sd, prefix, in_c, out_c, k, stride, (p, p, p, p))
+    }
+
+    /// Output size for an input of `h`×`w`.
+    pub fn out_size(&self, h: usize, w: usize) -> (usize, usize) {
+        let (l, r, t, b) = self.pad;
+        (
+            (h + t + b - self.k) / self.stride + 1,
+            (w + l + r - self.k) / self.stride + 1,
+        )
+    }
+
+    /// Applies the convolution.
+    pub fn forward(&self, x: &Tensor) -> Tensor {
+        assert_eq!(x.c, self.in_c, "conv input channels");
+        let (oh, ow) = self.out_size(x.h, x.w);
+        let p = oh * ow;
+        let kk = self.in_c * self.k * self.k;
+        let mut out = Tensor::zeros(self.out_c, oh, ow);
+        for (o, plane) in out.data.chunks_exact_mut(p).enumerate() {
+            plane.iter_mut().for_each(|v| *v = self.bias[o]);
+        }
+        let col_owned;
+        let col: &[f32] = if self.k == 1 && self.stride == 1 && self.pad == (0, 0, 0, 0) {
+            &x.data
+        } else {
+            col_owned = im2col(x, self.k, self.stride, self.pad, oh, ow);
+            &col_owned
+        };
+        let threads = rayon::current_num_threads();
+        let par = if self.out_c * p * kk > 1 << 20 && threads > 1 {
+            gemm::Parallelism::Rayon(threads)
+        } else {
+            gemm::Parallelism::None
+        };
+        // SAFETY: the three buffers have exactly m×n, m×k and k×n elements with the row strides given,
+        // and `out` is not aliased by the inputs.
+        unsafe {
+            gemm::gemm(
+                self.out_c,
+                p,
+                kk,
+                out.data.as_mut_ptr(),
+                1,
+                p as isize,
+                true,
+                self.weight.as_ptr(),
+                1,
+                kk as isize,
+                col.as_ptr(),
+                1,
+                p as isize,
+                1.0f32,
+                1.0f32,
+                false,
+                false,
+                false,
+                par,
+            );
+        }
+        out
+    }
+}
+
+fn im2col(x: &Tensor, k: usize, s: usize, pad: (usize, usize, usize, usize), oh: usize, ow: usize) -> Vec<f32> {
+    let (l, _, t, _) = pad;
+    let p = oh * ow;
+    let mut col = vec![0f32; x.c * k * k * p];
+    use rayon::prelude::*;
+    col.par_chunks_mut(k * k * p).enumerate().for_each(|(c, rows)| {
+        let src = &x.data[c * x.h * x.w..(c + 1) * x.h * x.w];
+        for ky in 0..k {
+            for kx in 0..k {
+                let row = &mut rows[(ky * k + kx) * p..(ky * k + kx + 1) * p];
+                for oy in 0..oh {
+                    let iy = (oy * s + ky) as isize - t as isize;
+                    if iy < 0 || iy >= x.h as isize {
+                        continue;
+                    }
+                    let srow = &src[iy as usize * x.w..(iy as usize + 1) * x.w];
+                    for ox in 0..ow {
+                        let ix = (ox * s + kx) as isize - l as isize;
+                        if ix >= 0 && (ix as usize) < x.w {
+                            row[oy * ow + ox] = srow[ix as usize];
+                        }
+                    }
+                }
+            }
+        }
+    });
+    col
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Direct convolution for reference.
+    fn naive(c: &Conv2d, x: &Tensor) -> Tensor {
+        let (oh, ow) = c.out_size(x.h, x.w);
+        let mut out = Tensor::zeros(c.out_c, oh, ow);
+        for o in 0..c.out_c {
+            for oy in 0..oh {
+                for ox in 0..ow {
+                    let mut acc = c.bias[o] as f64;
+                    for i in 0..c.in_c {
+                        for ky in 0..c.k {
+                            for kx in 0..c.k {
+                                let iy = (oy * c.stride + ky) as isize - c.pad.2 as isize;
+                                let ix = (ox * c.stride + kx) as isize - c.pad.0 as isize;
+                                if iy >= 0 && ix >= 0 && (iy as usize) < x.h && (ix as usize) < x.w {
+                                    acc += c.weight[((o * c.in_c + i) * c.k + ky) * c.k + kx] as f64
+                                        * x.data[(i * x.h + iy as usize) * x.w + ix as usize] as f64;
+                                }
+                            }
+                        }
+                    }
+                    out.data[(o * oh + oy) * ow + ox] = acc as f32;
+                }
+            }
+        }
+        out
+    }
+
+    #[test]
+    fn matches_direct_convolution() {
+        let mut r = polfuse_io::testing::XorShift::new(3);
+        let mut rnd = |n: usize| {
+            (0..n)
+                .map(|_| (r.below(2001) as f32 - 1000.0) / 1000.0)
+                .collect::<Vec<_>>()
+        };
+        for (k, s, pad, h, w) in [
+            (3, 1, (1, 1, 1, 1), 7, 9),
+            (3, 2, (1, 0, 1, 0), 8, 11),
+            (2, 2, (0, 0, 0, 0), 9, 9),
+            (4, 2, (1, 1, 1, 1), 10, 13),
+            (1, 1, (0, 0, 0, 0), 5, 6),
+        ] {
+            let (ic, oc) = (3, 4);
+            let conv = Conv2d {
+                out_c: oc,
+                in_c: ic,
+                k,
+                stride: s,
+                pad,
+                weight: rnd(oc * ic * k * k),
+                bias: rnd(oc),
+            };
+            let x = Tensor::from_vec(ic, h, w, rnd(ic * h * w));
+            let (a, b) = (conv.forward(&x), naive(&conv, &x));
+            assert_eq!((a.h, a.w), (b.h, b.w));
+            let d = a
+                .data
+                .iter()
+                .zip(&b.data)
+                .map(|(p, q)| (p - q).abs())
+                .fold(0.0, f32::max);
+            assert!(d < 1e-5, "k {k} s {s} pad {pad:?}: {d}");
+        }
+    }
+}

@@ -1,0 +1,44 @@
+//! The CPU inference engine: NCHW f32 tensors (batch 1) and the operations E2P and FireNet use,
+//! convolution on the `gemm` crate with rayon, activations, pooling, bilinear upsampling with
+//! align_corners, concatenation and splitting. It names no model.
+
+pub mod conv;
+pub mod ops;
+
+pub use conv::Conv2d;
+
+/// A C×H×W tensor (batch 1), row-major.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Tensor {
+    pub c: usize,
+    pub h: usize,
+    pub w: usize,
+    pub data: Vec<f32>,
+}
+
+impl Tensor {
+    pub fn zeros(c: usize, h: usize, w: usize) -> Self {
+        Self {
+            c,
+            h,
+            w,
+            data: vec![0.0; c * h * w],
+        }
+    }
+
+    pub fn from_vec(c: usize, h: usize, w: usize, data: Vec<f32>) -> Self {
+        assert_eq!(data.len(), c * h * w, "tensor data size");
+        Self { c, h, w, data }
+    }
+
+    /// Channels `range` as a new tensor.
+    pub fn channels(&self, range: std::ops::Range<usize>) -> Tensor {
+        let plane = self.h * self.w;
+        Tensor::from_vec(
+            range.len(),
+            self.h,
+            self.w,
+            self.data[range.start * plane..range.end * plane].to_vec(),
+        )
+    }
+}

@@ -1,0 +1,93 @@
+//! Element-wise activations, max pooling, bilinear resizing (align_corners = true), concatenation.
+
+use super::Tensor;
+
+pub fn relu(mut x: Tensor) -> Tensor {
+    x.data.iter_mut().for_each(|v| *v = v.max(0.0));
+    x
+}
+
+pub fn sigmoid(mut x: Tensor) -> Tensor {
+    x.data.iter_mut().for_each(|v| *v = 1.0 / (1.0 + (-*v).exp()));
+    x
+}
+
+pub fn tanh(mut x: Tensor) -> Tensor {
+    x.data.iter_mut().for_each(|v| *v = v.tanh());
+    x
+}
+
+/// Channel concatenation of tensors of one spatial size.
+pub fn cat(parts: &[&Tensor]) -> Tensor {
+    let (h, w) = (parts[0].h, parts[0].w);
+    let mut data = Vec::with_capacity(parts.iter().map(|t| t.data.len()).sum());
+    for t in parts {
+        assert_eq!((t.h, t.w), (h, w), "cat of different sizes");
+        data.extend_from_slice(&t.data);
+    }
+    Tensor::from_vec(parts.iter().map(|t| t.c).sum(), h, w, data)
+}
+
+/// Element-wise product.
+pub fn mul(a: &Tensor, b: &Tensor) -> Tensor {
+    assert_eq!(a.data.len(), b.data.len());
+    Tensor::from_vec(a.c, a.h, a.w, a.data.iter().zip(&b.data).map(|(x, y)| x * y).collect())
+}
+
+/// Element-wise sum.
+pub fn add(a: &Tensor, b: &Tensor) -> Tensor {
+    assert_eq!(a.data.len(), b.data.len());
+    Tensor::from_vec(a.c, a.h, a.w, a.data.iter().zip(&b.data).map(|(x, y)| x + y).collect())
+}
+
+/// Max pooling with kernel = stride = `k`, floor mode.
+pub fn max_pool(x: &Tensor, k: usize) -> Tensor {
+    let (oh, ow) = (x.h / k, x.w / k);
+    let mut out = Tensor::zeros(x.c, oh, ow);
+    for c in 0..x.c {
+        for oy in 0..oh {
+            for ox in 0..ow {
+                let mut m = f32::NEG_INFINITY;
+                for dy in 0..k {
+                    for dx in 0..k {
+                        m = m.max(x.data[(c * x.h + oy * k + dy) * x.w + ox * k + dx]);
+                    }
+                }
+                out.data[(c * oh + oy) * ow + ox] = m;
+            }
+        }
+    }
+    out
+}
+
+/// Bilinear resize to `oh`×`ow` with align_corners = true: source = dst·(in − 1)/(out − 1), 0 when out = 1.
+pub fn upsample_bilinear(x: &Tensor, oh: usize, ow: usize) -> Tensor {
+    let coords = |n_in: usize, n_out: usize| -> Vec<(usize, usize, f32)> {
+        let scale = if n_out > 1 {
+            (n_in - 1) as f32 / (n_out - 1) as f32
+        } else {
+            0.0
+        };
+        (0..n_out)
+            .map(|d| {
+                let s = scale * d as f32;
+                let i0 = (s.floor() as usize).min(n_in - 1);
+                let i1 = (i0 + 1).min(n_in - 1);
+                (i0, i1, s - i0 as f32)
+            })
+            .collect()
+    };
+    let (ys, xs) = (coords(x.h, oh), coords(x.w, ow));
+    let mut out = Tensor::zeros(x.c, oh, ow);
+    for c in 0..x.c {
+        let src = &x.data[c * x.h * x.w..(c + 1) * x.h * x.w];
+        for (oy, &(y0, y1, ly)) in ys.iter().enumerate() {
+            for (ox, &(x0, x1, lx)) in xs.iter().enumerate() {
+                let top = src[y0 * x.w + x0] * (1.0 - lx) + src[y0 * x.w + x1] * lx;
+                let bot = src[y1 * x.w + x0] * (1.0 - lx) + src[y1 * x.w + x1] * lx;
+                out.data[(c * oh + oy) * ow + ox] = top * (1.0 - ly) + bot * ly;
+            }
+        }
+    }
+    out
+}

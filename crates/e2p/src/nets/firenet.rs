@@ -1,0 +1,140 @@
+//! FireNet (Scheerlinck et al., "Fast Image Reconstruction with an Event Camera", WACV 2020) in the
+//! `FireNet_legacy` layout of `firenet_1000.pth.tar` (keys prefixed `net.`), and the Polarization
+//! FireNet baseline of the E2P paper: FireNet run per polarizer channel at quarter resolution, each
+//! channel its own sequence, then Stokes on the uint8 outputs (`e2p.md` §7).
+
+use super::e2p::{ConvGru, ResidualBlock};
+use crate::checkpoint::StateDict;
+use crate::engine::ops::relu;
+use crate::engine::{Conv2d, Tensor};
+use crate::error::{Error, Result};
+use crate::voxel::{events_to_voxel, legacy_norm};
+use polfuse_io::polarization::{aolp_u8_from_stokes, unit_to_u8};
+use polfuse_io::{EventBatch, MosaicLayout, PolarizerAngle};
+
+const C: usize = 16;
+
+/// The network: head conv + ConvGRU, residual block + ConvGRU, residual block, 1x1 prediction.
+pub struct FireNet {
+    head: Conv2d,
+    head_gru: ConvGru,
+    res0: ResidualBlock,
+    res0_gru: ConvGru,
+    res1: ResidualBlock,
+    pred: Conv2d,
+}
+
+/// [head GRU, resblock-0 GRU] states, None after a reset.
+pub type FireNetState = [Option<Tensor>; 2];
+
+impl FireNet {
+    pub fn new(sd: &StateDict) -> Result<Self> {
+        Ok(Self {
+            head: Conv2d::load_sym(sd, "net.head.conv.conv2d", 5, C, 3, 1, 1)?,
+            head_gru: ConvGru::new(sd, "net.head.recurrent_block", C)?,
+            res0: ResidualBlock::new(sd, "net.resblocks.0.conv", C)?,
+            res0_gru: ConvGru::new(sd, "net.resblocks.0.recurrent_block", C)?,
+            res1: ResidualBlock::new(sd, "net.resblocks.1", C)?,
+            pred: Conv2d::load_sym(sd, "net.pred.conv2d", C, 1, 1, 1, 0)?,
+        })
+    }
+
+    /// One step on a LegacyNorm-ed 5×H×W voxel grid; returns the raw image (no activation).
+    pub fn step(&self, x: &Tensor, state: &mut FireNetState) -> Result<Tensor> {
+        if x.c != 5 {
+            return Err(Error::Input(format!("FireNet needs 5 bins, got {}", x.c)));
+        }
+        let h = relu(self.head.forward(x));
+        let h = self.head_gru.forward(&h, state[0].as_ref());
+        state[0] = Some(h.clone());
+        let r = self.res0.forward(&h);
+        let r = self.res0_gru.forward(&r, state[1].as_ref());
+        state[1] = Some(r.clone());
+        Ok(self.pred.forward(&self.res1.forward(&r)))
+    }
+}
+
+/// Polarization FireNet: four FireNet sequences, one per polarizer channel (channel order 0°, 45°,
+/// 90°, 135°).
+pub struct PolarizationFireNet {
+    net: FireNet,
+    mosaic: MosaicLayout,
+    states: [FireNetState; 4],
+}
+
+/// The baseline's uint8 intensity, AoLP and DoLP images and the four raw channel outputs.
+pub struct PolarizationFireNetOutput {
+    pub intensity: Vec<u8>,
+    pub aolp: Vec<u8>,
+    pub dolp: Vec<u8>,
+    pub channels: [Tensor; 4],
+}
+
+impl PolarizationFireNet {
+    pub fn new(sd: &StateDict, mosaic: MosaicLayout) -> Result<Self> {
+        if !matches!(mosaic, MosaicLayout::Polarized(_)) {
+            return Err(Error::Input("Polarization FireNet needs a polarized mosaic".into()));
+        }
+        Ok(Self {
+            net: FireNet::new(sd)?,
+            mosaic,
+            states: Default::default(),
+        })
+    }
+
+    /// One window of full-sensor events (`width`×`height`).
+    pub fn step(&mut self, events: &EventBatch, width: usize, height: usize) -> Result<PolarizationFireNetOutput> {
+        let (w, h) = (width / 2, height / 2);
+        let mut outs: Vec<Tensor> = Vec::with_capacity(4);
+        for (k, angle) in PolarizerAngle::ALL.iter().enumerate() {
+            let (dx, dy) = self.mosaic.offset_of(*angle).expect("polarized");
+            let ch: EventBatch = events
+                .iter()
+                .filter(|e| {
+                    e.x as usize % 2 == dx && e.y as usize % 2 == dy && (e.x as usize) / 2 < w && (e.y as usize) / 2 < h
+                })
+                .map(|e| polfuse_io::Event {
+                    x: e.x / 2,
+                    y: e.y / 2,
+                    ..e
+                })
+                .collect();
+            let mut g = events_to_voxel(&ch, 5, h, w)?;
+            legacy_norm(&mut g);
+            let x = Tensor::from_vec(5, h, w, g.data);
+            outs.push(self.net.step(&x, &mut self.states[k])?);
+        }
+        let u: Vec<Vec<u8>> = outs
+            .iter()
+            .map(|t| t.data.iter().map(|&v| unit_to_u8(v as f64)).collect())
+            .collect();
+        let n = w * h;
+        let (mut intensity, mut aolp, mut dolp) = (vec![0u8; n], vec![0u8; n], vec![0u8; n]);
+        for i in 0..n {
+            // As upstream (numpy on the uint8 values as floats).
+            let (u0, u45, u90, u135) = (u[0][i] as f64, u[1][i] as f64, u[2][i] as f64, u[3][i] as f64);
+            let (s0, s1, s2) = (u0 + u90, u0 - u90, u45 - u135);
+            intensity[i] = (s0 / 2.0) as u8;
+            // In the E2PD order: half-angle, + π/2, then × the constant 255/π (bit-exact with upstream).
+            aolp[i] = aolp_u8_from_stokes(s1, s2);
+            dolp[i] = if s0 == 0.0 {
+                0
+            } else {
+                (((s1 * s1 + s2 * s2).sqrt() / s0).clamp(0.0, 1.0) * 255.0) as u8
+            };
+        }
+        let mut it = outs.into_iter();
+        let channels = [
+            it.next().expect("0"),
+            it.next().expect("45"),
+            it.next().expect("90"),
+            it.next().expect("135"),
+        ];
+        Ok(PolarizationFireNetOutput {
+            intensity,
+            aolp,
+            dolp,
+            channels,
+        })
+    }
+}

@@ -1,0 +1,4 @@
+//! The networks, one file each, built from the engine's operations with weights found by name.
+
+pub mod e2p;
+pub mod firenet;
