@@ -75,13 +75,25 @@ impl Conv2d {
         for (o, plane) in out.data.chunks_exact_mut(p).enumerate() {
             plane.iter_mut().for_each(|v| *v = self.bias[o]);
         }
-        let col_owned;
-        let col: &[f32] = if self.k == 1 && self.stride == 1 && self.pad == (0, 0, 0, 0) {
-            &x.data
-        } else {
-            col_owned = im2col(x, self.k, self.stride, self.pad, oh, ow);
-            &col_owned
-        };
+        let direct = self.k == 1 && self.stride == 1 && self.pad == (0, 0, 0, 0);
+        COL.with(|cell| {
+            let mut buf = cell.borrow_mut();
+            let col: &[f32] = if direct {
+                &x.data
+            } else {
+                let n = kk * p;
+                if buf.len() < n {
+                    buf.resize(n, 0.0);
+                }
+                im2col(x, self.k, self.stride, self.pad, oh, ow, &mut buf[..n]);
+                &buf[..n]
+            };
+            self.gemm(col, &mut out, p, kk);
+        });
+        out
+    }
+
+    fn gemm(&self, col: &[f32], out: &mut Tensor, p: usize, kk: usize) {
         let threads = rayon::current_num_threads();
         let par = if self.out_c * p * kk > 1 << 20 && threads > 1 {
             gemm::Parallelism::Rayon(threads)
@@ -113,37 +125,55 @@ impl Conv2d {
                 par,
             );
         }
-        out
     }
 }
 
-fn im2col(x: &Tensor, k: usize, s: usize, pad: (usize, usize, usize, usize), oh: usize, ow: usize) -> Vec<f32> {
+thread_local! {
+    /// The im2col buffer, reused between convolutions and steps (it only grows).
+    static COL: std::cell::RefCell<Vec<f32>> = const { std::cell::RefCell::new(Vec::new()) };
+}
+
+/// Writes every element of `col` (C·k·k rows of oh·ow), zeros where the window is in the padding, so a
+/// reused buffer needs no clearing.
+fn im2col(x: &Tensor, k: usize, s: usize, pad: (usize, usize, usize, usize), oh: usize, ow: usize, col: &mut [f32]) {
     let (l, _, t, _) = pad;
     let p = oh * ow;
-    let mut col = vec![0f32; x.c * k * k * p];
     use rayon::prelude::*;
     col.par_chunks_mut(k * k * p).enumerate().for_each(|(c, rows)| {
         let src = &x.data[c * x.h * x.w..(c + 1) * x.h * x.w];
         for ky in 0..k {
             for kx in 0..k {
                 let row = &mut rows[(ky * k + kx) * p..(ky * k + kx + 1) * p];
+                // Valid output columns for this kx: ix = ox·s + kx − l inside [0, W).
+                let lo = (l.saturating_sub(kx)).div_ceil(s).min(ow);
+                let hi = if x.w + l > kx {
+                    ((x.w + l - kx - 1) / s + 1).min(ow)
+                } else {
+                    0
+                };
                 for oy in 0..oh {
+                    let line = &mut row[oy * ow..(oy + 1) * ow];
                     let iy = (oy * s + ky) as isize - t as isize;
-                    if iy < 0 || iy >= x.h as isize {
+                    if iy < 0 || iy >= x.h as isize || lo >= hi {
+                        line.fill(0.0);
                         continue;
                     }
+                    line[..lo].fill(0.0);
+                    line[hi..].fill(0.0);
                     let srow = &src[iy as usize * x.w..(iy as usize + 1) * x.w];
-                    for ox in 0..ow {
-                        let ix = (ox * s + kx) as isize - l as isize;
-                        if ix >= 0 && (ix as usize) < x.w {
-                            row[oy * ow + ox] = srow[ix as usize];
+                    let dst = &mut line[lo..hi];
+                    let first = lo * s + kx - l;
+                    if s == 1 {
+                        dst.copy_from_slice(&srow[first..first + (hi - lo)]);
+                    } else {
+                        for (j, d) in dst.iter_mut().enumerate() {
+                            *d = srow[first + j * s];
                         }
                     }
                 }
             }
         }
     });
-    col
 }
 
 #[cfg(test)]
