@@ -6,18 +6,7 @@ use std::path::PathBuf;
 use std::process::Command;
 
 fn street() -> Option<PathBuf> {
-    let p = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../shared/fixtures/real/davis346_street.aedat4");
-    if p.is_file() {
-        return Some(p);
-    }
-    if std::env::var_os("CI").is_some() {
-        panic!("fixture {} missing (CI must have it)", p.display());
-    }
-    eprintln!(
-        "NOTE: fixture {} absent: this real-data test checks nothing here",
-        p.display()
-    );
-    None
+    polfuse::io::testing::shared_fixtures(env!("CARGO_MANIFEST_DIR")).map(|f| f.join("real/davis346_street.aedat4"))
 }
 
 fn eval(extra: &[&str]) -> Option<serde_json::Value> {

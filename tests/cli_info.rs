@@ -9,18 +9,7 @@ fn polfuse() -> Command {
 }
 
 fn fixtures() -> Option<PathBuf> {
-    let p = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../shared/fixtures");
-    if p.is_dir() {
-        return Some(p);
-    }
-    if std::env::var_os("CI").is_some() {
-        panic!("shared fixtures not found at {} (CI must have them)", p.display());
-    }
-    eprintln!(
-        "NOTE: shared fixtures not found at {}: this fixture test checks nothing on this machine",
-        p.display()
-    );
-    None
+    polfuse::io::testing::shared_fixtures(env!("CARGO_MANIFEST_DIR"))
 }
 
 #[test]

@@ -5,20 +5,7 @@ use std::path::PathBuf;
 use std::process::Command;
 
 fn fixtures() -> Option<PathBuf> {
-    let p = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../shared/fixtures");
-    if p.is_dir() {
-        return Some(p);
-    }
-    assert!(
-        std::env::var_os("CI").is_none(),
-        "fixtures missing at {} under CI",
-        p.display()
-    );
-    eprintln!(
-        "NOTE: fixtures absent at {}: this test checks nothing here",
-        p.display()
-    );
-    None
+    polfuse::io::testing::shared_fixtures(env!("CARGO_MANIFEST_DIR"))
 }
 
 #[test]

@@ -7,21 +7,10 @@ use polfuse_e2p::nets::e2p::{E2p, E2pState};
 use polfuse_e2p::voxel::events_to_voxel;
 use polfuse_io::testing::pattern;
 use polfuse_io::SensorGeometry;
-use std::path::PathBuf;
 
 fn net() -> Option<E2p> {
-    let p = PathBuf::from(env!("CARGO_MANIFEST_DIR"))
-        .join("../../../shared/fixtures/parity/small/e2p_v16_seed0_checkpoint-epoch1.pth");
-    if !p.is_file() {
-        assert!(
-            std::env::var_os("CI").is_none(),
-            "fixture {} missing under CI",
-            p.display()
-        );
-        eprintln!("NOTE: {} absent: this test checks nothing here", p.display());
-        return None;
-    }
-    Some(E2p::new(&load(&p).unwrap()).unwrap())
+    let f = polfuse_io::testing::shared_fixtures(env!("CARGO_MANIFEST_DIR"))?;
+    Some(E2p::new(&load(&f.join("parity/small/e2p_v16_seed0_checkpoint-epoch1.pth")).unwrap()).unwrap())
 }
 
 fn check(out: &polfuse_e2p::nets::e2p::E2pOutput, state: &E2pState) {

@@ -8,48 +8,12 @@ use polfuse_e2p::nets::e2p::{E2p, E2pDebug, E2pState};
 use std::path::{Path, PathBuf};
 
 fn parity() -> Option<PathBuf> {
-    let p = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../../shared/fixtures/parity");
-    if p.is_dir() {
-        return Some(p);
-    }
-    assert!(
-        std::env::var_os("CI").is_none(),
-        "fixtures missing at {} under CI",
-        p.display()
-    );
-    eprintln!(
-        "NOTE: parity fixtures absent at {}: these tests check nothing here",
-        p.display()
-    );
-    None
+    polfuse_io::testing::shared_fixtures(env!("CARGO_MANIFEST_DIR")).map(|f| f.join("parity"))
 }
 
 fn npy(path: &Path) -> (Vec<usize>, Vec<f32>) {
-    let b = std::fs::read(path).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
-    let (hlen, start) = if b[6] == 1 {
-        (u16::from_le_bytes([b[8], b[9]]) as usize, 10)
-    } else {
-        (u32::from_le_bytes(b[8..12].try_into().unwrap()) as usize, 12)
-    };
-    let header = std::str::from_utf8(&b[start..start + hlen]).unwrap();
-    assert!(header.contains("'<f4'"), "{header}");
-    let shape = header
-        .split("'shape': (")
-        .nth(1)
-        .unwrap()
-        .split(')')
-        .next()
-        .unwrap()
-        .split(',')
-        .filter_map(|s| s.trim().parse().ok())
-        .collect();
-    (
-        shape,
-        b[start + hlen..]
-            .chunks_exact(4)
-            .map(|c| f32::from_le_bytes(c.try_into().unwrap()))
-            .collect(),
-    )
+    let (shape, v) = polfuse_io::testing::read_npy(path);
+    (shape, v.into_iter().map(|x| x as f32).collect())
 }
 
 fn input(path: &Path) -> Tensor {
@@ -164,13 +128,11 @@ fn npy_events(path: &Path) -> polfuse_io::EventBatch {
 }
 
 fn u8npy(path: &Path) -> Vec<u8> {
-    let b = std::fs::read(path).unwrap();
-    let (hlen, start) = if b[6] == 1 {
-        (u16::from_le_bytes([b[8], b[9]]) as usize, 10)
-    } else {
-        (u32::from_le_bytes(b[8..12].try_into().unwrap()) as usize, 12)
-    };
-    b[start + hlen..].to_vec()
+    polfuse_io::testing::read_npy(path)
+        .1
+        .into_iter()
+        .map(|v| v as u8)
+        .collect()
 }
 
 #[test]

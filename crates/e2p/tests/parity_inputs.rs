@@ -8,54 +8,11 @@ use polfuse_io::{Event, EventBatch};
 use std::path::{Path, PathBuf};
 
 fn parity() -> Option<PathBuf> {
-    let p = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../../shared/fixtures/parity");
-    if p.is_dir() {
-        return Some(p);
-    }
-    assert!(
-        std::env::var_os("CI").is_none(),
-        "fixtures missing at {} under CI",
-        p.display()
-    );
-    eprintln!(
-        "NOTE: parity fixtures absent at {}: these tests check nothing here",
-        p.display()
-    );
-    None
+    polfuse_io::testing::shared_fixtures(env!("CARGO_MANIFEST_DIR")).map(|f| f.join("parity"))
 }
 
-/// A little-endian .npy of f32, u8 or i64, as f64 with its shape.
 fn npy(path: &Path) -> (Vec<usize>, Vec<f64>) {
-    let b = std::fs::read(path).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
-    let (hlen, start) = if b[6] == 1 {
-        (u16::from_le_bytes([b[8], b[9]]) as usize, 10)
-    } else {
-        (u32::from_le_bytes(b[8..12].try_into().unwrap()) as usize, 12)
-    };
-    let header = std::str::from_utf8(&b[start..start + hlen]).unwrap();
-    let data = &b[start + hlen..];
-    let shape: Vec<usize> = header
-        .split("'shape': (")
-        .nth(1)
-        .unwrap()
-        .split(')')
-        .next()
-        .unwrap()
-        .split(',')
-        .filter_map(|s| s.trim().parse().ok())
-        .collect();
-    let vals = if header.contains("'<f4'") {
-        data.chunks_exact(4)
-            .map(|c| f32::from_le_bytes(c.try_into().unwrap()) as f64)
-            .collect()
-    } else if header.contains("'<i8'") {
-        data.chunks_exact(8)
-            .map(|c| i64::from_le_bytes(c.try_into().unwrap()) as f64)
-            .collect()
-    } else {
-        data.iter().map(|&v| v as f64).collect()
-    };
-    (shape, vals)
+    polfuse_io::testing::read_npy(path)
 }
 
 fn events(path: &Path) -> EventBatch {

@@ -74,3 +74,63 @@ pub fn pattern(
         .collect();
     (events, frames)
 }
+
+/// The shared fixtures folder (`shared/fixtures` beside the checkout), found from a crate's manifest
+/// folder. When it is absent, tests must say so rather than pass silently: this prints a note, and
+/// panics under CI (`CI` set), which always has the fixtures.
+pub fn shared_fixtures(manifest_dir: &str) -> Option<std::path::PathBuf> {
+    let start = std::path::Path::new(manifest_dir);
+    if let Some(p) = start
+        .ancestors()
+        .map(|a| a.join("shared/fixtures"))
+        .find(|p| p.is_dir())
+    {
+        return Some(p);
+    }
+    if std::env::var_os("CI").is_some() {
+        panic!(
+            "shared fixtures not found above {} (CI must have them)",
+            start.display()
+        );
+    }
+    eprintln!(
+        "NOTE: shared fixtures not found above {}: this fixture test checks nothing on this machine",
+        start.display()
+    );
+    None
+}
+
+/// Reads a little-endian `.npy` array of f32, u8 or i64 as f64 values with its shape (test oracle files).
+pub fn read_npy(path: &std::path::Path) -> (Vec<usize>, Vec<f64>) {
+    let b = std::fs::read(path).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
+    assert_eq!(&b[..6], b"\x93NUMPY", "{} is not a .npy file", path.display());
+    let (hlen, start) = if b[6] == 1 {
+        (u16::from_le_bytes([b[8], b[9]]) as usize, 10)
+    } else {
+        (u32::from_le_bytes([b[8], b[9], b[10], b[11]]) as usize, 12)
+    };
+    let header = String::from_utf8_lossy(&b[start..start + hlen]).into_owned();
+    let data = &b[start + hlen..];
+    let shape = header
+        .split("'shape': (")
+        .nth(1)
+        .and_then(|s| s.split(')').next())
+        .unwrap_or("")
+        .split(',')
+        .filter_map(|s| s.trim().parse().ok())
+        .collect();
+    let vals = if header.contains("'<f4'") {
+        data.chunks_exact(4)
+            .map(|c| f32::from_le_bytes([c[0], c[1], c[2], c[3]]) as f64)
+            .collect()
+    } else if header.contains("'|u1'") {
+        data.iter().map(|&v| v as f64).collect()
+    } else if header.contains("'<i8'") {
+        data.chunks_exact(8)
+            .map(|c| i64::from_le_bytes(c.try_into().expect("8 bytes")) as f64)
+            .collect()
+    } else {
+        panic!("{}: unsupported .npy dtype in {header}", path.display())
+    };
+    (shape, vals)
+}

@@ -278,17 +278,10 @@ fn presets_have_davis346_like_statistics() {
 
 #[test]
 fn image_based_scene_from_a_real_mosaic() {
-    let p = std::path::PathBuf::from(env!("CARGO_MANIFEST_DIR"))
-        .join("../../../shared/fixtures/polarization/carps_IMX250MZR.png");
-    if !p.is_file() {
-        assert!(
-            std::env::var_os("CI").is_none(),
-            "fixture {} missing under CI",
-            p.display()
-        );
-        eprintln!("NOTE: {} absent: the image-scene test checks nothing here", p.display());
+    let Some(f) = polfuse_io::testing::shared_fixtures(env!("CARGO_MANIFEST_DIR")) else {
         return;
-    }
+    };
+    let p = f.join("polarization/carps_IMX250MZR.png");
     let g = SensorGeometry::DAVIS346;
     let pr = preset(&format!("image:{}", p.display()), 0, g).unwrap();
     let gt = polfuse_sim::truth::ground_truth(pr.scene.as_ref(), g, 0);

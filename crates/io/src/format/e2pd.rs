@@ -11,6 +11,7 @@ use super::hdf5_util::{attr_ints, h5err, open_file};
 use crate::error::{Error, Position, Result};
 use crate::event::{Event, EventBatch};
 use crate::format::atomic::write_atomic;
+use crate::format::order::{merge_next, MergeStep};
 use crate::format::{Format, ReaderOptions, RecordingReader};
 use crate::frame::Frame;
 use crate::geometry::SensorGeometry;
@@ -320,25 +321,24 @@ impl RecordingReader for E2pdReader {
                 self.error = Some(e);
             }
         }
-        let failed = self.error.is_some();
-        // After a failure, only frames covered by the good events are delivered.
-        let frame_t = self
-            .frame_ts
-            .get(self.next_frame)
-            .copied()
-            .filter(|&f| !failed || self.last_t.is_some_and(|t| f <= t));
-        let bound = frame_t.unwrap_or(i64::MAX);
-        if self.pending.first_t().is_some_and(|t| t < bound) {
-            let n = self.pending.t.partition_point(|&t| t < bound).min(self.max_batch);
-            return Ok(Some(Item::Events(self.pending.split_first(n))));
-        }
-        if frame_t.is_some() {
-            let k = self.next_frame;
-            self.next_frame += 1;
-            if self.truth.is_some() {
-                self.truth_due = Some(k);
+        let next = self.frame_ts.get(self.next_frame).copied();
+        match merge_next(
+            &mut self.pending,
+            next,
+            self.error.is_some(),
+            self.last_t,
+            self.max_batch,
+        ) {
+            MergeStep::Events(b) => return Ok(Some(Item::Events(b))),
+            MergeStep::Frame => {
+                let k = self.next_frame;
+                self.next_frame += 1;
+                if self.truth.is_some() {
+                    self.truth_due = Some(k);
+                }
+                return self.read_frame(k).map(|f| Some(Item::Frame(f)));
             }
-            return self.read_frame(k).map(|f| Some(Item::Frame(f)));
+            MergeStep::End => {}
         }
         match self.error.take() {
             Some(e) => {

@@ -7,6 +7,7 @@
 use super::hdf5_util::{attr_f64, attr_ints, h5err, seconds_to_us};
 use crate::error::{Error, Position, Result};
 use crate::event::{Event, EventBatch};
+use crate::format::order::{merge_next, MergeStep};
 use crate::format::{Format, ReaderOptions, RecordingReader};
 use crate::frame::Frame;
 use crate::geometry::SensorGeometry;
@@ -212,20 +213,20 @@ impl RecordingReader for EventCnnReader {
                 self.error = Some(e);
             }
         }
-        let failed = self.error.is_some();
-        let image_t = self
-            .images
-            .get(self.next_image)
-            .map(|x| x.0)
-            .filter(|&f| !failed || self.last_t.is_some_and(|t| f <= t));
-        let bound = image_t.unwrap_or(i64::MAX);
-        if self.pending.first_t().is_some_and(|t| t < bound) {
-            let n = self.pending.t.partition_point(|&t| t < bound).min(self.max_batch);
-            return Ok(Some(Item::Events(self.pending.split_first(n))));
-        }
-        if image_t.is_some() {
-            self.next_image += 1;
-            return self.read_image(self.next_image - 1).map(|f| Some(Item::Frame(f)));
+        let next = self.images.get(self.next_image).map(|x| x.0);
+        match merge_next(
+            &mut self.pending,
+            next,
+            self.error.is_some(),
+            self.last_t,
+            self.max_batch,
+        ) {
+            MergeStep::Events(b) => return Ok(Some(Item::Events(b))),
+            MergeStep::Frame => {
+                self.next_image += 1;
+                return self.read_image(self.next_image - 1).map(|f| Some(Item::Frame(f)));
+            }
+            MergeStep::End => {}
         }
         match self.error.take() {
             Some(e) => {

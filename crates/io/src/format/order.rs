@@ -158,6 +158,35 @@ impl TimeOrderer {
     }
 }
 
+/// What a reader whose events and frames come from two separate time-sorted sources emits next.
+pub(crate) enum MergeStep {
+    Events(EventBatch),
+    Frame,
+    End,
+}
+
+/// Events before the next frame go first (at most `max_batch` at once), then the frame. After a
+/// failure (`failed`), only frames up to the last good event time are still delivered.
+pub(crate) fn merge_next(
+    pending: &mut EventBatch,
+    next_frame_t: Option<i64>,
+    failed: bool,
+    last_good_t: Option<i64>,
+    max_batch: usize,
+) -> MergeStep {
+    let frame_t = next_frame_t.filter(|&f| !failed || last_good_t.is_some_and(|t| f <= t));
+    let bound = frame_t.unwrap_or(i64::MAX);
+    if pending.first_t().is_some_and(|t| t < bound) {
+        let n = pending.t.partition_point(|&t| t < bound).min(max_batch);
+        return MergeStep::Events(pending.split_first(n));
+    }
+    if frame_t.is_some() {
+        MergeStep::Frame
+    } else {
+        MergeStep::End
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
