@@ -1,20 +1,26 @@
 //! Element-wise activations, max pooling, bilinear resizing (align_corners = true), concatenation.
 
 use super::Tensor;
+use rayon::prelude::*;
 
-pub fn relu(mut x: Tensor) -> Tensor {
-    x.data.iter_mut().for_each(|v| *v = v.max(0.0));
+/// Applies `f` to every element, in parallel chunks.
+fn map_inplace(mut x: Tensor, f: impl Fn(f32) -> f32 + Sync) -> Tensor {
+    x.data
+        .par_chunks_mut(1 << 14)
+        .for_each(|c| c.iter_mut().for_each(|v| *v = f(*v)));
     x
 }
 
-pub fn sigmoid(mut x: Tensor) -> Tensor {
-    x.data.iter_mut().for_each(|v| *v = 1.0 / (1.0 + (-*v).exp()));
-    x
+pub fn relu(x: Tensor) -> Tensor {
+    map_inplace(x, |v| v.max(0.0))
 }
 
-pub fn tanh(mut x: Tensor) -> Tensor {
-    x.data.iter_mut().for_each(|v| *v = v.tanh());
-    x
+pub fn sigmoid(x: Tensor) -> Tensor {
+    map_inplace(x, |v| 1.0 / (1.0 + (-v).exp()))
+}
+
+pub fn tanh(x: Tensor) -> Tensor {
+    map_inplace(x, f32::tanh)
 }
 
 /// Channel concatenation of tensors of one spatial size.
@@ -31,13 +37,23 @@ pub fn cat(parts: &[&Tensor]) -> Tensor {
 /// Element-wise product.
 pub fn mul(a: &Tensor, b: &Tensor) -> Tensor {
     assert_eq!(a.data.len(), b.data.len());
-    Tensor::from_vec(a.c, a.h, a.w, a.data.iter().zip(&b.data).map(|(x, y)| x * y).collect())
+    Tensor::from_vec(
+        a.c,
+        a.h,
+        a.w,
+        a.data.par_iter().zip(&b.data).map(|(x, y)| x * y).collect(),
+    )
 }
 
 /// Element-wise sum.
 pub fn add(a: &Tensor, b: &Tensor) -> Tensor {
     assert_eq!(a.data.len(), b.data.len());
-    Tensor::from_vec(a.c, a.h, a.w, a.data.iter().zip(&b.data).map(|(x, y)| x + y).collect())
+    Tensor::from_vec(
+        a.c,
+        a.h,
+        a.w,
+        a.data.par_iter().zip(&b.data).map(|(x, y)| x + y).collect(),
+    )
 }
 
 /// Max pooling with kernel = stride = `k`, floor mode.

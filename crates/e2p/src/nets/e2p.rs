@@ -40,20 +40,26 @@ impl Rppp {
     }
 }
 
-/// ConvGRU: z = σ(update[x, h]), r = σ(reset[x, h]), n = tanh(out[x, h⊙r]), h' = h⊙(1 − z) + n⊙z.
+/// ConvGRU: z = σ(update[x, h]), r = σ(reset[x, h]), n = tanh(out[x, h⊙r]), h' = h⊙(1 − z) + n⊙z. The
+/// update and reset gates see the same input, so they run as one convolution with both weight sets.
 pub(crate) struct ConvGru {
-    update: Conv2d,
-    reset: Conv2d,
+    update_reset: Conv2d,
     out: Conv2d,
+    c: usize,
 }
 
 impl ConvGru {
     pub(crate) fn new(sd: &StateDict, p: &str, c: usize) -> Result<Self> {
         let g = |n: &str| Conv2d::load_sym(sd, &format!("{p}.{n}"), 2 * c, c, 3, 1, 1);
+        let (u, r) = (g("update_gate")?, g("reset_gate")?);
+        let mut update_reset = u.clone();
+        update_reset.out_c = 2 * c;
+        update_reset.weight.extend_from_slice(&r.weight);
+        update_reset.bias.extend_from_slice(&r.bias);
         Ok(Self {
-            update: g("update_gate")?,
-            reset: g("reset_gate")?,
+            update_reset,
             out: g("out_gate")?,
+            c,
         })
     }
 
@@ -66,14 +72,15 @@ impl ConvGru {
                 &zeros
             }
         };
-        let s = cat(&[x, h]);
-        let z = sigmoid(self.update.forward(&s));
-        let r = sigmoid(self.reset.forward(&s));
-        let n = tanh(self.out.forward(&cat(&[x, &mul(h, &r)])));
+        let zr = sigmoid(self.update_reset.forward(&cat(&[x, h])));
+        let plane = x.h * x.w * self.c;
+        let (z, r) = zr.data.split_at(plane);
+        let hr = Tensor::from_vec(x.c, x.h, x.w, h.data.iter().zip(r).map(|(h, r)| h * r).collect());
+        let n = tanh(self.out.forward(&cat(&[x, &hr])));
         let data = h
             .data
             .iter()
-            .zip(&z.data)
+            .zip(z)
             .zip(&n.data)
             .map(|((h, z), n)| h * (1.0 - z) + n * z)
             .collect();
