@@ -60,7 +60,7 @@ impl DvsConfig {
     }
 }
 
-/// v2e's lin-log: linear below 20 DN (matching value and slope... of the log at 20 only in value), log above.
+/// v2e's lin-log: linear below 20 DN (continuous in value with ln at 20 DN, not in slope), ln above.
 #[inline]
 pub fn lin_log(dn: f64) -> f64 {
     const KNEE: f64 = 20.0;
