@@ -7,7 +7,7 @@
 //! every timestamp, so absolute times survive the u32 columns) and `/frame_exposure_us` u32 F.
 //! Events are read in row windows, so memory stays bounded on large files.
 
-use super::hdf5_util::{attr_ints, h5err, open_file};
+use super::hdf5_util::{attr_ints, h5err, open_file, sensor_resolution};
 use crate::error::{Error, Position, Result};
 use crate::event::{Event, EventBatch};
 use crate::format::atomic::write_atomic;
@@ -59,24 +59,7 @@ impl E2pdReader {
 
     pub(crate) fn from_file(path: &Path, file: File, size: u64, options: &ReaderOptions) -> Result<Self> {
         let root = file.root().attrs().map_err(|e| h5err(path, "/ attributes", e))?;
-        let res = attr_ints(&root, "sensor_resolution");
-        let geometry = match (options.geometry, res.as_deref()) {
-            (Some(g), _) => g,
-            (None, Some([w, h])) if (1..=u16::MAX as i64).contains(w) && (1..=u16::MAX as i64).contains(h) => {
-                SensorGeometry {
-                    width: *w as u16,
-                    height: *h as u16,
-                }
-            }
-            (None, other) => {
-                return Err(Error::corrupt(
-                    path,
-                    Position::Whole,
-                    "attribute sensor_resolution = (W, H)",
-                    format!("{other:?}"),
-                ))
-            }
-        };
+        let geometry = sensor_resolution(path, &root, options, true)?;
         let t0 = attr_ints(&root, "t0_us").and_then(|v| v.first().copied()).unwrap_or(0);
         let events = file.dataset("events").map_err(|e| h5err(path, "/events", e))?;
         let shape = events.shape().map_err(|e| h5err(path, "/events", e))?;

@@ -4,13 +4,12 @@
 //! (bool, ON = true); `images/image%09d` u8 H×W (or H×W×3 BGR, converted to grey) with attribute
 //! `timestamp` in seconds; root attribute `sensor_resolution` = (H, W), the opposite order to E2PD.
 
-use super::hdf5_util::{attr_f64, attr_ints, h5err, seconds_to_us};
+use super::hdf5_util::{attr_f64, h5err, seconds_to_us, sensor_resolution};
 use crate::error::{Error, Position, Result};
 use crate::event::{Event, EventBatch};
 use crate::format::order::{merge_next, MergeStep};
 use crate::format::{Format, ReaderOptions, RecordingReader};
 use crate::frame::Frame;
-use crate::geometry::SensorGeometry;
 use crate::recording::{Item, RecordingInfo};
 use hdf5_pure::{Dataset, File};
 use std::path::Path;
@@ -35,23 +34,7 @@ pub struct EventCnnReader {
 impl EventCnnReader {
     pub(crate) fn from_file(path: &Path, file: File, size: u64, options: &ReaderOptions) -> Result<Self> {
         let root = file.root().attrs().map_err(|e| h5err(path, "/ attributes", e))?;
-        let geometry = match (options.geometry, attr_ints(&root, "sensor_resolution").as_deref()) {
-            (Some(g), _) => g,
-            (None, Some([h, w])) if (1..=u16::MAX as i64).contains(w) && (1..=u16::MAX as i64).contains(h) => {
-                SensorGeometry {
-                    width: *w as u16,
-                    height: *h as u16,
-                }
-            }
-            (None, other) => {
-                return Err(Error::corrupt(
-                    path,
-                    Position::Whole,
-                    "attribute sensor_resolution = (H, W)",
-                    format!("{other:?}"),
-                ))
-            }
-        };
+        let geometry = sensor_resolution(path, &root, options, false)?;
         let col = |name: &str| {
             file.dataset(&format!("events/{name}"))
                 .map_err(|e| h5err(path, &format!("/events/{name}"), e))

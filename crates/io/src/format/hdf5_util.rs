@@ -48,6 +48,40 @@ pub(crate) fn open_hdf5(
     })
 }
 
+/// The sensor size from the root attribute `sensor_resolution`, stored (W, H) by E2PD (`width_first`)
+/// and (H, W) by event_cnn_minimal; an explicit `ReaderOptions::geometry` wins.
+pub(crate) fn sensor_resolution(
+    path: &Path,
+    attrs: &HashMap<String, AttrValue>,
+    options: &ReaderOptions,
+    width_first: bool,
+) -> Result<crate::geometry::SensorGeometry> {
+    if let Some(g) = options.geometry {
+        return Ok(g);
+    }
+    let found = attr_ints(attrs, "sensor_resolution");
+    let ok = |v: i64| (1..=u16::MAX as i64).contains(&v);
+    match found.as_deref() {
+        Some(&[a, b]) if ok(a) && ok(b) => {
+            let (w, h) = if width_first { (a, b) } else { (b, a) };
+            Ok(crate::geometry::SensorGeometry {
+                width: w as u16,
+                height: h as u16,
+            })
+        }
+        other => Err(Error::corrupt(
+            path,
+            Position::Whole,
+            if width_first {
+                "attribute sensor_resolution = (W, H)"
+            } else {
+                "attribute sensor_resolution = (H, W)"
+            },
+            format!("{other:?}"),
+        )),
+    }
+}
+
 /// Integer values of an attribute (scalar or array, any integer or float type).
 pub(crate) fn attr_ints(attrs: &HashMap<String, AttrValue>, key: &str) -> Option<Vec<i64>> {
     Some(match attrs.get(key)? {
