@@ -130,6 +130,21 @@ fn polarizer(x: f64, y: f64, r: f64, omega: f64) -> Object {
     }
 }
 
+/// The textured scene with a sphere and a polarizer (and a parked car) that the static, slow-pan and
+/// fast-motion presets share; they differ in camera motion.
+fn still_life(g: SensorGeometry, seed: u64, with_car: bool, rng: &mut Rng) -> ProceduralScene {
+    let (w, h) = (g.width as f64, g.height as f64);
+    let mut s = procedural(g, seed, 0.35);
+    s.objects = vec![
+        sphere(0.3 * w, 0.5 * h, 40.0, (0.0, 0.0)),
+        polarizer(0.75 * w, 0.4 * h, 30.0, 0.0),
+    ];
+    if with_car {
+        s.objects.extend(car(0.6 * w, 0.75 * h, 0.0, 0.4, rng));
+    }
+    s
+}
+
 fn sky(g: SensorGeometry, brightness: f64) -> Sky {
     Sky {
         horizon_y: g.height as f64 * 0.28,
@@ -185,37 +200,20 @@ pub fn preset(name: &str, seed: u64, g: SensorGeometry) -> Result<Preset> {
             aps,
         });
     }
-    let (description, scene): (&str, ProceduralScene) = match name {
-        "static" => {
-            let mut s = procedural(g, seed, 0.35);
-            s.objects = vec![
-                sphere(0.3 * w, 0.5 * h, 40.0, (0.0, 0.0)),
-                polarizer(0.75 * w, 0.4 * h, 30.0, 0.0),
-            ];
-            s.objects.extend(car(0.6 * w, 0.75 * h, 0.0, 0.4, &mut rng));
-            ("", s)
-        }
+    let scene: ProceduralScene = match name {
+        "static" => still_life(g, seed, true, &mut rng),
         "slow-pan" => {
-            let mut s = procedural(g, seed, 0.35);
-            s.objects = vec![
-                sphere(0.3 * w, 0.5 * h, 40.0, (0.0, 0.0)),
-                polarizer(0.75 * w, 0.4 * h, 30.0, 0.0),
-            ];
+            let mut s = still_life(g, seed, false, &mut rng);
             s.camera.pan_px_s = (20.0, 0.0);
-            ("", s)
+            s
         }
         "fast-motion" => {
-            let mut s = procedural(g, seed, 0.35);
-            s.objects = vec![
-                sphere(0.3 * w, 0.5 * h, 40.0, (0.0, 0.0)),
-                polarizer(0.75 * w, 0.4 * h, 30.0, 0.0),
-            ];
-            s.objects.extend(car(0.6 * w, 0.75 * h, 0.0, 0.4, &mut rng));
+            let mut s = still_life(g, seed, true, &mut rng);
             s.camera.pan_px_s = (400.0, 0.0);
             s.camera.shake_px = 3.0;
             s.camera.shake_hz = 8.0;
             aps.exposure_us = 10_000;
-            ("", s)
+            s
         }
         "hdr" => {
             let mut s = procedural(g, seed, 0.003);
@@ -254,7 +252,7 @@ pub fn preset(name: &str, seed: u64, g: SensorGeometry) -> Result<Preset> {
                     growth: 0.0,
                 },
             ];
-            ("", s)
+            s
         }
         "polarized-objects" => {
             let mut s = procedural(g, seed, 0.3);
@@ -265,7 +263,7 @@ pub fn preset(name: &str, seed: u64, g: SensorGeometry) -> Result<Preset> {
                 polarizer(0.55 * w, 0.55 * h, 32.0, PI),
             ];
             s.objects.extend(car(0.8 * w, 0.8 * h, -40.0, 0.35, &mut rng));
-            ("", s)
+            s
         }
         "mixed" | "low-light" => {
             let base = if name == "low-light" { 0.35 * 0.02 } else { 0.35 };
@@ -304,15 +302,11 @@ pub fn preset(name: &str, seed: u64, g: SensorGeometry) -> Result<Preset> {
                 dvs.leak_hz = 0.1;
                 aps.exposure_us = 20_000;
             }
-            ("", s)
+            s
         }
         other => return Err(Error::UnknownScene(other.into())),
     };
-    let description = if description.is_empty() {
-        PRESETS.iter().find(|p| p.0 == name).map_or("", |p| p.1)
-    } else {
-        description
-    };
+    let description = PRESETS.iter().find(|p| p.0 == name).map_or("", |p| p.1);
     Ok(Preset {
         name: name.into(),
         description,

@@ -135,30 +135,36 @@ impl<'a> Simulator<'a> {
         self.pixel_irradiance(i, self.scene.stokes((i % w) as f64 + 0.5, (i / w) as f64 + 0.5, t))
     }
 
+    /// Which pixels may change during [t0, t1] s: those within one pixel of a region the scene reports,
+    /// or None for all of them (camera motion).
+    fn changing_mask(&self, t0: f64, t1: f64) -> Option<Vec<bool>> {
+        let g = self.cfg.geometry;
+        let (w, h) = (g.width as i64, g.height as i64);
+        let rects = self.scene.changing(t0, t1)?;
+        let mut m = vec![false; g.pixels()];
+        for r in rects {
+            let (x0, x1) = (
+                (r.x0.floor() as i64 - 1).clamp(0, w) as usize,
+                (r.x1.ceil() as i64 + 1).clamp(0, w) as usize,
+            );
+            let (y0, y1) = (
+                (r.y0.floor() as i64 - 1).clamp(0, h) as usize,
+                (r.y1.ceil() as i64 + 1).clamp(0, h) as usize,
+            );
+            for y in y0..y1 {
+                m[y * w as usize + x0..y * w as usize + x1].fill(true);
+            }
+        }
+        Some(m)
+    }
+
     /// Advances every pixel from `t0` to `t1` (one chunk), each with its own adaptive steps, in parallel
     /// row bands; returns the chunk's events sorted by time.
     fn advance(&mut self, t0: i64, t1: i64) -> Vec<Event> {
         let g = self.cfg.geometry;
         let w = g.width as usize;
         let (ft0, ft1) = (t0 as f64 * 1e-6, t1 as f64 * 1e-6);
-        let changing = self.scene.changing(ft0, ft1);
-        let dirty: Option<Vec<bool>> = changing.map(|rects| {
-            let mut m = vec![false; g.pixels()];
-            for r in rects {
-                let (x0, x1) = (
-                    (r.x0.floor() as i64 - 1).clamp(0, w as i64) as usize,
-                    (r.x1.ceil() as i64 + 1).clamp(0, w as i64) as usize,
-                );
-                let (y0, y1) = (
-                    (r.y0.floor() as i64 - 1).clamp(0, g.height as i64) as usize,
-                    (r.y1.ceil() as i64 + 1).clamp(0, g.height as i64) as usize,
-                );
-                for y in y0..y1 {
-                    m[y * w + x0..y * w + x1].iter_mut().for_each(|v| *v = true);
-                }
-            }
-            m
-        });
+        let dirty = self.changing_mask(ft0, ft1);
         let rows = 8;
         // Split a step while the log irradiance changes by more than max_change of the smallest likely threshold.
         let ratio =
@@ -234,20 +240,13 @@ impl<'a> Simulator<'a> {
         let g = self.cfg.geometry;
         let w = g.width as usize;
         let mut acc = vec![0.0; g.pixels()];
-        let changing = self.scene.changing(start as f64 * 1e-6, end as f64 * 1e-6);
-        let mut mask = vec![changing.is_none(); g.pixels()];
-        if let Some(rects) = &changing {
-            for (i, m) in mask.iter_mut().enumerate() {
-                let (x, y) = ((i % w) as f64 + 0.5, (i / w) as f64 + 0.5);
-                *m = rects.iter().any(|r| r.contains(x, y, 1.5));
-            }
-        }
+        let mask = self.changing_mask(start as f64 * 1e-6, end as f64 * 1e-6);
         let scene = self.scene;
         let cfg = &self.cfg;
         let angles = &self.angles;
         let irr = &self.irradiance;
         acc.par_iter_mut().enumerate().for_each(|(i, a)| {
-            if !mask[i] {
+            if mask.as_ref().is_some_and(|m| !m[i]) {
                 *a = irr[i] * k as f64;
                 return;
             }
