@@ -87,20 +87,25 @@ pub fn run(args: &SimulateArgs) -> anyhow::Result<()> {
     match ext.as_str() {
         "h5" | "hdf5" => {
             let mut w = E2pdWriter::new(&out, g, Some(0), &source);
+            // E2PD stores truth per frame only: keep the sample the simulator emits right after each
+            // frame, and do not hold the extra --truth-every-ms samples in memory.
+            let mut last_frame = None;
             sim.run(end, &mut |item| {
                 match &item {
                     Item::Events(b) => {
                         progress(b.last_t().unwrap_or(0), b.len());
                         w.write_events(b).map_err(map)?
                     }
-                    Item::Frame(f) => w.write_frame(f).map_err(map)?,
-                    Item::Truth(t) => w.write_truth(t).map_err(map)?,
+                    Item::Frame(f) => {
+                        last_frame = Some(f.timestamp_us);
+                        w.write_frame(f).map_err(map)?
+                    }
+                    Item::Truth(t) if last_frame == Some(t.timestamp_us) => w.write_truth(t).map_err(map)?,
+                    Item::Truth(_) => {}
                 }
                 Ok(())
             })?;
-            // Extra truth samples off the frame times are not part of the E2PD layout: keep frame-time ones.
-            w.finish_frame_truth_only()
-                .with_context(|| format!("writing {}", out.display()))?;
+            w.finish().with_context(|| format!("writing {}", out.display()))?;
         }
         "aedat4" => {
             let compression = match args.compression.as_str() {

@@ -79,7 +79,7 @@ pub fn run(
         s.aolp_weighted_mae_deg += e.aolp_weighted_mae_deg;
         s.dolp_mae += e.dolp_mae;
     };
-    sim.run((seconds * 1e6).round() as i64, &mut |item| {
+    let run = sim.run((seconds * 1e6).round() as i64, &mut |item| {
         let step = (|| -> anyhow::Result<()> {
             match item {
                 Item::Events(b) => {
@@ -103,14 +103,17 @@ pub fn run(
             }
             Ok(())
         })();
-        if let Err(e) = step {
+        // Stop simulating at the first failure; the failure itself is reported below.
+        step.map_err(|e| {
+            let msg = e.to_string();
             failure.get_or_insert(e);
-        }
-        Ok(())
-    })?;
+            polfuse_sim::Error::Sink(msg)
+        })
+    });
     if let Some(e) = failure {
         return Err(e);
     }
+    run?;
     anyhow::ensure!(samples > 0, "no truth sample after the first frame; simulate longer");
     let avg = |s: Errors| Errors {
         intensity_log_mae: s.intensity_log_mae / samples as f64,

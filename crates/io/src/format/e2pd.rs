@@ -431,14 +431,6 @@ impl E2pdWriter {
         Ok(())
     }
 
-    /// Drops ground-truth samples that are not at a frame time, then writes the file.
-    pub fn finish_frame_truth_only(mut self) -> Result<()> {
-        let frames = std::mem::take(&mut self.frame_t);
-        self.truth.retain(|t| frames.binary_search(&t.timestamp_us).is_ok());
-        self.frame_t = frames;
-        self.finish()
-    }
-
     /// Writes the file.
     pub fn finish(mut self) -> Result<()> {
         let origin = self.origin_us.unwrap_or(0);
@@ -466,12 +458,13 @@ impl E2pdWriter {
         if !self.truth.is_empty() {
             let (mw, mh) = self.geometry.macro_size();
             let mut enc = [Vec::new(), Vec::new(), Vec::new()];
+            self.truth.sort_by_key(|t| t.timestamp_us);
             for &ft in &self.frame_t {
                 let t = self
                     .truth
-                    .iter()
-                    .find(|t| t.timestamp_us == ft)
-                    .ok_or_else(|| Error::InvalidData(format!("no ground truth at frame time {ft} µs")))?;
+                    .binary_search_by_key(&ft, |t| t.timestamp_us)
+                    .map(|k| &self.truth[k])
+                    .map_err(|_| Error::InvalidData(format!("no ground truth at frame time {ft} µs")))?;
                 let img = &t.image;
                 enc[0].extend(img.intensity.iter().map(|&v| unit_to_u8(v as f64)));
                 enc[1].extend(
