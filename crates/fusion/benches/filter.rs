@@ -83,6 +83,24 @@ fn repeat(ev: &EventBatch, reps: usize) -> EventBatch {
     out
 }
 
+/// A filter on the whole sensor (plain mosaic) with `frame` entered just before time `t`.
+fn primed_filter(g: SensorGeometry, frame: &Frame, t: i64) -> ComplementaryFilter {
+    let mut cf = ComplementaryFilter::new(
+        g,
+        CfConfig {
+            mosaic: MosaicLayout::None,
+            ..Default::default()
+        },
+    )
+    .unwrap();
+    cf.frame(&Frame {
+        timestamp_us: t - 1,
+        ..frame.clone()
+    })
+    .unwrap();
+    cf
+}
+
 fn time_best(f: &mut dyn FnMut()) -> f64 {
     (0..5)
         .map(|_| {
@@ -116,22 +134,7 @@ fn main() {
         grp.throughput(Throughput::Elements(ev.len() as u64));
         grp.bench_function("polfuse", |b| {
             b.iter_batched_ref(
-                || {
-                    let mut cf = ComplementaryFilter::new(
-                        g,
-                        CfConfig {
-                            mosaic: MosaicLayout::None,
-                            ..Default::default()
-                        },
-                    )
-                    .unwrap();
-                    cf.frame(&Frame {
-                        timestamp_us: ev.t[0] - 1,
-                        ..frame.clone()
-                    })
-                    .unwrap();
-                    cf
-                },
+                || primed_filter(g, &frame, ev.t[0]),
                 |cf| cf.events(ev).unwrap(),
                 criterion::BatchSize::LargeInput,
             )
@@ -143,14 +146,7 @@ fn main() {
     }
     let mut grp = c.benchmark_group("cf-frame-update-346x260");
     grp.bench_function("polfuse", |b| {
-        let mut cf = ComplementaryFilter::new(
-            g,
-            CfConfig {
-                mosaic: MosaicLayout::None,
-                ..Default::default()
-            },
-        )
-        .unwrap();
+        let mut cf = primed_filter(g, &frame, 1);
         let mut t = 0;
         b.iter(|| {
             t += 40_000;
@@ -172,22 +168,7 @@ fn main() {
         while !chunks.is_empty() {
             batches.push(chunks.split_first(8192));
         }
-        let fresh = || {
-            let mut f = ComplementaryFilter::new(
-                g,
-                CfConfig {
-                    mosaic: MosaicLayout::None,
-                    ..Default::default()
-                },
-            )
-            .unwrap();
-            f.frame(&Frame {
-                timestamp_us: ev.t[0] - 1,
-                ..frame.clone()
-            })
-            .unwrap();
-            f
-        };
+        let fresh = || primed_filter(g, &frame, ev.t[0]);
         // Filters are built before the clock starts: only event processing is timed.
         let mut t_ours = f64::MAX;
         let mut t_naive = f64::MAX;
@@ -217,14 +198,7 @@ fn main() {
             t_ours / t_naive
         );
     }
-    let mut cf = ComplementaryFilter::new(
-        g,
-        CfConfig {
-            mosaic: MosaicLayout::None,
-            ..Default::default()
-        },
-    )
-    .unwrap();
+    let mut cf = primed_filter(g, &frame, 1);
     let mut t = 0;
     let per_frame = time_best(&mut || {
         for _ in 0..20 {

@@ -89,17 +89,7 @@ fn main() -> polfuse_io::Result<()> {
     write_event_cnn(&dir.join("seed.h5"), &ev5, &fr5, g8);
     let dir = root.join("rpg_text");
     std::fs::create_dir_all(&dir).expect("corpus folder");
-    let mut txt = String::from("8 6\n");
-    for e in ev5.iter() {
-        txt += &format!(
-            "{}.{:06} {} {} {}\n",
-            e.t / 1_000_000,
-            e.t % 1_000_000,
-            e.x,
-            e.y,
-            e.polarity as u8
-        );
-    }
+    let txt = polfuse_io::format::rpg_text::events_txt(g8, &ev5);
     std::fs::write(dir.join("events.txt"), txt).expect("write seed");
     println!("corpus written to {}", root.display());
     Ok(())

@@ -248,17 +248,7 @@ fn rpg_text_folder_reads_events_and_images() {
     let dir = tempfile::tempdir().unwrap();
     let g = SensorGeometry { width: 40, height: 30 };
     let (ev, frames) = pattern(g, 1_403_636_579_000_000, 200_000, 500, 2, 8, 0, 6);
-    let mut txt = String::from("40 30\n");
-    for e in ev.iter() {
-        txt += &format!(
-            "{}.{:06} {} {} {}\n",
-            e.t / 1_000_000,
-            e.t % 1_000_000,
-            e.x,
-            e.y,
-            e.polarity as u8
-        );
-    }
+    let txt = polfuse_io::format::rpg_text::events_txt(g, &ev);
     std::fs::write(dir.path().join("events.txt"), txt).unwrap();
     std::fs::create_dir(dir.path().join("images")).unwrap();
     let mut list = String::new();

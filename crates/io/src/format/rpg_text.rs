@@ -65,6 +65,23 @@ fn parse_size_line(line: &str) -> Option<(u16, u16)> {
     Some((w, h))
 }
 
+/// Formats events as an events.txt: the `W H` line, then `t x y p` with t in seconds (6 decimals, exact
+/// for integer µs, non-negative times) and p = 1 ON / 0 OFF, as rpg_e2vid writes it.
+pub fn events_txt(geometry: SensorGeometry, events: &EventBatch) -> String {
+    let mut txt = format!("{} {}\n", geometry.width, geometry.height);
+    for e in events.iter() {
+        txt += &format!(
+            "{}.{:06} {} {} {}\n",
+            e.t / 1_000_000,
+            e.t % 1_000_000,
+            e.x,
+            e.y,
+            e.polarity as u8
+        );
+    }
+    txt
+}
+
 /// True when `head` starts like an events.txt (optional `W H`, then `t x y p` lines).
 pub fn looks_like_events_txt(head: &[u8]) -> bool {
     let text = String::from_utf8_lossy(head);
