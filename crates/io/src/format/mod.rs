@@ -238,14 +238,13 @@ impl Recording {
         self.reader.info()
     }
 
-    /// Seeks to `t_us`: exact with an index; otherwise later reads drop what lies before `t_us`.
+    /// Seeks to `t_us`: exact with an index (the reader then drops what lies before `t_us` itself);
+    /// otherwise later reads skip forward to it.
     pub fn seek(&mut self, t_us: i64) -> Result<()> {
         self.pending = None;
+        self.skip_before = None;
         match self.reader.seek(t_us) {
-            Ok(()) => {
-                self.skip_before = Some(t_us);
-                Ok(())
-            }
+            Ok(()) => Ok(()),
             Err(Error::Unsupported { .. }) => {
                 self.skip_before = Some(t_us);
                 Ok(())

@@ -204,7 +204,7 @@ impl Aedat4Reader {
 
     /// Reads the next packet header and payload; returns its offset, stream id and decoded payload in
     /// `self.decoded()`, or None at the end of the packets.
-    fn read_packet(&mut self) -> Result<Option<(u64, i32)>> {
+    fn read_packet(&mut self) -> Result<Option<(u64, i32, StreamKind)>> {
         let end = self.end_of_packets();
         let pos = self.src.pos();
         if pos >= end {
@@ -266,22 +266,17 @@ impl Aedat4Reader {
         if !wanted {
             self.src.skip(size as u64, "a packet payload")?;
             self.decoded_len = 0;
-            return Ok(Some((pos, stream_id)));
+            return Ok(Some((pos, stream_id, kind)));
         }
         let mut raw = std::mem::take(&mut self.raw);
         self.src.read_into(&mut raw, size as u64, "a packet payload")?;
         let r = compression::decode(self.compression, &raw, &mut self.scratch);
         self.raw = raw;
         self.decoded_len = r.map_err(|e| self.corrupt(pos + 8, e, "undecodable data"))?;
-        Ok(Some((pos, stream_id)))
+        Ok(Some((pos, stream_id, kind)))
     }
 
-    fn process_packet(&mut self, pos: u64, stream_id: i32) -> Result<()> {
-        let kind = self
-            .streams
-            .iter()
-            .find(|s| s.id == stream_id)
-            .map_or(StreamKind::Other, |s| s.kind);
+    fn process_packet(&mut self, pos: u64, kind: StreamKind) -> Result<()> {
         let fb_err = |this: &Self, what: &str, e: flatbuffer::FbError| {
             this.corrupt(
                 pos,
@@ -381,12 +376,7 @@ impl Aedat4Reader {
 
     fn walk_packets(&mut self) -> Result<Vec<TableEntry>> {
         let mut out = Vec::new();
-        while let Some((pos, sid)) = self.read_packet()? {
-            let kind = self
-                .streams
-                .iter()
-                .find(|s| s.id == sid)
-                .map_or(StreamKind::Other, |s| s.kind);
+        while let Some((pos, sid, kind)) = self.read_packet()? {
             let span = match kind {
                 StreamKind::Events => packet::event_span(self.decoded()).ok().flatten(),
                 StreamKind::Frames => packet::decode_frame(self.decoded(), Orientation::IDENTITY, 16)
@@ -426,7 +416,7 @@ impl RecordingReader for Aedat4Reader {
                 };
             }
             let step = match self.read_packet() {
-                Ok(Some((pos, sid))) => self.process_packet(pos, sid),
+                Ok(Some((pos, _, kind))) => self.process_packet(pos, kind),
                 Ok(None) => {
                     self.finished = true;
                     Ok(())
