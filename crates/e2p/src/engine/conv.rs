@@ -1,7 +1,9 @@
 //! 2-D convolution (cross-correlation, as `nn.Conv2d`), with stride and asymmetric zero padding
 //! (left, right, top, bottom), as im2col + `gemm`: out[o, p] = bias[o] + Σ_k W[o, k]·col[k, p].
-//! 1x1 stride-1 convolutions skip im2col.
+//! 1x1 stride-1 convolutions skip im2col; larger stride-1 kernels run the direct AVX-512 kernel of
+//! `direct` where the CPU has it.
 
+use super::direct::{self, Packed, Rect};
 use super::Tensor;
 use crate::checkpoint::StateDict;
 use crate::error::Result;
@@ -17,6 +19,8 @@ pub struct Conv2d {
     pub pad: (usize, usize, usize, usize),
     pub weight: Vec<f32>,
     pub bias: Vec<f32>,
+    /// The direct kernel's packed weights, for stride-1 kernels larger than 1x1 on AVX-512 CPUs.
+    packed: Option<Packed>,
 }
 
 impl Conv2d {
@@ -32,15 +36,52 @@ impl Conv2d {
     ) -> Result<Self> {
         let w = sd.expect(&format!("{prefix}.weight"), &[out_c, in_c, k, k])?;
         let b = sd.expect(&format!("{prefix}.bias"), &[out_c])?;
-        Ok(Self {
+        Ok(Self::new(out_c, in_c, k, stride, pad, w.data.clone(), b.data.clone()))
+    }
+
+    /// A layer from its geometry and weights (out, in, k, k) and bias (out).
+    pub fn new(
+        out_c: usize,
+        in_c: usize,
+        k: usize,
+        stride: usize,
+        pad: (usize, usize, usize, usize),
+        weight: Vec<f32>,
+        bias: Vec<f32>,
+    ) -> Self {
+        assert_eq!(weight.len(), out_c * in_c * k * k, "conv weight size");
+        assert_eq!(bias.len(), out_c, "conv bias size");
+        let packed =
+            (stride == 1 && k > 1 && direct::available()).then(|| Packed::new(out_c, in_c, k, pad, &weight, &bias));
+        Self {
             out_c,
             in_c,
             k,
             stride,
             pad,
-            weight: w.data.clone(),
-            bias: b.data.clone(),
-        })
+            weight,
+            bias,
+            packed,
+        }
+    }
+
+    /// This layer followed by `other` (same input and geometry) as one layer with both output sets.
+    pub fn stacked(&self, other: &Conv2d) -> Conv2d {
+        assert_eq!(
+            (self.in_c, self.k, self.stride, self.pad),
+            (other.in_c, other.k, other.stride, other.pad)
+        );
+        let weight = [self.weight.as_slice(), &other.weight].concat();
+        let bias = [self.bias.as_slice(), &other.bias].concat();
+        Conv2d::new(
+            self.out_c + other.out_c,
+            self.in_c,
+            self.k,
+            self.stride,
+            self.pad,
+            weight,
+            bias,
+        )
     }
 
     /// Symmetric padding `p`.
@@ -67,6 +108,35 @@ impl Conv2d {
 
     /// Applies the convolution.
     pub fn forward(&self, x: &Tensor) -> Tensor {
+        self.forward_cat(&[x])
+    }
+
+    /// Applies the convolution to the channel concatenation of `parts`, without building it where the
+    /// direct kernel runs.
+    pub fn forward_cat(&self, parts: &[&Tensor]) -> Tensor {
+        let mut out = Tensor::zeros(0, 0, 0);
+        self.forward_into(parts, &mut out, None);
+        out
+    }
+
+    /// As `forward_cat`, into `out` (reshaped when needed). With `region`, only those output
+    /// rectangles are computed where the direct kernel runs (elsewhere all of `out` is).
+    pub fn forward_into(&self, parts: &[&Tensor], out: &mut Tensor, region: Option<&[Rect]>) {
+        if let Some(p) = &self.packed {
+            p.forward_into(parts, out, region);
+            return;
+        }
+        let joined;
+        let x = if parts.len() == 1 {
+            parts[0]
+        } else {
+            joined = super::ops::cat(parts);
+            &joined
+        };
+        *out = self.forward_gemm(x);
+    }
+
+    fn forward_gemm(&self, x: &Tensor) -> Tensor {
         assert_eq!(x.c, self.in_c, "conv input channels");
         let (oh, ow) = self.out_size(x.h, x.w);
         let p = oh * ow;
@@ -223,17 +293,18 @@ mod tests {
             (1, 1, (0, 0, 0, 0), 5, 6),
         ] {
             let (ic, oc) = (3, 4);
-            let conv = Conv2d {
-                out_c: oc,
-                in_c: ic,
-                k,
-                stride: s,
-                pad,
-                weight: rnd(oc * ic * k * k),
-                bias: rnd(oc),
-            };
+            let conv = Conv2d::new(oc, ic, k, s, pad, rnd(oc * ic * k * k), rnd(oc));
             let x = Tensor::from_vec(ic, h, w, rnd(ic * h * w));
             let (a, b) = (conv.forward(&x), naive(&conv, &x));
+            assert_eq!((conv.forward_gemm(&x).h, conv.forward_gemm(&x).w), (b.h, b.w));
+            let g = conv.forward_gemm(&x);
+            let dg = g
+                .data
+                .iter()
+                .zip(&b.data)
+                .map(|(p, q)| (p - q).abs())
+                .fold(0.0, f32::max);
+            assert!(dg < 1e-5, "gemm path k {k} s {s} pad {pad:?}: {dg}");
             assert_eq!((a.h, a.w), (b.h, b.w));
             let d = a
                 .data

@@ -2,9 +2,12 @@
 //! convolution on the `gemm` crate with rayon, activations, pooling, bilinear upsampling with
 //! align_corners, concatenation and splitting. It names no model.
 
+pub mod act;
 pub mod conv;
+pub mod direct;
 pub mod ops;
 
+pub use act::Act;
 pub use conv::Conv2d;
 
 /// A C×H×W tensor (batch 1), row-major.

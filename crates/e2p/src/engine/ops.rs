@@ -1,26 +1,24 @@
 //! Element-wise activations, max pooling, bilinear resizing (align_corners = true), concatenation.
 
-use super::Tensor;
+use super::{Act, Tensor};
 use rayon::prelude::*;
 
-/// Applies `f` to every element, in parallel chunks.
-fn map_inplace(mut x: Tensor, f: impl Fn(f32) -> f32 + Sync) -> Tensor {
-    x.data
-        .par_chunks_mut(1 << 14)
-        .for_each(|c| c.iter_mut().for_each(|v| *v = f(*v)));
+/// Applies `act` to every element, in parallel chunks.
+pub fn activate(mut x: Tensor, act: Act) -> Tensor {
+    x.data.par_chunks_mut(1 << 14).for_each(|c| act.apply(c));
     x
 }
 
 pub fn relu(x: Tensor) -> Tensor {
-    map_inplace(x, |v| v.max(0.0))
+    activate(x, Act::Relu)
 }
 
 pub fn sigmoid(x: Tensor) -> Tensor {
-    map_inplace(x, |v| 1.0 / (1.0 + (-v).exp()))
+    activate(x, Act::Sigmoid)
 }
 
 pub fn tanh(x: Tensor) -> Tensor {
-    map_inplace(x, f32::tanh)
+    activate(x, Act::Tanh)
 }
 
 /// Channel concatenation of tensors of one spatial size.

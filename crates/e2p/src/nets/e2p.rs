@@ -52,12 +52,8 @@ impl ConvGru {
     pub(crate) fn new(sd: &StateDict, p: &str, c: usize) -> Result<Self> {
         let g = |n: &str| Conv2d::load_sym(sd, &format!("{p}.{n}"), 2 * c, c, 3, 1, 1);
         let (u, r) = (g("update_gate")?, g("reset_gate")?);
-        let mut update_reset = u.clone();
-        update_reset.out_c = 2 * c;
-        update_reset.weight.extend_from_slice(&r.weight);
-        update_reset.bias.extend_from_slice(&r.bias);
         Ok(Self {
-            update_reset,
+            update_reset: u.stacked(&r),
             out: g("out_gate")?,
             c,
         })
@@ -72,11 +68,11 @@ impl ConvGru {
                 &zeros
             }
         };
-        let zr = sigmoid(self.update_reset.forward(&cat(&[x, h])));
+        let zr = sigmoid(self.update_reset.forward_cat(&[x, h]));
         let plane = x.h * x.w * self.c;
         let (z, r) = zr.data.split_at(plane);
         let hr = Tensor::from_vec(x.c, x.h, x.w, h.data.iter().zip(r).map(|(h, r)| h * r).collect());
-        let n = tanh(self.out.forward(&cat(&[x, &hr])));
+        let n = tanh(self.out.forward_cat(&[x, &hr]));
         let data = h
             .data
             .iter()
