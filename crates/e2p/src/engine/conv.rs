@@ -4,7 +4,7 @@
 //! `direct` where the CPU has it.
 
 use super::direct::{self, Packed, Rect};
-use super::Tensor;
+use super::{Act, Tensor, View};
 use crate::checkpoint::StateDict;
 use crate::error::Result;
 
@@ -108,32 +108,41 @@ impl Conv2d {
 
     /// Applies the convolution.
     pub fn forward(&self, x: &Tensor) -> Tensor {
-        self.forward_cat(&[x])
+        self.forward_act(&[x.into()], Act::None)
     }
 
-    /// Applies the convolution to the channel concatenation of `parts`, without building it where the
-    /// direct kernel runs.
-    pub fn forward_cat(&self, parts: &[&Tensor]) -> Tensor {
+    /// Applies the convolution and then `act` to the channel concatenation of `parts`, without
+    /// building it where the direct kernel runs.
+    pub fn forward_act(&self, parts: &[View], act: Act) -> Tensor {
         let mut out = Tensor::zeros(0, 0, 0);
-        self.forward_into(parts, &mut out, None);
+        self.forward_into(parts, &mut out, None, None, act);
         out
     }
 
-    /// As `forward_cat`, into `out` (reshaped when needed). With `region`, only those output
-    /// rectangles are computed where the direct kernel runs (elsewhere all of `out` is).
-    pub fn forward_into(&self, parts: &[&Tensor], out: &mut Tensor, region: Option<&[Rect]>) {
+    /// As `forward_act`, into `out` (reshaped when needed), adding `res` (out's shape) before the
+    /// activation when given. With `region`, only those output rectangles are computed where the
+    /// direct kernel runs (elsewhere all of `out` is).
+    pub fn forward_into(
+        &self,
+        parts: &[View],
+        out: &mut Tensor,
+        res: Option<&Tensor>,
+        region: Option<&[Rect]>,
+        act: Act,
+    ) {
         if let Some(p) = &self.packed {
-            p.forward_into(parts, out, region);
+            p.forward_into(parts, out, res, region, act);
             return;
         }
-        let joined;
-        let x = if parts.len() == 1 {
-            parts[0]
-        } else {
-            joined = super::ops::cat(parts);
-            &joined
+        let mut x = match parts {
+            [v] if v.c0 == 0 && v.c == v.t.c => self.forward_gemm(v.t),
+            _ => self.forward_gemm(&super::ops::cat_views(parts)),
         };
-        *out = self.forward_gemm(x);
+        if let Some(r) = res {
+            assert_eq!(r.data.len(), x.data.len(), "residual shape");
+            x.data.iter_mut().zip(&r.data).for_each(|(a, b)| *a += b);
+        }
+        *out = super::ops::activate(x, act);
     }
 
     fn forward_gemm(&self, x: &Tensor) -> Tensor {

@@ -11,7 +11,7 @@
 //! `rows` restricts the computation to a set of output row ranges and column ranges (the sparse mode of
 //! the networks); everything outside keeps the values already in the output tensor.
 
-use super::Tensor;
+use super::{Act, Tensor, View};
 use rayon::prelude::*;
 use std::arch::x86_64::*;
 
@@ -77,12 +77,19 @@ impl Packed {
     }
 
     /// Convolves the channel concatenation of `parts` into `out` (out_c × oh × ow, allocated here when
-    /// its shape differs). `region`, when given, lists the (row range, column range) rectangles of the
-    /// output to compute; the rest of `out` is left as it was.
-    pub fn forward_into(&self, parts: &[&Tensor], out: &mut Tensor, region: Option<&[Rect]>) {
-        let (h, w) = (parts[0].h, parts[0].w);
+    /// its shape differs), adds `res` (same shape as `out`) when given, then applies `act`. `region`,
+    /// when given, lists the rectangles of the output to compute; the rest of `out` is left as it was.
+    pub fn forward_into(
+        &self,
+        parts: &[View],
+        out: &mut Tensor,
+        res: Option<&Tensor>,
+        region: Option<&[Rect]>,
+        act: Act,
+    ) {
+        let (h, w) = (parts[0].t.h, parts[0].t.w);
         assert_eq!(
-            parts.iter().map(|t| t.c).sum::<usize>(),
+            parts.iter().map(|v| v.c).sum::<usize>(),
             self.in_c,
             "conv input channels"
         );
@@ -128,7 +135,17 @@ impl Packed {
             let offsets = (0..self.in_c * k * k)
                 .map(|t| (t / (k * k)) * hp * wp + (t % (k * k) / k) * wp + t % k)
                 .collect();
-            let geo = Geo { wp, oh, ow, offsets };
+            if let Some(r) = res {
+                assert_eq!((r.c, r.h, r.w), (self.out_c, oh, ow), "residual shape");
+            }
+            let geo = Geo {
+                wp,
+                oh,
+                ow,
+                offsets,
+                act,
+                res: res.map(|r| r.data.as_ptr()),
+            };
             let out_ptr = SendPtr(out.data.as_mut_ptr());
             let buf: &[f32] = buf;
             let chunk = (vecs.len() / (rayon::current_num_threads() * 8)).max(NV * 4);
@@ -164,7 +181,13 @@ struct Geo {
     ow: usize,
     /// Buffer offset of tap (channel, ky, kx), in the packed weights' order.
     offsets: Vec<usize>,
+    act: Act,
+    /// Added before the activation: an out_c × oh × ow tensor.
+    res: Option<*const f32>,
 }
+
+// SAFETY: `res` points to a tensor that outlives the convolution and is only read.
+unsafe impl Sync for Geo {}
 
 thread_local! {
     /// The padded input buffer, reused between convolutions and steps (it only grows).
@@ -172,9 +195,12 @@ thread_local! {
 }
 
 /// Copies the concatenation of `parts` into `buf` (C × hp × wp) with `pad` zeros before, zeros after.
-fn fill_padded(parts: &[&Tensor], pad: (usize, usize, usize, usize), hp: usize, wp: usize, buf: &mut [f32]) {
+fn fill_padded(parts: &[View], pad: (usize, usize, usize, usize), hp: usize, wp: usize, buf: &mut [f32]) {
     let (l, _, t, _) = pad;
-    let planes: Vec<(&Tensor, usize)> = parts.iter().flat_map(|p| (0..p.c).map(move |c| (*p, c))).collect();
+    let planes: Vec<(&Tensor, usize)> = parts
+        .iter()
+        .flat_map(|p| (p.c0..p.c0 + p.c).map(move |c| (p.t, c)))
+        .collect();
     buf.par_chunks_mut(hp * wp).zip(planes).for_each(|(dst, (src, c))| {
         let (h, w) = (src.h, src.w);
         let s = &src.data[c * h * w..(c + 1) * h * w];
@@ -250,7 +276,12 @@ unsafe fn block<const N: usize>(p: &Packed, g: &Geo, buf: &[f32], vs: &[(usize, 
             if j < oc_n {
                 let o = b * OCB + j;
                 // SAFETY: (o, oy, ox..ox+n) is inside the out_c × oh × ow output.
-                unsafe { _mm512_mask_storeu_ps(out.add((o * g.oh + oy) * g.ow + ox), mask, acc[v][j]) };
+                let at = (o * g.oh + oy) * g.ow + ox;
+                let mut y = acc[v][j];
+                if let Some(r) = g.res {
+                    y = _mm512_add_ps(y, unsafe { _mm512_maskz_loadu_ps(mask, r.add(at)) });
+                }
+                unsafe { _mm512_mask_storeu_ps(out.add(at), mask, g.act.vec(y)) };
             }
         }
     }

@@ -6,12 +6,13 @@ pub mod act;
 pub mod conv;
 pub mod direct;
 pub mod ops;
+pub mod tiles;
 
 pub use act::Act;
 pub use conv::Conv2d;
 
 /// A C×H×W tensor (batch 1), row-major.
-#[derive(Debug, Clone, PartialEq)]
+#[derive(Debug, Clone, PartialEq, Default)]
 pub struct Tensor {
     pub c: usize,
     pub h: usize,
@@ -34,6 +35,16 @@ impl Tensor {
         Self { c, h, w, data }
     }
 
+    /// Channels `range`, without copying.
+    pub fn view(&self, range: std::ops::Range<usize>) -> View<'_> {
+        assert!(range.end <= self.c, "channel range");
+        View {
+            t: self,
+            c0: range.start,
+            c: range.len(),
+        }
+    }
+
     /// Channels `range` as a new tensor.
     pub fn channels(&self, range: std::ops::Range<usize>) -> Tensor {
         let plane = self.h * self.w;
@@ -43,5 +54,19 @@ impl Tensor {
             self.w,
             self.data[range.start * plane..range.end * plane].to_vec(),
         )
+    }
+}
+
+/// Channels c0..c0 + c of a tensor, as a convolution input.
+#[derive(Debug, Clone, Copy)]
+pub struct View<'a> {
+    pub t: &'a Tensor,
+    pub c0: usize,
+    pub c: usize,
+}
+
+impl<'a> From<&'a Tensor> for View<'a> {
+    fn from(t: &'a Tensor) -> Self {
+        View { t, c0: 0, c: t.c }
     }
 }

@@ -1,6 +1,6 @@
 //! Element-wise activations, max pooling, bilinear resizing (align_corners = true), concatenation.
 
-use super::{Act, Tensor};
+use super::{Act, Tensor, View};
 use rayon::prelude::*;
 
 /// Applies `act` to every element, in parallel chunks.
@@ -30,6 +30,18 @@ pub fn cat(parts: &[&Tensor]) -> Tensor {
         data.extend_from_slice(&t.data);
     }
     Tensor::from_vec(parts.iter().map(|t| t.c).sum(), h, w, data)
+}
+
+/// Channel concatenation of views of one spatial size.
+pub fn cat_views(parts: &[View]) -> Tensor {
+    let (h, w) = (parts[0].t.h, parts[0].t.w);
+    let plane = h * w;
+    let mut data = Vec::with_capacity(parts.iter().map(|v| v.c * plane).sum());
+    for v in parts {
+        assert_eq!((v.t.h, v.t.w), (h, w), "cat of different sizes");
+        data.extend_from_slice(&v.t.data[v.c0 * plane..(v.c0 + v.c) * plane]);
+    }
+    Tensor::from_vec(parts.iter().map(|v| v.c).sum(), h, w, data)
 }
 
 /// Element-wise product.

@@ -3,9 +3,11 @@
 //! ConvGRU, residual block, a second ConvGRU and residual block, joined twice by Fusion_Weight_IAD, then
 //! a 3x3 prediction conv with no activation. Field names follow the state_dict keys.
 
+use super::blocks::{ensure, Active, ConvGru, GruWork, ResidualBlock};
 use crate::checkpoint::StateDict;
-use crate::engine::ops::{add, cat, max_pool, mul, relu, sigmoid, tanh, upsample_bilinear};
-use crate::engine::{Conv2d, Tensor};
+use crate::engine::direct::Rect;
+use crate::engine::ops::{add, max_pool, relu, upsample_bilinear};
+use crate::engine::{tiles, Act, Conv2d, Tensor, View};
 use crate::error::{Error, Result};
 
 const C: usize = 32;
@@ -33,73 +35,10 @@ impl Rppp {
         })
     }
 
-    fn forward(&self, x: &Tensor) -> Tensor {
+    fn forward_into(&self, x: &Tensor, out: &mut Tensor) {
         let outs: Vec<Tensor> = self.patterns.iter().map(|c| relu(c.forward(x))).collect();
-        let refs: Vec<&Tensor> = outs.iter().collect();
-        relu(self.conv.forward(&cat(&refs)))
-    }
-}
-
-/// ConvGRU: z = σ(update[x, h]), r = σ(reset[x, h]), n = tanh(out[x, h⊙r]), h' = h⊙(1 − z) + n⊙z. The
-/// update and reset gates see the same input, so they run as one convolution with both weight sets.
-pub(crate) struct ConvGru {
-    update_reset: Conv2d,
-    out: Conv2d,
-    c: usize,
-}
-
-impl ConvGru {
-    pub(crate) fn new(sd: &StateDict, p: &str, c: usize) -> Result<Self> {
-        let g = |n: &str| Conv2d::load_sym(sd, &format!("{p}.{n}"), 2 * c, c, 3, 1, 1);
-        let (u, r) = (g("update_gate")?, g("reset_gate")?);
-        Ok(Self {
-            update_reset: u.stacked(&r),
-            out: g("out_gate")?,
-            c,
-        })
-    }
-
-    pub(crate) fn forward(&self, x: &Tensor, h: Option<&Tensor>) -> Tensor {
-        let zeros;
-        let h = match h {
-            Some(h) => h,
-            None => {
-                zeros = Tensor::zeros(x.c, x.h, x.w);
-                &zeros
-            }
-        };
-        let zr = sigmoid(self.update_reset.forward_cat(&[x, h]));
-        let plane = x.h * x.w * self.c;
-        let (z, r) = zr.data.split_at(plane);
-        let hr = Tensor::from_vec(x.c, x.h, x.w, h.data.iter().zip(r).map(|(h, r)| h * r).collect());
-        let n = tanh(self.out.forward_cat(&[x, &hr]));
-        let data = h
-            .data
-            .iter()
-            .zip(z)
-            .zip(&n.data)
-            .map(|((h, z), n)| h * (1.0 - z) + n * z)
-            .collect();
-        Tensor::from_vec(x.c, x.h, x.w, data)
-    }
-}
-
-/// out = ReLU(conv2(ReLU(conv1(x))) + x).
-pub(crate) struct ResidualBlock {
-    conv1: Conv2d,
-    conv2: Conv2d,
-}
-
-impl ResidualBlock {
-    pub(crate) fn new(sd: &StateDict, p: &str, c: usize) -> Result<Self> {
-        Ok(Self {
-            conv1: Conv2d::load_sym(sd, &format!("{p}.conv1"), c, c, 3, 1, 1)?,
-            conv2: Conv2d::load_sym(sd, &format!("{p}.conv2"), c, c, 3, 1, 1)?,
-        })
-    }
-
-    pub(crate) fn forward(&self, x: &Tensor) -> Tensor {
-        relu(add(&self.conv2.forward(&relu(self.conv1.forward(x))), x))
+        let views: Vec<View> = outs.iter().map(View::from).collect();
+        self.conv.forward_into(&views, out, None, None, Act::Relu);
     }
 }
 
@@ -121,12 +60,15 @@ impl FusionWeight {
         })
     }
 
-    fn weights(&self, x: &Tensor) -> Tensor {
-        let c1 = relu(self.conv1.forward(x));
-        let c2 = relu(self.conv2.forward(&c1));
-        let c3 = relu(self.conv3.forward(&max_pool(&c2, 4)));
+    /// The gate for the concatenation of `parts`, into `out`.
+    fn weights_into(&self, parts: [&Tensor; 3], out: &mut Tensor) {
+        let views = parts.map(View::from);
+        let c1 = self.conv1.forward_act(&views, Act::Relu);
+        let c2 = self.conv2.forward_act(&[(&c1).into()], Act::Relu);
+        let c3 = self.conv3.forward_act(&[(&max_pool(&c2, 4)).into()], Act::Relu);
         let up = upsample_bilinear(&c3, c1.h, c1.w);
-        sigmoid(self.conv4.forward(&add(&c1, &up)))
+        self.conv4
+            .forward_into(&[(&add(&c1, &up)).into()], out, None, None, Act::Sigmoid);
     }
 }
 
@@ -139,12 +81,49 @@ struct Branch {
     pred: Conv2d,
 }
 
-/// Recurrent state: [G1, G2] per branch, None before the first step and after a reset.
+/// Recurrent state: [G1, G2] per branch, None before the first step and after a reset (set the
+/// fields to None, or start from `E2pState::default()`). It also keeps the step's intermediate tensors,
+/// so that steps allocate nothing and sparse execution can keep what it skips; a clone carries them.
 #[derive(Debug, Clone, Default)]
 pub struct E2pState {
     pub i: [Option<Tensor>; 2],
     pub a: [Option<Tensor>; 2],
     pub d: [Option<Tensor>; 2],
+    work: Option<Box<Work>>,
+}
+
+impl E2pState {
+    /// Tiles (16x16 at half resolution) computed by the last step, and all tiles.
+    pub fn last_active(&self) -> (usize, usize) {
+        self.work.as_ref().map_or((0, 0), |w| (w.computed, w.delta.len()))
+    }
+}
+
+#[derive(Debug, Clone, Default)]
+struct BranchWork {
+    head: Tensor,
+    g1: GruWork,
+    r1: Tensor,
+    r1_t: Tensor,
+    x1: Tensor,
+    g2: GruWork,
+    r2: Tensor,
+    r2_t: Tensor,
+    x2: Tensor,
+    out: Tensor,
+}
+
+#[derive(Debug, Clone, Default)]
+struct Work {
+    b: [BranchWork; 3],
+    w1: Tensor,
+    w2: Tensor,
+    /// The previous step's input, to find the tiles whose input changed.
+    prev_x: Tensor,
+    /// Per tile, the largest state change of the last step (0 where it was skipped).
+    delta: Vec<f32>,
+    /// Tiles computed by the last step.
+    computed: usize,
 }
 
 /// Raw network outputs (no activation): i, a (1 channel; 2 [sin, cos] for E2PSC) and d, at half
@@ -162,6 +141,24 @@ pub struct E2pDebug {
     pub tensors: Vec<(String, Tensor)>,
 }
 
+/// Sparse execution: a step computes only the tiles whose input changed since the previous step or
+/// whose state changed by more than `tolerance` in the previous step, grown by `halo` tiles for the
+/// receptive field; the others keep their state and outputs. A tolerance of 0 computes every tile.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Sparsity {
+    pub tolerance: f32,
+    pub halo: usize,
+}
+
+impl Default for Sparsity {
+    fn default() -> Self {
+        Self {
+            tolerance: 0.0,
+            halo: 1,
+        }
+    }
+}
+
 /// The E2P network.
 pub struct E2p {
     branches: [Branch; 3],
@@ -169,6 +166,8 @@ pub struct E2p {
     fusion2: FusionWeight,
     /// True for the E2PSC variant (2-channel AoLP head).
     pub sin_cos: bool,
+    /// Dense by default.
+    pub sparsity: Sparsity,
 }
 
 impl E2p {
@@ -191,6 +190,7 @@ impl E2p {
             fusion1: FusionWeight::new(sd, "fusion_weight1")?,
             fusion2: FusionWeight::new(sd, "fusion_weight2")?,
             sin_cos,
+            sparsity: Sparsity::default(),
         })
     }
 
@@ -202,56 +202,142 @@ impl E2p {
                 x.c, x.h, x.w
             )));
         }
+        let (hh, hw) = (x.h / 2, x.w / 2);
         let mut record = |name: String, t: &Tensor| {
             if let Some(d) = debug.as_deref_mut() {
                 d.tensors.push((name, t.clone()));
             }
         };
         let names = ["i", "a", "d"];
-        let states = [&mut state.i, &mut state.a, &mut state.d];
-        let mut f: Vec<Tensor> = Vec::with_capacity(3);
-        let st_refs = states;
-        for (k, b) in self.branches.iter().enumerate() {
-            let head = b.head.forward(x);
-            record(format!("head_{}", names[k]), &head);
-            let g1 = b.g1.forward(&head, st_refs[k][0].as_ref());
-            record(format!("G1_{}", names[k]), &g1);
-            st_refs[k][0] = Some(g1.clone());
-            let r1 = b.r1.forward(&g1);
-            record(format!("R1_{}", names[k]), &r1);
-            f.push(r1);
-        }
-        let x1 = cat(&[&f[0], &f[1], &f[2]]);
-        let w1 = self.fusion1.weights(&x1);
-        record("fusion_weight1".into(), &w1);
-        let x1 = mul(&x1, &w1);
-        let mut g: Vec<Tensor> = Vec::with_capacity(3);
-        for (k, b) in self.branches.iter().enumerate() {
-            let fk = x1.channels(k * C..(k + 1) * C);
-            let g2 = b.g2.forward(&fk, st_refs[k][1].as_ref());
-            record(format!("G2_{}", names[k]), &g2);
-            st_refs[k][1] = Some(g2.clone());
-            let r2 = b.r2.forward(&g2);
-            record(format!("R2_{}", names[k]), &r2);
-            g.push(r2);
-        }
-        let x2 = cat(&[&g[0], &g[1], &g[2]]);
-        let w2 = self.fusion2.weights(&x2);
-        record("fusion_weight2".into(), &w2);
-        let x2 = mul(&x2, &w2);
-        let out: Vec<Tensor> = self
-            .branches
+        let mut work = state.work.take().unwrap_or_default();
+        let fresh = [&state.i, &state.a, &state.d]
             .iter()
-            .enumerate()
-            .map(|(k, b)| b.pred.forward(&x2.channels(k * C..(k + 1) * C)))
-            .collect();
-        let mut it = out.into_iter();
-        Ok(E2pOutput {
-            i: it.next().expect("i"),
-            a: it.next().expect("a"),
-            d: it.next().expect("d"),
-        })
+            .any(|s| s.iter().any(|t| t.is_none()));
+        let mut states = [&mut state.i, &mut state.a, &mut state.d];
+        for st in states.iter_mut() {
+            for h in st.iter_mut() {
+                let h = h.get_or_insert_with(|| Tensor::zeros(C, hh, hw));
+                if (h.c, h.h, h.w) != (C, hh, hw) {
+                    return Err(Error::Input(format!(
+                        "E2P state is {}x{}x{}, the input needs {C}x{hh}x{hw}",
+                        h.c, h.h, h.w
+                    )));
+                }
+            }
+        }
+        let tiles = self.active_tiles(x, &work, fresh, hh, hw);
+        let rects: Vec<Rect> = tiles.iter().map(|t| t.1).collect();
+        let dense = tiles.len() == tiles::grid(hh, hw).0 * tiles::grid(hh, hw).1;
+        let act = Active {
+            tiles: &tiles,
+            rects: (!dense).then_some(&rects[..]),
+        };
+        let mut delta = vec![0.0f32; tiles.len()];
+        let mut track = |d: Vec<f32>| delta.iter_mut().zip(d).for_each(|(a, b)| *a = a.max(b));
+        for (k, b) in self.branches.iter().enumerate() {
+            let (bw, st) = (&mut work.b[k], &mut states[k]);
+            b.head.forward_into(x, &mut bw.head);
+            record(format!("head_{}", names[k]), &bw.head);
+            let h1 = st[0].as_mut().expect("set above");
+            track(b.g1.step((&bw.head).into(), h1, &mut bw.g1, &act));
+            record(format!("G1_{}", names[k]), h1);
+            b.r1.step(h1, &mut bw.r1, &mut bw.r1_t, act.rects);
+            record(format!("R1_{}", names[k]), &bw.r1);
+        }
+        let w1 = &mut work.w1;
+        self.fusion1
+            .weights_into([&work.b[0].r1, &work.b[1].r1, &work.b[2].r1], w1);
+        record("fusion_weight1".into(), w1);
+        for (k, b) in self.branches.iter().enumerate() {
+            let bw = &mut work.b[k];
+            gate(&bw.r1, &work.w1, k, &mut bw.x1, &tiles);
+            let h2 = states[k][1].as_mut().expect("set above");
+            track(b.g2.step((&bw.x1).into(), h2, &mut bw.g2, &act));
+            record(format!("G2_{}", names[k]), h2);
+            b.r2.step(h2, &mut bw.r2, &mut bw.r2_t, act.rects);
+            record(format!("R2_{}", names[k]), &bw.r2);
+        }
+        self.fusion2
+            .weights_into([&work.b[0].r2, &work.b[1].r2, &work.b[2].r2], &mut work.w2);
+        record("fusion_weight2".into(), &work.w2);
+        for (k, b) in self.branches.iter().enumerate() {
+            let bw = &mut work.b[k];
+            gate(&bw.r2, &work.w2, k, &mut bw.x2, &tiles);
+            b.pred
+                .forward_into(&[(&bw.x2).into()], &mut bw.out, None, act.rects, Act::None);
+        }
+        let n_tiles = tiles::grid(hh, hw).0 * tiles::grid(hh, hw).1;
+        work.delta = vec![0.0; n_tiles];
+        for (&(t, _), d) in tiles.iter().zip(delta) {
+            work.delta[t] = d;
+        }
+        work.computed = tiles.len();
+        ensure(&mut work.prev_x, x.c, x.h, x.w);
+        work.prev_x.data.copy_from_slice(&x.data);
+        let out = E2pOutput {
+            i: work.b[0].out.clone(),
+            a: work.b[1].out.clone(),
+            d: work.b[2].out.clone(),
+        };
+        state.work = Some(work);
+        Ok(out)
     }
+
+    /// The tiles this step computes: all of them when dense, on a fresh state or a new size; else those
+    /// whose input changed or whose state moved more than the tolerance, grown by the halo.
+    fn active_tiles(&self, x: &Tensor, work: &Work, fresh: bool, hh: usize, hw: usize) -> Vec<(usize, Rect)> {
+        let (gy, gx) = tiles::grid(hh, hw);
+        let sp = self.sparsity;
+        if sp.tolerance <= 0.0 || fresh || work.delta.len() != gy * gx || work.prev_x.data.len() != x.data.len() {
+            return tiles::all(hh, hw);
+        }
+        let mut seed = vec![false; gy * gx];
+        let plane = x.h * x.w;
+        for (t, s) in seed.iter_mut().enumerate() {
+            if work.delta[t] > sp.tolerance {
+                *s = true;
+                continue;
+            }
+            let r = tiles::rect(hh, hw, t);
+            // The input pixels this tile's head reads (2x2 cells, one more at an odd edge).
+            let (y1, x1) = (
+                if r.y1 == hh { x.h } else { 2 * r.y1 },
+                if r.x1 == hw { x.w } else { 2 * r.x1 },
+            );
+            *s = (0..x.c).any(|c| {
+                (2 * r.y0..y1).any(|y| {
+                    let at = c * plane + y * x.w;
+                    x.data[at + 2 * r.x0..at + x1] != work.prev_x.data[at + 2 * r.x0..at + x1]
+                })
+            });
+        }
+        let h = sp.halo as isize;
+        (0..gy * gx)
+            .filter(|&t| {
+                let (ty, tx) = ((t / gx) as isize, (t % gx) as isize);
+                (-h..=h).any(|dy| {
+                    (-h..=h).any(|dx| {
+                        let (y, x) = (ty + dy, tx + dx);
+                        y >= 0 && x >= 0 && y < gy as isize && x < gx as isize && seed[y as usize * gx + x as usize]
+                    })
+                })
+            })
+            .map(|t| (t, tiles::rect(hh, hw, t)))
+            .collect()
+    }
+}
+
+/// out = x ⊙ w[k·C..(k+1)·C] on the tiles (out takes x's shape).
+fn gate(x: &Tensor, w: &Tensor, k: usize, out: &mut Tensor, tiles: &[(usize, Rect)]) {
+    ensure(out, x.c, x.h, x.w);
+    let wk = &w.data[k * x.data.len()..(k + 1) * x.data.len()];
+    tiles::for_rows(tiles, &mut out.data, x.c, x.h, x.w, |s, seg| {
+        let n = seg.len();
+        for ((v, x), w) in seg.iter_mut().zip(&x.data[s..s + n]).zip(&wk[s..s + n]) {
+            *v = x * w;
+        }
+        0.0
+    });
 }
 
 impl E2pOutput {

@@ -3,7 +3,7 @@
 //! FireNet baseline of the E2P paper: FireNet run per polarizer channel at quarter resolution, each
 //! channel its own sequence, then Stokes on the uint8 outputs (`e2p.md` §7).
 
-use super::e2p::{ConvGru, ResidualBlock};
+use super::blocks::{ConvGru, ResidualBlock};
 use crate::checkpoint::StateDict;
 use crate::engine::ops::relu;
 use crate::engine::{Conv2d, Tensor};

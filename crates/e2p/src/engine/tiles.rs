@@ -1,0 +1,68 @@
+//! Square tiles of a feature map, the unit of sparse execution, and a parallel loop over the row
+//! segments of a set of tiles in every channel.
+
+use super::direct::Rect;
+use rayon::prelude::*;
+
+/// Tile side in pixels of the map the network's recurrent layers run on (one AVX-512 vector wide).
+pub const TILE: usize = 16;
+
+/// Tiles per column and per row of an `h`×`w` map.
+pub fn grid(h: usize, w: usize) -> (usize, usize) {
+    (h.div_ceil(TILE), w.div_ceil(TILE))
+}
+
+/// The pixels of tile `t` (row-major index in the grid), clipped to the map.
+pub fn rect(h: usize, w: usize, t: usize) -> Rect {
+    let (_, gx) = grid(h, w);
+    let (ty, tx) = (t / gx, t % gx);
+    Rect {
+        y0: ty * TILE,
+        y1: ((ty + 1) * TILE).min(h),
+        x0: tx * TILE,
+        x1: ((tx + 1) * TILE).min(w),
+    }
+}
+
+/// Every tile of the map, as (index, rect).
+pub fn all(h: usize, w: usize) -> Vec<(usize, Rect)> {
+    let (gy, gx) = grid(h, w);
+    (0..gy * gx).map(|t| (t, rect(h, w, t))).collect()
+}
+
+#[derive(Clone, Copy)]
+struct SendPtr(*mut f32);
+// SAFETY: tiles are disjoint, so the tasks write disjoint elements.
+unsafe impl Send for SendPtr {}
+unsafe impl Sync for SendPtr {}
+
+/// For every tile, in parallel, and every channel row segment of it in `out` (c × h × w), calls
+/// `f(flat start, segment)` and returns, per tile in the order given, the largest value `f` returned.
+pub fn for_rows(
+    tiles: &[(usize, Rect)],
+    out: &mut [f32],
+    c: usize,
+    h: usize,
+    w: usize,
+    f: impl Fn(usize, &mut [f32]) -> f32 + Sync,
+) -> Vec<f32> {
+    assert_eq!(out.len(), c * h * w, "tile loop size");
+    let ptr = SendPtr(out.as_mut_ptr());
+    tiles
+        .par_iter()
+        .map(|&(_, r)| {
+            let p = ptr;
+            let mut m = 0.0f32;
+            for ch in 0..c {
+                for y in r.y0..r.y1 {
+                    let start = (ch * h + y) * w + r.x0;
+                    // SAFETY: the segment lies inside `out` (the rect is clipped to the map) and no other
+                    // task touches it, as the tiles are disjoint.
+                    let seg = unsafe { std::slice::from_raw_parts_mut(p.0.add(start), r.x1 - r.x0) };
+                    m = m.max(f(start, seg));
+                }
+            }
+            m
+        })
+        .collect()
+}
