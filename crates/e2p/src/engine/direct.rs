@@ -114,7 +114,20 @@ impl Packed {
                 buf.resize(need, 0.0);
             }
             let buf = &mut buf[..need];
-            fill_padded(parts, self.pad, hp, wp, buf);
+            // The buffer windows the vectors of the region read: rows oy..oy + k − 1 and columns
+            // ox..ox + 15 + k − 1 of their rects, widened to whole vectors.
+            let windows: Option<Vec<Rect>> = (region.len() > 1 || region[0] != full[0]).then(|| {
+                region
+                    .iter()
+                    .map(|r| Rect {
+                        y0: r.y0.min(oh),
+                        y1: r.y1.min(oh) + self.k - 1,
+                        x0: r.x0.min(ow) / LANES * LANES,
+                        x1: (r.x1.min(ow).div_ceil(LANES) * LANES + self.k - 1).min(wp),
+                    })
+                    .collect()
+            });
+            fill_padded(parts, self.pad, hp, wp, buf, windows.as_deref());
             // The output vectors to compute: (oy, first column), in the given rectangles.
             let mut vecs = Vec::new();
             for r in region {
@@ -195,25 +208,45 @@ thread_local! {
 }
 
 /// Copies the concatenation of `parts` into `buf` (C × hp × wp) with `pad` zeros before, zeros after.
-fn fill_padded(parts: &[View], pad: (usize, usize, usize, usize), hp: usize, wp: usize, buf: &mut [f32]) {
+fn fill_padded(
+    parts: &[View],
+    pad: (usize, usize, usize, usize),
+    hp: usize,
+    wp: usize,
+    buf: &mut [f32],
+    windows: Option<&[Rect]>,
+) {
     let (l, _, t, _) = pad;
     let planes: Vec<(&Tensor, usize)> = parts
         .iter()
         .flat_map(|p| (p.c0..p.c0 + p.c).map(move |c| (p.t, c)))
         .collect();
+    let all = [Rect {
+        y0: 0,
+        y1: hp,
+        x0: 0,
+        x1: wp,
+    }];
+    let windows = windows.unwrap_or(&all);
     buf.par_chunks_mut(hp * wp).zip(planes).for_each(|(dst, (src, c))| {
         let (h, w) = (src.h, src.w);
         let s = &src.data[c * h * w..(c + 1) * h * w];
-        for (y, row) in dst.chunks_exact_mut(wp).enumerate() {
-            let sy = y as isize - t as isize;
-            if sy < 0 || sy as usize >= h {
-                row.fill(0.0);
-                continue;
+        for win in windows {
+            for y in win.y0..win.y1 {
+                let row = &mut dst[y * wp + win.x0..y * wp + win.x1];
+                let sy = y as isize - t as isize;
+                if sy < 0 || sy as usize >= h {
+                    row.fill(0.0);
+                    continue;
+                }
+                // Buffer columns win.x0.. hold input columns (x − l); split into zeros, data, zeros.
+                let lo = l.saturating_sub(win.x0).min(row.len());
+                let hi = (l + w).saturating_sub(win.x0).min(row.len()).max(lo);
+                row[..lo].fill(0.0);
+                let first = win.x0 + lo - l;
+                row[lo..hi].copy_from_slice(&s[sy as usize * w + first..sy as usize * w + first + hi - lo]);
+                row[hi..].fill(0.0);
             }
-            let n = w.min(wp - l);
-            row[..l].fill(0.0);
-            row[l..l + n].copy_from_slice(&s[sy as usize * w..sy as usize * w + n]);
-            row[l + n..].fill(0.0);
         }
     });
 }

@@ -117,3 +117,27 @@ pub fn upsample_bilinear(x: &Tensor, oh: usize, ow: usize) -> Tensor {
     }
     out
 }
+
+/// Space to depth by 2: out[4c + 2·py + px, y, x] = x[c, 2y + py, 2x + px], ⌈H/2⌉×⌈W/2⌉ with zeros past
+/// an odd edge; into `out`, reshaped when needed.
+pub fn space_to_depth(x: &Tensor, out: &mut Tensor) {
+    let (oh, ow) = (x.h.div_ceil(2), x.w.div_ceil(2));
+    if (out.c, out.h, out.w) != (4 * x.c, oh, ow) {
+        *out = Tensor::zeros(4 * x.c, oh, ow);
+    }
+    out.data.par_chunks_mut(oh * ow).enumerate().for_each(|(ch, plane)| {
+        let (c, py, px) = (ch / 4, ch % 4 / 2, ch % 2);
+        let src = &x.data[c * x.h * x.w..(c + 1) * x.h * x.w];
+        for (y, row) in plane.chunks_exact_mut(ow).enumerate() {
+            let sy = 2 * y + py;
+            if sy >= x.h {
+                row.fill(0.0);
+                continue;
+            }
+            let line = &src[sy * x.w..(sy + 1) * x.w];
+            for (xo, v) in row.iter_mut().enumerate() {
+                *v = line.get(2 * xo + px).copied().unwrap_or(0.0);
+            }
+        }
+    });
+}

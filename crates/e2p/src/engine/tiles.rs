@@ -37,7 +37,9 @@ unsafe impl Send for SendPtr {}
 unsafe impl Sync for SendPtr {}
 
 /// For every tile, in parallel, and every channel row segment of it in `out` (c × h × w), calls
-/// `f(flat start, segment)` and returns, per tile in the order given, the largest value `f` returned.
+/// `f(flat start, segment)` and returns, per tile in the order given, the mean over the tile's
+/// elements of the sums `f` returned for its segments (so `f` returning a segment's Σ|Δ| gives the
+/// tile's mean |Δ|). The tiles must be distinct.
 pub fn for_rows(
     tiles: &[(usize, Rect)],
     out: &mut [f32],
@@ -52,17 +54,40 @@ pub fn for_rows(
         .par_iter()
         .map(|&(_, r)| {
             let p = ptr;
-            let mut m = 0.0f32;
+            let mut m = 0.0f64;
             for ch in 0..c {
                 for y in r.y0..r.y1 {
                     let start = (ch * h + y) * w + r.x0;
                     // SAFETY: the segment lies inside `out` (the rect is clipped to the map) and no other
                     // task touches it, as the tiles are disjoint.
                     let seg = unsafe { std::slice::from_raw_parts_mut(p.0.add(start), r.x1 - r.x0) };
-                    m = m.max(f(start, seg));
+                    m += f(start, seg) as f64;
                 }
             }
-            m
+            (m / (c * (r.y1 - r.y0) * (r.x1 - r.x0)) as f64) as f32
+        })
+        .collect()
+}
+
+/// Per tile (in the order given), the mean |a − b| over its pixels in all `c` channels of two c×h×w maps.
+pub fn mean_abs_diff(tiles: &[(usize, Rect)], a: &[f32], b: &[f32], c: usize, h: usize, w: usize) -> Vec<f32> {
+    assert!(a.len() == c * h * w && b.len() == a.len(), "tile difference size");
+    tiles
+        .par_iter()
+        .map(|&(_, r)| {
+            let mut sum = 0.0f64;
+            for ch in 0..c {
+                for y in r.y0..r.y1 {
+                    let s = (ch * h + y) * w;
+                    let row: f32 = a[s + r.x0..s + r.x1]
+                        .iter()
+                        .zip(&b[s + r.x0..s + r.x1])
+                        .map(|(p, q)| (p - q).abs())
+                        .sum();
+                    sum += row as f64;
+                }
+            }
+            (sum / (c * (r.y1 - r.y0) * (r.x1 - r.x0)) as f64) as f32
         })
         .collect()
 }

@@ -49,7 +49,7 @@ impl ConvGru {
     }
 
     /// Updates the state `h` (c×H×W, zeros for a fresh sequence) from `x` on the active tiles; returns
-    /// the largest |Δh| of each tile, in the order of `act.tiles`.
+    /// the mean |Δh| of each tile, in the order of `act.tiles`.
     pub(crate) fn step(&self, x: View, h: &mut Tensor, w: &mut GruWork, act: &Active) -> Vec<f32> {
         let (c, hh, ww) = (self.c, h.h, h.w);
         self.update_reset
@@ -73,7 +73,7 @@ impl ConvGru {
             let len = seg.len();
             for ((v, z), n) in seg.iter_mut().zip(&z[s..s + len]).zip(&n[s..s + len]) {
                 let new = *v * (1.0 - z) + n * z;
-                m = m.max((new - *v).abs());
+                m += (new - *v).abs();
                 *v = new;
             }
             m

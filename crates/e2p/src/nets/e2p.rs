@@ -6,14 +6,17 @@
 use super::blocks::{ensure, Active, ConvGru, GruWork, ResidualBlock};
 use crate::checkpoint::StateDict;
 use crate::engine::direct::Rect;
-use crate::engine::ops::{add, max_pool, relu, upsample_bilinear};
+use crate::engine::ops::{max_pool, space_to_depth, upsample_bilinear};
+#[cfg(test)]
+use crate::engine::ops::relu;
 use crate::engine::{tiles, Act, Conv2d, Tensor, View};
 use crate::error::{Error, Result};
 
 const C: usize = 32;
 const BINS: usize = 5;
 
-/// The RPPP head: five receptive-field patterns of one macro-pixel, concatenated, then 1x1.
+/// The RPPP head: five receptive-field patterns of one macro-pixel (stride-2 convolutions, 2x2 and
+/// 3x3 with asymmetric padding), concatenated, then 1x1.
 struct Rppp {
     patterns: [Conv2d; 5],
     conv: Conv2d,
@@ -35,11 +38,53 @@ impl Rppp {
         })
     }
 
-    fn forward_into(&self, x: &Tensor, out: &mut Tensor) {
+    /// The five patterns as one 3x3 stride-1 convolution of the space-to-depth input (20 channels,
+    /// `space_to_depth`): full-resolution tap (2·oy + ky − top, 2·ox + kx − left) is cell offset
+    /// ⌊(ky − top)/2⌋ ∈ {−1, 0, 1} with phase (ky − top) mod 2. Weights (40, 20, 3, 3) and bias (40).
+    fn s2d_weights(&self) -> (Vec<f32>, Vec<f32>) {
+        let mut w = vec![0.0f32; 40 * 4 * BINS * 9];
+        let mut bias = Vec::with_capacity(40);
+        for (i, c) in self.patterns.iter().enumerate() {
+            let (l, _, t, _) = c.pad;
+            for o in 0..8 {
+                for b in 0..BINS {
+                    for ky in 0..c.k {
+                        for kx in 0..c.k {
+                            let (dy, dx) = (ky as isize - t as isize, kx as isize - l as isize);
+                            let (sy, py) = (dy.div_euclid(2), dy.rem_euclid(2));
+                            let (sx, px) = (dx.div_euclid(2), dx.rem_euclid(2));
+                            let ch = b * 4 + (py * 2 + px) as usize;
+                            let tap = ((sy + 1) * 3 + sx + 1) as usize;
+                            w[((i * 8 + o) * 4 * BINS + ch) * 9 + tap] = c.weight[((o * BINS + b) * c.k + ky) * c.k + kx];
+                        }
+                    }
+                }
+            }
+            bias.extend_from_slice(&c.bias);
+        }
+        (w, bias)
+    }
+
+    /// The head as published (strided convolutions), for tests of the space-to-depth form.
+    #[cfg(test)]
+    fn forward_reference(&self, x: &Tensor) -> Tensor {
         let outs: Vec<Tensor> = self.patterns.iter().map(|c| relu(c.forward(x))).collect();
         let views: Vec<View> = outs.iter().map(View::from).collect();
-        self.conv.forward_into(&views, out, None, None, Act::Relu);
+        self.conv.forward_act(&views, Act::Relu)
     }
+}
+
+/// The three heads' patterns as one convolution of the space-to-depth input to 120 channels, for each
+/// parity of the input height and width (index 2·(H odd) + (W odd)): the right or bottom zero padding
+/// is 1 for an even size and 0 for an odd one, so the output is ⌊H/2⌋×⌊W/2⌋ as upstream.
+fn stacked_heads(heads: [&Rppp; 3]) -> [Conv2d; 4] {
+    let (mut w, mut b) = (Vec::new(), Vec::new());
+    for h in heads {
+        let (hw, hb) = h.s2d_weights();
+        w.extend(hw);
+        b.extend(hb);
+    }
+    [(1, 1), (0, 1), (1, 0), (0, 0)].map(|(r, bo)| Conv2d::new(120, 4 * BINS, 3, 1, (1, r, 1, bo), w.clone(), b.clone()))
 }
 
 /// Fusion_Weight_IAD: a per-channel, per-pixel sigmoid gate on the 96 concatenated channels.
@@ -60,16 +105,34 @@ impl FusionWeight {
         })
     }
 
-    /// The gate for the concatenation of `parts`, into `out`.
-    fn weights_into(&self, parts: [&Tensor; 3], out: &mut Tensor) {
+    /// The gate for the concatenation of `parts`, into `out`, on the active rects (`c1`, the 1x1
+    /// layer's output, is kept: it is exact where its input did not change; the pooled branch runs
+    /// on all of it).
+    fn weights_into(&self, parts: [&Tensor; 3], out: &mut Tensor, fw: &mut FusionWork, act: &Active) {
         let views = parts.map(View::from);
-        let c1 = self.conv1.forward_act(&views, Act::Relu);
-        let c2 = self.conv2.forward_act(&[(&c1).into()], Act::Relu);
+        self.conv1.forward_into(&views, &mut fw.c1, None, act.rects, Act::Relu);
+        let c1 = &fw.c1;
+        let c2 = self.conv2.forward_act(&[c1.into()], Act::Relu);
         let c3 = self.conv3.forward_act(&[(&max_pool(&c2, 4)).into()], Act::Relu);
         let up = upsample_bilinear(&c3, c1.h, c1.w);
+        ensure(&mut fw.sum, c1.c, c1.h, c1.w);
+        tiles::for_rows(act.tiles, &mut fw.sum.data, c1.c, c1.h, c1.w, |s, seg| {
+            let n = seg.len();
+            for ((v, a), b) in seg.iter_mut().zip(&c1.data[s..s + n]).zip(&up.data[s..s + n]) {
+                *v = a + b;
+            }
+            0.0
+        });
         self.conv4
-            .forward_into(&[(&add(&c1, &up)).into()], out, None, None, Act::Sigmoid);
+            .forward_into(&[(&fw.sum).into()], out, None, act.rects, Act::Sigmoid);
     }
+}
+
+/// A Fusion_Weight_IAD's kept tensors.
+#[derive(Debug, Clone, Default)]
+struct FusionWork {
+    c1: Tensor,
+    sum: Tensor,
 }
 
 struct Branch {
@@ -116,11 +179,17 @@ struct BranchWork {
 #[derive(Debug, Clone, Default)]
 struct Work {
     b: [BranchWork; 3],
+    /// The input in space-to-depth form, and its values each tile was last computed from.
+    xs: Tensor,
+    xs_used: Tensor,
+    /// The three heads' pattern outputs (120 channels).
+    patterns: Tensor,
     w1: Tensor,
     w2: Tensor,
-    /// The previous step's input, to find the tiles whose input changed.
-    prev_x: Tensor,
-    /// Per tile, the largest state change of the last step (0 where it was skipped).
+    fw1: FusionWork,
+    fw2: FusionWork,
+    /// Per tile, the largest mean |state change| (over the six recurrent states) of the last step, 0
+    /// where it was skipped.
     delta: Vec<f32>,
     /// Tiles computed by the last step.
     computed: usize,
@@ -141,9 +210,12 @@ pub struct E2pDebug {
     pub tensors: Vec<(String, Tensor)>,
 }
 
-/// Sparse execution: a step computes only the tiles whose input changed since the previous step or
-/// whose state changed by more than `tolerance` in the previous step, grown by `halo` tiles for the
-/// receptive field; the others keep their state and outputs. A tolerance of 0 computes every tile.
+/// Sparse execution. The heads (the RPPP layers, which see the events) run everywhere; after them a
+/// step computes only the tiles where a head output moved by more than `tolerance` (mean |Δ| over the
+/// tile) from the values the tile was last computed with, or whose recurrent state moved by more than
+/// `tolerance` (mean |Δ|) in the previous step, grown by `halo` tiles for the receptive field. The
+/// other tiles keep their states and outputs. The two Fusion_Weight gates, whose pooled branch sees
+/// the whole map, run everywhere. A tolerance of 0 computes every tile (dense, the exact network).
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Sparsity {
     pub tolerance: f32,
@@ -162,6 +234,8 @@ impl Default for Sparsity {
 /// The E2P network.
 pub struct E2p {
     branches: [Branch; 3],
+    /// The heads' patterns as one convolution, per input size parity (`stacked_heads`).
+    heads: [Conv2d; 4],
     fusion1: FusionWeight,
     fusion2: FusionWeight,
     /// True for the E2PSC variant (2-channel AoLP head).
@@ -185,8 +259,10 @@ impl E2p {
                 pred: Conv2d::load_sym(sd, &format!("pred_{b}"), C, out, 3, 1, 1)?,
             })
         };
+        let branches = [branch("i")?, branch("a")?, branch("d")?];
         Ok(Self {
-            branches: [branch("i")?, branch("a")?, branch("d")?],
+            heads: stacked_heads([&branches[0].head, &branches[1].head, &branches[2].head]),
+            branches,
             fusion1: FusionWeight::new(sd, "fusion_weight1")?,
             fusion2: FusionWeight::new(sd, "fusion_weight2")?,
             sin_cos,
@@ -225,18 +301,28 @@ impl E2p {
                 }
             }
         }
-        let tiles = self.active_tiles(x, &work, fresh, hh, hw);
+        space_to_depth(x, &mut work.xs);
+        let tiles = self.active_tiles(&work, fresh, hh, hw);
         let rects: Vec<Rect> = tiles.iter().map(|t| t.1).collect();
-        let dense = tiles.len() == tiles::grid(hh, hw).0 * tiles::grid(hh, hw).1;
+        let n_tiles = tiles::grid(hh, hw).0 * tiles::grid(hh, hw).1;
         let act = Active {
             tiles: &tiles,
-            rects: (!dense).then_some(&rects[..]),
+            rects: (tiles.len() < n_tiles).then_some(&rects[..]),
         };
+        let xs = &work.xs;
+        ensure(&mut work.xs_used, xs.c, xs.h, xs.w);
+        tiles::for_rows(&tiles, &mut work.xs_used.data, xs.c, xs.h, xs.w, |s, seg| {
+            seg.copy_from_slice(&xs.data[s..s + seg.len()]);
+            0.0
+        });
+        let heads = &self.heads[2 * (x.h % 2) + x.w % 2];
+        heads.forward_into(&[xs.into()], &mut work.patterns, None, act.rects, Act::Relu);
         let mut delta = vec![0.0f32; tiles.len()];
         let mut track = |d: Vec<f32>| delta.iter_mut().zip(d).for_each(|(a, b)| *a = a.max(b));
         for (k, b) in self.branches.iter().enumerate() {
             let (bw, st) = (&mut work.b[k], &mut states[k]);
-            b.head.forward_into(x, &mut bw.head);
+            let pat = work.patterns.view(40 * k..40 * (k + 1));
+            b.head.conv.forward_into(&[pat], &mut bw.head, None, act.rects, Act::Relu);
             record(format!("head_{}", names[k]), &bw.head);
             let h1 = st[0].as_mut().expect("set above");
             track(b.g1.step((&bw.head).into(), h1, &mut bw.g1, &act));
@@ -244,10 +330,9 @@ impl E2p {
             b.r1.step(h1, &mut bw.r1, &mut bw.r1_t, act.rects);
             record(format!("R1_{}", names[k]), &bw.r1);
         }
-        let w1 = &mut work.w1;
-        self.fusion1
-            .weights_into([&work.b[0].r1, &work.b[1].r1, &work.b[2].r1], w1);
-        record("fusion_weight1".into(), w1);
+        let r1 = [&work.b[0].r1, &work.b[1].r1, &work.b[2].r1];
+        self.fusion1.weights_into(r1, &mut work.w1, &mut work.fw1, &act);
+        record("fusion_weight1".into(), &work.w1);
         for (k, b) in self.branches.iter().enumerate() {
             let bw = &mut work.b[k];
             gate(&bw.r1, &work.w1, k, &mut bw.x1, &tiles);
@@ -257,8 +342,8 @@ impl E2p {
             b.r2.step(h2, &mut bw.r2, &mut bw.r2_t, act.rects);
             record(format!("R2_{}", names[k]), &bw.r2);
         }
-        self.fusion2
-            .weights_into([&work.b[0].r2, &work.b[1].r2, &work.b[2].r2], &mut work.w2);
+        let r2 = [&work.b[0].r2, &work.b[1].r2, &work.b[2].r2];
+        self.fusion2.weights_into(r2, &mut work.w2, &mut work.fw2, &act);
         record("fusion_weight2".into(), &work.w2);
         for (k, b) in self.branches.iter().enumerate() {
             let bw = &mut work.b[k];
@@ -266,14 +351,11 @@ impl E2p {
             b.pred
                 .forward_into(&[(&bw.x2).into()], &mut bw.out, None, act.rects, Act::None);
         }
-        let n_tiles = tiles::grid(hh, hw).0 * tiles::grid(hh, hw).1;
         work.delta = vec![0.0; n_tiles];
         for (&(t, _), d) in tiles.iter().zip(delta) {
             work.delta[t] = d;
         }
         work.computed = tiles.len();
-        ensure(&mut work.prev_x, x.c, x.h, x.w);
-        work.prev_x.data.copy_from_slice(&x.data);
         let out = E2pOutput {
             i: work.b[0].out.clone(),
             a: work.b[1].out.clone(),
@@ -284,33 +366,20 @@ impl E2p {
     }
 
     /// The tiles this step computes: all of them when dense, on a fresh state or a new size; else those
-    /// whose input changed or whose state moved more than the tolerance, grown by the halo.
-    fn active_tiles(&self, x: &Tensor, work: &Work, fresh: bool, hh: usize, hw: usize) -> Vec<(usize, Rect)> {
+    /// whose head output or state moved more than the tolerance, grown by the halo.
+    fn active_tiles(&self, work: &Work, fresh: bool, hh: usize, hw: usize) -> Vec<(usize, Rect)> {
         let (gy, gx) = tiles::grid(hh, hw);
         let sp = self.sparsity;
-        if sp.tolerance <= 0.0 || fresh || work.delta.len() != gy * gx || work.prev_x.data.len() != x.data.len() {
+        let sized = work.delta.len() == gy * gx && work.xs_used.data.len() == work.xs.data.len();
+        if sp.tolerance <= 0.0 || fresh || !sized {
             return tiles::all(hh, hw);
         }
-        let mut seed = vec![false; gy * gx];
-        let plane = x.h * x.w;
-        for (t, s) in seed.iter_mut().enumerate() {
-            if work.delta[t] > sp.tolerance {
-                *s = true;
-                continue;
-            }
-            let r = tiles::rect(hh, hw, t);
-            // The input pixels this tile's head reads (2x2 cells, one more at an odd edge).
-            let (y1, x1) = (
-                if r.y1 == hh { x.h } else { 2 * r.y1 },
-                if r.x1 == hw { x.w } else { 2 * r.x1 },
-            );
-            *s = (0..x.c).any(|c| {
-                (2 * r.y0..y1).any(|y| {
-                    let at = c * plane + y * x.w;
-                    x.data[at + 2 * r.x0..at + x1] != work.prev_x.data[at + 2 * r.x0..at + x1]
-                })
-            });
-        }
+        let all = tiles::all(hh, hw);
+        let (xs, used) = (&work.xs, &work.xs_used);
+        let moved = tiles::mean_abs_diff(&all, &xs.data, &used.data, xs.c, xs.h, xs.w);
+        let seed: Vec<bool> = (0..gy * gx)
+            .map(|t| work.delta[t] > sp.tolerance || moved[t] > sp.tolerance)
+            .collect();
         let h = sp.halo as isize;
         (0..gy * gx)
             .filter(|&t| {
@@ -373,5 +442,55 @@ impl E2pOutput {
             img.dolp[k] = finite(self.d.data[k]).clamp(0.0, 1.0);
         }
         img
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::checkpoint::Tensor as Named;
+
+    fn random_head(seed: u64) -> Rppp {
+        let mut r = polfuse_io::testing::XorShift::new(seed);
+        let mut rnd = |shape: Vec<usize>| {
+            let n = shape.iter().product();
+            let data = (0..n).map(|_| (r.below(2001) as f32 - 1000.0) / 2000.0).collect();
+            Named { shape, data }
+        };
+        let mut sd = StateDict::default();
+        for i in 0..5 {
+            let k = if i == 0 { 2 } else { 3 };
+            sd.tensors.push((format!("h.pattern{i}.0.weight"), rnd(vec![8, BINS, k, k])));
+            sd.tensors.push((format!("h.pattern{i}.0.bias"), rnd(vec![8])));
+        }
+        sd.tensors.push(("h.conv.0.weight".into(), rnd(vec![C, 40, 1, 1])));
+        sd.tensors.push(("h.conv.0.bias".into(), rnd(vec![C])));
+        Rppp::new(&sd, "h").unwrap()
+    }
+
+    /// The space-to-depth head equals the published strided one, for every parity of the input size.
+    #[test]
+    fn space_to_depth_head_matches_the_strided_patterns() {
+        let heads: Vec<Rppp> = (0..3).map(random_head).collect();
+        let stacked = stacked_heads([&heads[0], &heads[1], &heads[2]]);
+        let mut r = polfuse_io::testing::XorShift::new(9);
+        for (h, w) in [(20, 22), (21, 22), (20, 23), (21, 25)] {
+            let x = Tensor::from_vec(
+                BINS,
+                h,
+                w,
+                (0..BINS * h * w).map(|_| r.below(5) as f32 - 2.0).collect(),
+            );
+            let mut xs = Tensor::default();
+            space_to_depth(&x, &mut xs);
+            let pat = stacked[2 * (h % 2) + w % 2].forward_act(&[(&xs).into()], Act::Relu);
+            for (k, head) in heads.iter().enumerate() {
+                let want = head.forward_reference(&x);
+                let got = head.conv.forward_act(&[pat.view(40 * k..40 * (k + 1))], Act::Relu);
+                assert_eq!((got.h, got.w), (h / 2, w / 2), "{h}x{w}");
+                let d = got.data.iter().zip(&want.data).map(|(a, b)| (a - b).abs()).fold(0.0, f32::max);
+                assert!(d < 1e-5, "{h}x{w} head {k}: max |diff| {d}");
+            }
+        }
     }
 }
