@@ -5,8 +5,9 @@
 //! dense run of the same session, the share of tiles computed, and the mean and max |difference| of the
 //! raw outputs (i, a, d) to dense over all steps after the first (which is always dense).
 //!
-//! `cargo bench -p polfuse-e2p --bench sparse [-- SECONDS] [WEIGHTS] [tol=A,B,..]` (default: the first
-//! 2 s of each recording). The full-size parity weights (random, scaled x3) are no model for this: their recurrent
+//! `cargo bench -p polfuse-e2p --bench sparse [-- SECONDS] [WEIGHTS] [tol=A,B,..] [input=T] [halo=N]`
+//! (default: the first 2 s of each recording, the default tolerances, the input tolerance equal to
+//! the state tolerance, halo 1). The full-size parity weights (random, scaled x3) are no model for this: their recurrent
 //! state never settles, so nothing can be skipped.
 
 use polfuse_e2p::checkpoint::load;
@@ -33,9 +34,17 @@ fn main() {
         Some(list) => list.split(',').map(|t| t.parse().expect("tol=a,b,c")).collect(),
         None => TOLERANCES.to_vec(),
     };
+    let halo: usize = args
+        .iter()
+        .find_map(|a| a.strip_prefix("halo="))
+        .map_or(Sparsity::default().halo, |h| h.parse().expect("halo=N"));
+    let input_tol: Option<f32> = args
+        .iter()
+        .find_map(|a| a.strip_prefix("input="))
+        .map(|t| t.parse().expect("input=T"));
     let weights = args
         .iter()
-        .find(|a| a.parse::<f64>().is_err() && !a.starts_with("tol="))
+        .find(|a| a.parse::<f64>().is_err() && !a.contains('='))
         .map(std::path::PathBuf::from)
         .unwrap_or_else(|| root.join("../../data/e2p_v16_sim.safetensors"));
     println!("weights: {}", weights.display());
@@ -54,11 +63,20 @@ fn main() {
         println!("  tolerance  ms/step  speed-up  tiles computed  mean |diff|  max |diff|");
         net.sparsity = Sparsity::default();
         let (dense, t_dense, _) = run(&net, &inputs);
-        println!("  {:>9}  {:7.1}  {:8.2}  {:13.1}%  {:11}  {:10}", "0 (dense)", t_dense * 1e3, 1.0, 100.0, "-", "-");
+        println!(
+            "  {:>9}  {:7.1}  {:8.2}  {:13.1}%  {:11}  {:10}",
+            "0 (dense)",
+            t_dense * 1e3,
+            1.0,
+            100.0,
+            "-",
+            "-"
+        );
         for &tol in &tolerances {
             net.sparsity = Sparsity {
                 tolerance: tol,
-                ..Sparsity::default()
+                input_tolerance: input_tol.unwrap_or(tol),
+                halo,
             };
             let (outs, t, share) = run(&net, &inputs);
             let (mut sum, mut n, mut max) = (0.0f64, 0usize, 0.0f32);

@@ -51,8 +51,7 @@ impl Conv2d {
     ) -> Self {
         assert_eq!(weight.len(), out_c * in_c * k * k, "conv weight size");
         assert_eq!(bias.len(), out_c, "conv bias size");
-        let packed =
-            (stride == 1 && direct::available()).then(|| Packed::new(out_c, in_c, k, pad, &weight, &bias));
+        let packed = (stride == 1 && direct::available()).then(|| Packed::new(out_c, in_c, k, pad, &weight, &bias));
         Self {
             out_c,
             in_c,
@@ -329,16 +328,38 @@ mod tests {
     #[test]
     fn region_computes_only_its_rects() {
         let mut r = polfuse_io::testing::XorShift::new(5);
-        let mut rnd = |n: usize| (0..n).map(|_| (r.below(2001) as f32 - 1000.0) / 1000.0).collect::<Vec<_>>();
+        let mut rnd = |n: usize| {
+            (0..n)
+                .map(|_| (r.below(2001) as f32 - 1000.0) / 1000.0)
+                .collect::<Vec<_>>()
+        };
         for (k, pad) in [(3, (1, 1, 1, 1)), (1, (0, 0, 0, 0)), (3, (1, 0, 1, 0))] {
             let conv = Conv2d::new(9, 6, k, 1, pad, rnd(9 * 6 * k * k), rnd(9));
-            let (x, y) = (Tensor::from_vec(4, 37, 41, rnd(4 * 37 * 41)), Tensor::from_vec(2, 37, 41, rnd(2 * 37 * 41)));
+            let (x, y) = (
+                Tensor::from_vec(4, 37, 41, rnd(4 * 37 * 41)),
+                Tensor::from_vec(2, 37, 41, rnd(2 * 37 * 41)),
+            );
             let parts = [View::from(&x), y.view(0..2)];
             let dense = conv.forward_act(&parts, Act::Tanh);
             let rects = [
-                Rect { y0: 0, y1: 5, x0: 16, x1: 32 },
-                Rect { y0: 20, y1: 37, x0: 32, x1: 48 },
-                Rect { y0: 7, y1: 9, x0: 0, x1: 16 },
+                Rect {
+                    y0: 0,
+                    y1: 5,
+                    x0: 16,
+                    x1: 32,
+                },
+                Rect {
+                    y0: 20,
+                    y1: 37,
+                    x0: 32,
+                    x1: 48,
+                },
+                Rect {
+                    y0: 7,
+                    y1: 9,
+                    x0: 0,
+                    x1: 16,
+                },
             ];
             let mut out = Tensor::from_vec(dense.c, dense.h, dense.w, vec![7.0; dense.data.len()]);
             conv.forward_into(&parts, &mut out, None, Some(&rects), Act::Tanh);
@@ -346,7 +367,9 @@ mod tests {
                 for yy in 0..dense.h {
                     for xx in 0..dense.w {
                         let i = (o * dense.h + yy) * dense.w + xx;
-                        let inside = rects.iter().any(|r| (r.y0..r.y1).contains(&yy) && (r.x0..r.x1).contains(&xx));
+                        let inside = rects
+                            .iter()
+                            .any(|r| (r.y0..r.y1).contains(&yy) && (r.x0..r.x1).contains(&xx));
                         if !direct::available() || inside {
                             assert!((out.data[i] - dense.data[i]).abs() < 1e-6, "k {k} ({o}, {yy}, {xx})");
                         } else {

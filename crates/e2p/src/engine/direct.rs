@@ -104,6 +104,9 @@ impl Packed {
             x1: ow,
         }];
         let region = region.unwrap_or(&full);
+        if region.is_empty() {
+            return;
+        }
         let nvx = ow.div_ceil(LANES);
         let wp = nvx * LANES + self.k - 1;
         let hp = oh + self.k - 1;

@@ -6,9 +6,9 @@
 use super::blocks::{ensure, Active, ConvGru, GruWork, ResidualBlock};
 use crate::checkpoint::StateDict;
 use crate::engine::direct::Rect;
-use crate::engine::ops::{max_pool, space_to_depth, upsample_bilinear};
 #[cfg(test)]
 use crate::engine::ops::relu;
+use crate::engine::ops::{max_pool, space_to_depth, upsample_bilinear};
 use crate::engine::{tiles, Act, Conv2d, Tensor, View};
 use crate::error::{Error, Result};
 
@@ -55,7 +55,8 @@ impl Rppp {
                             let (sx, px) = (dx.div_euclid(2), dx.rem_euclid(2));
                             let ch = b * 4 + (py * 2 + px) as usize;
                             let tap = ((sy + 1) * 3 + sx + 1) as usize;
-                            w[((i * 8 + o) * 4 * BINS + ch) * 9 + tap] = c.weight[((o * BINS + b) * c.k + ky) * c.k + kx];
+                            w[((i * 8 + o) * 4 * BINS + ch) * 9 + tap] =
+                                c.weight[((o * BINS + b) * c.k + ky) * c.k + kx];
                         }
                     }
                 }
@@ -84,7 +85,8 @@ fn stacked_heads(heads: [&Rppp; 3]) -> [Conv2d; 4] {
         w.extend(hw);
         b.extend(hb);
     }
-    [(1, 1), (0, 1), (1, 0), (0, 0)].map(|(r, bo)| Conv2d::new(120, 4 * BINS, 3, 1, (1, r, 1, bo), w.clone(), b.clone()))
+    [(1, 1), (0, 1), (1, 0), (0, 0)]
+        .map(|(r, bo)| Conv2d::new(120, 4 * BINS, 3, 1, (1, r, 1, bo), w.clone(), b.clone()))
 }
 
 /// Fusion_Weight_IAD: a per-channel, per-pixel sigmoid gate on the 96 concatenated channels.
@@ -210,15 +212,16 @@ pub struct E2pDebug {
     pub tensors: Vec<(String, Tensor)>,
 }
 
-/// Sparse execution. The heads (the RPPP layers, which see the events) run everywhere; after them a
-/// step computes only the tiles where a head output moved by more than `tolerance` (mean |Δ| over the
-/// tile) from the values the tile was last computed with, or whose recurrent state moved by more than
-/// `tolerance` (mean |Δ|) in the previous step, grown by `halo` tiles for the receptive field. The
-/// other tiles keep their states and outputs. The two Fusion_Weight gates, whose pooled branch sees
-/// the whole map, run everywhere. A tolerance of 0 computes every tile (dense, the exact network).
+/// Sparse execution. A step computes only the tiles whose input changed by more than
+/// `input_tolerance` (mean |Δ| of the voxel grid over the tile, against the values the tile was last
+/// computed with; 0: any event) or whose recurrent state moved by more than `tolerance` (mean |Δ|) in
+/// the previous step, grown by `halo` tiles for the receptive field. The other tiles keep their states
+/// and outputs. The pooled branch of the two Fusion_Weight gates runs on the whole map. A `tolerance`
+/// of 0 computes every tile: the dense, exact network.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Sparsity {
     pub tolerance: f32,
+    pub input_tolerance: f32,
     pub halo: usize,
 }
 
@@ -226,6 +229,7 @@ impl Default for Sparsity {
     fn default() -> Self {
         Self {
             tolerance: 0.0,
+            input_tolerance: 0.0,
             halo: 1,
         }
     }
@@ -322,7 +326,9 @@ impl E2p {
         for (k, b) in self.branches.iter().enumerate() {
             let (bw, st) = (&mut work.b[k], &mut states[k]);
             let pat = work.patterns.view(40 * k..40 * (k + 1));
-            b.head.conv.forward_into(&[pat], &mut bw.head, None, act.rects, Act::Relu);
+            b.head
+                .conv
+                .forward_into(&[pat], &mut bw.head, None, act.rects, Act::Relu);
             record(format!("head_{}", names[k]), &bw.head);
             let h1 = st[0].as_mut().expect("set above");
             track(b.g1.step((&bw.head).into(), h1, &mut bw.g1, &act));
@@ -378,8 +384,25 @@ impl E2p {
         let (xs, used) = (&work.xs, &work.xs_used);
         let moved = tiles::mean_abs_diff(&all, &xs.data, &used.data, xs.c, xs.h, xs.w);
         let seed: Vec<bool> = (0..gy * gx)
-            .map(|t| work.delta[t] > sp.tolerance || moved[t] > sp.tolerance)
+            .map(|t| work.delta[t] > sp.tolerance || moved[t] > sp.input_tolerance)
             .collect();
+        if std::env::var_os("E2P_DEBUG").is_some() {
+            let by_in = moved.iter().filter(|&&m| m > sp.input_tolerance).count();
+            let by_st = work.delta.iter().filter(|&&m| m > sp.tolerance).count();
+            let mut mv = moved.clone();
+            mv.sort_by(f32::total_cmp);
+            let mut dl = work.delta.clone();
+            dl.sort_by(f32::total_cmp);
+            eprintln!(
+                "tol {} seeds {} input {by_in} state {by_st}; input p50 {:.2e} p90 {:.2e}; state p50 {:.2e} p90 {:.2e}",
+                sp.tolerance,
+                seed.iter().filter(|&&s| s).count(),
+                mv[mv.len() / 2],
+                mv[mv.len() * 9 / 10],
+                dl[dl.len() / 2],
+                dl[dl.len() * 9 / 10]
+            );
+        }
         let h = sp.halo as isize;
         (0..gy * gx)
             .filter(|&t| {
@@ -460,7 +483,8 @@ mod tests {
         let mut sd = StateDict::default();
         for i in 0..5 {
             let k = if i == 0 { 2 } else { 3 };
-            sd.tensors.push((format!("h.pattern{i}.0.weight"), rnd(vec![8, BINS, k, k])));
+            sd.tensors
+                .push((format!("h.pattern{i}.0.weight"), rnd(vec![8, BINS, k, k])));
             sd.tensors.push((format!("h.pattern{i}.0.bias"), rnd(vec![8])));
         }
         sd.tensors.push(("h.conv.0.weight".into(), rnd(vec![C, 40, 1, 1])));
@@ -475,12 +499,7 @@ mod tests {
         let stacked = stacked_heads([&heads[0], &heads[1], &heads[2]]);
         let mut r = polfuse_io::testing::XorShift::new(9);
         for (h, w) in [(20, 22), (21, 22), (20, 23), (21, 25)] {
-            let x = Tensor::from_vec(
-                BINS,
-                h,
-                w,
-                (0..BINS * h * w).map(|_| r.below(5) as f32 - 2.0).collect(),
-            );
+            let x = Tensor::from_vec(BINS, h, w, (0..BINS * h * w).map(|_| r.below(5) as f32 - 2.0).collect());
             let mut xs = Tensor::default();
             space_to_depth(&x, &mut xs);
             let pat = stacked[2 * (h % 2) + w % 2].forward_act(&[(&xs).into()], Act::Relu);
@@ -488,7 +507,12 @@ mod tests {
                 let want = head.forward_reference(&x);
                 let got = head.conv.forward_act(&[pat.view(40 * k..40 * (k + 1))], Act::Relu);
                 assert_eq!((got.h, got.w), (h / 2, w / 2), "{h}x{w}");
-                let d = got.data.iter().zip(&want.data).map(|(a, b)| (a - b).abs()).fold(0.0, f32::max);
+                let d = got
+                    .data
+                    .iter()
+                    .zip(&want.data)
+                    .map(|(a, b)| (a - b).abs())
+                    .fold(0.0, f32::max);
                 assert!(d < 1e-5, "{h}x{w} head {k}: max |diff| {d}");
             }
         }
