@@ -7,6 +7,7 @@ pub mod eval;
 pub mod filter_args;
 pub mod info;
 pub mod reader_args;
+pub mod reconstruct;
 pub mod simulate;
 
 use clap::{Parser, Subcommand};
@@ -35,6 +36,8 @@ pub enum Command {
     Simulate(simulate::SimulateArgs),
     /// Score a method on a recording (real-data protocol: hold out every other frame).
     Eval(eval::EvalArgs),
+    /// Polarization from the events of a recording with E2P (dense or sparse) or Polarization FireNet.
+    Reconstruct(reconstruct::ReconstructArgs),
 }
 
 /// Sets up `tracing` on stderr.
@@ -61,5 +64,6 @@ pub fn run(cli: Cli) -> anyhow::Result<()> {
         Command::Calibrate(a) => calibrate::run(&a),
         Command::Simulate(a) => simulate::run(&a),
         Command::ConvertWeights(a) => convert_weights::run(&a),
+        Command::Reconstruct(a) => reconstruct::run(&a),
     }
 }

@@ -82,6 +82,11 @@ impl PolarizationFireNet {
         })
     }
 
+    /// Forgets the four recurrent states.
+    pub fn reset(&mut self) {
+        self.states = Default::default();
+    }
+
     /// One window of full-sensor events (`width`×`height`).
     pub fn step(&mut self, events: &EventBatch, width: usize, height: usize) -> Result<PolarizationFireNetOutput> {
         let (w, h) = (width / 2, height / 2);

@@ -16,6 +16,7 @@ pub mod atomic;
 pub mod e2pd;
 pub mod event_cnn;
 mod hdf5_util;
+pub mod npy;
 pub mod order;
 pub mod rpg_text;
 pub mod source;

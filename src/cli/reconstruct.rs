@@ -1,0 +1,158 @@
+//! `polfuse reconstruct`: polarization from the events of a recording with E2P (dense or sparse) or the
+//! Polarization FireNet baseline, streamed to .npy stacks.
+
+use super::reader_args::ReaderArgs;
+use crate::reconstruct::{Reconstructor, SHIPPED_E2P};
+use anyhow::Context;
+use clap::{Args, ValueEnum};
+use indicatif::{ProgressBar, ProgressStyle};
+use polfuse_e2p::checkpoint::{load, load_bytes};
+use polfuse_e2p::nets::e2p::{E2p, Sparsity};
+use polfuse_e2p::nets::firenet::PolarizationFireNet;
+use polfuse_io::format::atomic::write_atomic;
+use polfuse_io::format::npy::NpyWriter;
+use polfuse_io::format::Recording;
+use polfuse_io::window::{WindowSpec, Windows};
+use std::path::{Path, PathBuf};
+use std::time::Instant;
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
+pub enum Method {
+    /// E2P V16 or E2PSC (Mei et al., CVPR 2023).
+    E2p,
+    /// Polarization FireNet: FireNet per polarizer channel, then Stokes (needs --weights).
+    Firenet,
+}
+
+/// Arguments of `polfuse reconstruct`.
+#[derive(Debug, Args)]
+pub struct ReconstructArgs {
+    /// Recording (default: the embedded sample).
+    pub file: Option<PathBuf>,
+    /// Output folder: intensity.npy, aolp.npy (radians), dolp.npy (F x H/2 x W/2 float32) and
+    /// windows.csv, each written atomically.
+    #[arg(long, short)]
+    pub out: PathBuf,
+    #[arg(long, value_enum, default_value_t = Method::E2p)]
+    pub method: Method,
+    /// Weights: torch .pth/.pth.tar or .safetensors (default for e2p: the shipped weights).
+    #[arg(long)]
+    pub weights: Option<PathBuf>,
+    /// Windows: <N>ms, <N>us, <N>ev or between-frames.
+    #[arg(long, default_value = "50ms")]
+    pub window: WindowSpec,
+    /// Sparse E2P: skip tiles whose state moved less than this (mean |change|); 0 = dense.
+    #[arg(long, default_value_t = 0.0)]
+    pub tolerance: f32,
+    /// Sparse E2P: tiles whose voxel input moved more than this are computed (0: any event).
+    #[arg(long, default_value_t = 0.0)]
+    pub input_tolerance: f32,
+    /// Sparse E2P: computed tiles are grown by this many 16x16 tiles.
+    #[arg(long, default_value_t = 1)]
+    pub halo: usize,
+    /// Start a new sequence (reset the recurrent state) every this many windows; 0 = never.
+    #[arg(long, default_value_t = 0)]
+    pub reset_every: usize,
+    /// Stop after this many seconds of recording.
+    #[arg(long)]
+    pub seconds: Option<f64>,
+    #[command(flatten)]
+    pub reader: ReaderArgs,
+}
+
+/// Runs `polfuse reconstruct`.
+pub fn run(args: &ReconstructArgs) -> anyhow::Result<()> {
+    let options = args.reader.options()?;
+    let reader = match &args.file {
+        Some(p) => polfuse_io::open(p, &options).with_context(|| format!("cannot open {}", p.display()))?,
+        None => crate::sample::open(&options)?,
+    };
+    let mut rec = Recording::new(reader);
+    let info = rec.info().clone();
+    let g = info.geometry;
+    anyhow::ensure!(
+        g.width >= 32 && g.height >= 32,
+        "{}: the networks need at least 32x32 pixels, the sensor is {}x{}",
+        info.path.display(),
+        g.width,
+        g.height
+    );
+    let mut net = match args.method {
+        Method::E2p => {
+            let sd = match &args.weights {
+                Some(p) => load(p).with_context(|| format!("cannot load weights {}", p.display()))?,
+                None => load_bytes(Path::new("<embedded>/data/e2p_v16_sim.safetensors"), SHIPPED_E2P)?,
+            };
+            let mut e = E2p::new(&sd)?;
+            e.sparsity = Sparsity {
+                tolerance: args.tolerance,
+                input_tolerance: args.input_tolerance,
+                halo: args.halo,
+            };
+            Reconstructor::e2p(e)
+        }
+        Method::Firenet => {
+            let p = args
+                .weights
+                .as_ref()
+                .context("--method firenet needs --weights (firenet_1000.pth.tar)")?;
+            let sd = load(p).with_context(|| format!("cannot load weights {}", p.display()))?;
+            Reconstructor::FireNet(Box::new(PolarizationFireNet::new(&sd, info.mosaic)?))
+        }
+    };
+    std::fs::create_dir_all(&args.out).with_context(|| format!("cannot create {}", args.out.display()))?;
+    let (mw, mh) = (g.width as usize / 2, g.height as usize / 2);
+    let mut stacks =
+        ["intensity", "aolp", "dolp"].map(|n| NpyWriter::create(&args.out.join(format!("{n}.npy")), mh, mw));
+    let mut csv = String::from("index,t_start_us,t_end_us,events,tiles_computed,tiles_total\n");
+    let mut t_end = None;
+    let bar = ProgressBar::new_spinner();
+    bar.set_style(ProgressStyle::with_template("{spinner} {msg} [{elapsed}]").expect("template"));
+    let (mut n, mut computed, mut total, started) = (0usize, 0usize, 0usize, Instant::now());
+    for w in Windows::new(&mut rec, args.window)? {
+        let w = w?;
+        let end = *t_end.get_or_insert_with(|| args.seconds.map_or(i64::MAX, |s| w.t_start + (s * 1e6) as i64));
+        if w.t_start >= end {
+            break;
+        }
+        if args.reset_every > 0 && n > 0 && n % args.reset_every == 0 {
+            net.reset();
+        }
+        let r = net.step(&w.events, g)?;
+        for (s, img) in stacks
+            .iter_mut()
+            .zip([&r.image.intensity, &r.image.aolp, &r.image.dolp])
+        {
+            match s {
+                Ok(s) => s.push(img)?,
+                Err(e) => anyhow::bail!("{e}"),
+            }
+        }
+        csv += &format!(
+            "{},{},{},{},{},{}\n",
+            w.index,
+            w.t_start,
+            w.t_end,
+            w.events.len(),
+            r.tiles.0,
+            r.tiles.1
+        );
+        (n, computed, total) = (n + 1, computed + r.tiles.0, total + r.tiles.1);
+        bar.set_message(format!("{n} windows, up to {:.2} s", w.t_end as f64 * 1e-6));
+        bar.tick();
+    }
+    bar.finish_and_clear();
+    for s in stacks {
+        s?.finish()?;
+    }
+    write_atomic(&args.out.join("windows.csv"), csv.as_bytes())?;
+    let secs = started.elapsed().as_secs_f64();
+    println!(
+        "{}: {n} windows -> {} ({mw}x{mh}); {:.1} ms per window; {:.1} % of tiles computed",
+        info.path.display(),
+        args.out.display(),
+        secs * 1e3 / n.max(1) as f64,
+        100.0 * computed as f64 / total.max(1) as f64
+    );
+    Ok(())
+}

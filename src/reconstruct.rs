@@ -1,0 +1,70 @@
+//! Offline reconstruction from events alone: each window of a recording goes through E2P (dense or
+//! sparse) or the Polarization FireNet baseline, giving intensity, AoLP in radians and DoLP in [0, 1]
+//! on the macro-pixel grid (half the sensor size).
+
+use polfuse_e2p::engine::Tensor;
+use polfuse_e2p::nets::e2p::{E2p, E2pState};
+use polfuse_e2p::nets::firenet::PolarizationFireNet;
+use polfuse_e2p::voxel::events_to_voxel;
+use polfuse_io::polarization::unit_to_aolp;
+use polfuse_io::{EventBatch, PolarizationImage, SensorGeometry};
+
+/// The shipped E2P weights (trained on simulated data by `train/train_e2p.py`; see data/README.md).
+pub const SHIPPED_E2P: &[u8] = include_bytes!("../data/e2p_v16_sim.safetensors");
+
+/// A network with its recurrent state.
+pub enum Reconstructor {
+    E2p { net: Box<E2p>, state: Box<E2pState> },
+    FireNet(Box<PolarizationFireNet>),
+}
+
+/// What one window gave.
+pub struct Reconstruction {
+    pub image: PolarizationImage,
+    /// Tiles computed and tiles in all (E2P; FireNet computes everything).
+    pub tiles: (usize, usize),
+}
+
+impl Reconstructor {
+    pub fn e2p(net: E2p) -> Self {
+        Reconstructor::E2p {
+            net: Box::new(net),
+            state: Box::default(),
+        }
+    }
+
+    /// Forgets the recurrent state (the next window starts a new sequence).
+    pub fn reset(&mut self) {
+        match self {
+            Reconstructor::E2p { state, .. } => **state = E2pState::default(),
+            Reconstructor::FireNet(f) => f.reset(),
+        }
+    }
+
+    /// One window of full-sensor events.
+    pub fn step(&mut self, events: &EventBatch, g: SensorGeometry) -> anyhow::Result<Reconstruction> {
+        let (w, h) = (g.width as usize, g.height as usize);
+        match self {
+            Reconstructor::E2p { net, state } => {
+                let v = events_to_voxel(events, 5, h, w)?;
+                let out = net.step(&Tensor::from_vec(5, h, w, v.data), state, None)?;
+                Ok(Reconstruction {
+                    image: out.to_polarization(),
+                    tiles: state.last_active(),
+                })
+            }
+            Reconstructor::FireNet(f) => {
+                let o = f.step(events, w, h)?;
+                let mut image = PolarizationImage::zeros(w / 2, h / 2);
+                for k in 0..image.intensity.len() {
+                    image.intensity[k] = o.intensity[k] as f32 / 255.0;
+                    // The uint8 AoLP code is trunc((AoLP + π/2)·255/π): decode to the bin's start.
+                    image.aolp[k] = unit_to_aolp(o.aolp[k] as f64 / 255.0) as f32;
+                    image.dolp[k] = o.dolp[k] as f32 / 255.0;
+                }
+                let n = image.intensity.len();
+                Ok(Reconstruction { image, tiles: (n, n) })
+            }
+        }
+    }
+}

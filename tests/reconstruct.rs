@@ -1,0 +1,102 @@
+//! `polfuse reconstruct` end to end: E2P with the shipped weights on the embedded sample (dense and
+//! sparse), Polarization FireNet with the real FireNet weights, and clear errors for bad settings.
+
+use polfuse::io::testing::read_npy;
+use std::process::Command;
+
+fn polfuse() -> Command {
+    Command::new(env!("CARGO_BIN_EXE_polfuse"))
+}
+
+/// Shapes, windows.csv and physical ranges of one output folder; returns (windows, intensity values).
+fn check(dir: &std::path::Path) -> (usize, Vec<f64>) {
+    let (shape, i) = read_npy(&dir.join("intensity.npy"));
+    let (sa, a) = read_npy(&dir.join("aolp.npy"));
+    let (sd, d) = read_npy(&dir.join("dolp.npy"));
+    assert_eq!(shape[1..], [130, 173]);
+    assert_eq!((sa, sd), (shape.clone(), shape.clone()));
+    let csv = std::fs::read_to_string(dir.join("windows.csv")).unwrap();
+    assert_eq!(csv.lines().count(), shape[0] + 1, "one csv row per window");
+    assert!(i.iter().all(|v| v.is_finite()));
+    let half_pi = std::f64::consts::FRAC_PI_2 + 1e-6;
+    assert!(a.iter().all(|v| v.abs() <= half_pi), "AoLP in radians");
+    assert!(d.iter().all(|v| (0.0..=1.0).contains(v)), "DoLP in [0, 1]");
+    (shape[0], i)
+}
+
+#[test]
+fn e2p_on_the_embedded_sample_dense_and_sparse() {
+    let dir = tempfile::tempdir().unwrap();
+    let (dense, sparse) = (dir.path().join("dense"), dir.path().join("sparse"));
+    let out = polfuse()
+        .args(["reconstruct", "--seconds", "0.3", "--out"])
+        .arg(&dense)
+        .output()
+        .unwrap();
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let (n, i_dense) = check(&dense);
+    assert_eq!(n, 6, "0.3 s of 50 ms windows");
+    // The shipped weights reconstruct something: intensity varies across the image.
+    let mean = i_dense.iter().sum::<f64>() / i_dense.len() as f64;
+    assert!(i_dense.iter().any(|v| (v - mean).abs() > 0.05));
+
+    let out = polfuse()
+        .args(["reconstruct", "--seconds", "0.3", "--tolerance", "1e-9", "--out"])
+        .arg(&sparse)
+        .output()
+        .unwrap();
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let (_, i_sparse) = check(&sparse);
+    let d = i_dense
+        .iter()
+        .zip(&i_sparse)
+        .map(|(a, b)| (a - b).abs())
+        .fold(0.0, f64::max);
+    assert!(d < 1e-3, "a tiny tolerance stays near dense: {d}");
+}
+
+#[test]
+fn polarization_firenet_with_the_real_weights() {
+    let Some(fx) = polfuse::io::testing::shared_fixtures(env!("CARGO_MANIFEST_DIR")) else {
+        return;
+    };
+    let dir = tempfile::tempdir().unwrap();
+    let out = polfuse()
+        .args([
+            "reconstruct",
+            "--method",
+            "firenet",
+            "--window",
+            "between-frames",
+            "--seconds",
+            "0.2",
+        ])
+        .arg("--weights")
+        .arg(fx.join("weights/firenet_1000.pth.tar"))
+        .arg("--out")
+        .arg(dir.path())
+        .output()
+        .unwrap();
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let (n, _) = check(dir.path());
+    assert!(n >= 4, "{n} windows");
+}
+
+#[test]
+fn bad_settings_are_clear_errors() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = polfuse()
+        .args(["reconstruct", "--method", "firenet", "--out"])
+        .arg(dir.path())
+        .output()
+        .unwrap();
+    assert!(!out.status.success());
+    assert!(String::from_utf8_lossy(&out.stderr).contains("needs --weights"));
+    let out = polfuse()
+        .args(["reconstruct", "--weights", "/nonexistent.pth", "--out"])
+        .arg(dir.path())
+        .output()
+        .unwrap();
+    assert!(!out.status.success());
+    assert!(String::from_utf8_lossy(&out.stderr).contains("/nonexistent.pth"));
+}
