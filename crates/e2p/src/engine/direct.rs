@@ -3,13 +3,16 @@
 //! The input (one or more tensors, concatenated along channels) is copied once into a zero-bordered
 //! buffer whose row stride `wp` is the output width rounded up to 16 lanes plus `k − 1`. Output pixel
 //! (oy, ox) then reads input (oy + ky, ox + kx) of that buffer with no bounds test, so a vector of 16
-//! outputs along a row is one unaligned load per (channel, ky, kx). The micro-kernel holds NV such
-//! vectors for OCB = 8 output channels in 24 accumulators and multiplies each loaded vector with 8
-//! broadcast weights, from weights packed as [block][in channel][ky][kx][8]. The last vector of a row
-//! is stored masked. Work is split over groups of output vectors with rayon.
+//! outputs along a row is one unaligned load per (channel, ky, kx). The micro-kernel holds up to 3 such
+//! vectors for 8 output channels in 24 accumulators and multiplies each loaded vector with 8 broadcast
+//! weights, from weights packed as [block][in channel][ky][kx][8]. The last vector of a row is stored
+//! masked; a residual tensor and an activation are applied on the way out. Work is split over groups of
+//! output vectors with rayon.
 //!
-//! `rows` restricts the computation to a set of output row ranges and column ranges (the sparse mode of
-//! the networks); everything outside keeps the values already in the output tensor.
+//! With a region (disjoint rectangles whose columns start at multiples of 16, as the sparse tiles do),
+//! only those outputs are computed and the rest of the output keeps its values. Each piece of at most
+//! 16 rows by 48 columns gets its own small padded copy of the input it reads, which stays in cache
+//! while every output channel is computed from it.
 
 use super::{Act, Tensor, View};
 use rayon::prelude::*;
@@ -107,71 +110,89 @@ impl Packed {
         if region.is_empty() {
             return;
         }
-        let nvx = ow.div_ceil(LANES);
-        let wp = nvx * LANES + self.k - 1;
-        let hp = oh + self.k - 1;
-        PAD.with(|cell| {
-            let mut buf = cell.borrow_mut();
-            let need = self.in_c * hp * wp;
-            if buf.len() < need {
-                buf.resize(need, 0.0);
-            }
-            let buf = &mut buf[..need];
-            // The buffer windows the vectors of the region read: rows oy..oy + k − 1 and columns
-            // ox..ox + 15 + k − 1 of their rects, widened to whole vectors.
-            let windows: Option<Vec<Rect>> = (region.len() > 1 || region[0] != full[0]).then(|| {
-                region
-                    .iter()
-                    .map(|r| Rect {
-                        y0: r.y0.min(oh),
-                        y1: r.y1.min(oh) + self.k - 1,
-                        x0: r.x0.min(ow) / LANES * LANES,
-                        x1: (r.x1.min(ow).div_ceil(LANES) * LANES + self.k - 1).min(wp),
-                    })
-                    .collect()
-            });
-            fill_padded(parts, self.pad, hp, wp, buf, windows.as_deref());
-            // The output vectors to compute: (oy, first column), in the given rectangles.
-            let mut vecs = Vec::new();
-            for r in region {
-                let (x0, x1) = (r.x0.min(ow), r.x1.min(ow));
-                for oy in r.y0..r.y1.min(oh) {
-                    let mut x = x0 / LANES * LANES;
-                    while x < x1 {
-                        vecs.push((oy, x));
-                        x += LANES;
-                    }
+        if let Some(r) = res {
+            assert_eq!((r.c, r.h, r.w), (self.out_c, oh, ow), "residual shape");
+        }
+        let out_ptr = SendPtr(out.data.as_mut_ptr());
+        let geo = |offsets: Vec<usize>| Geo {
+            oh,
+            ow,
+            offsets,
+            act,
+            res: res.map(|r| r.data.as_ptr()),
+        };
+        let k = self.k;
+        let offsets = |plane: usize, wp: usize| -> Vec<usize> {
+            (0..self.in_c * k * k)
+                .map(|t| (t / (k * k)) * plane + (t % (k * k) / k) * wp + t % k)
+                .collect()
+        };
+        if region.len() == 1 && region[0] == full[0] {
+            // Dense: one padded copy of the whole input, vectors along the rows.
+            let nvx = ow.div_ceil(LANES);
+            let wp = nvx * LANES + k - 1;
+            let hp = oh + k - 1;
+            PAD.with(|cell| {
+                let mut buf = cell.borrow_mut();
+                let need = self.in_c * hp * wp;
+                if buf.len() < need {
+                    buf.resize(need, 0.0);
                 }
-            }
-            if region.len() > 1 {
-                vecs.sort_unstable();
-                vecs.dedup();
-            }
-            let k = self.k;
-            let offsets = (0..self.in_c * k * k)
-                .map(|t| (t / (k * k)) * hp * wp + (t % (k * k) / k) * wp + t % k)
-                .collect();
-            if let Some(r) = res {
-                assert_eq!((r.c, r.h, r.w), (self.out_c, oh, ow), "residual shape");
-            }
-            let geo = Geo {
-                wp,
-                oh,
-                ow,
-                offsets,
-                act,
-                res: res.map(|r| r.data.as_ptr()),
-            };
-            let out_ptr = SendPtr(out.data.as_mut_ptr());
-            let buf: &[f32] = buf;
-            let chunk = (vecs.len() / (rayon::current_num_threads() * 8)).max(NV * 4);
-            vecs.par_chunks(chunk).for_each(|vs| {
-                let o = out_ptr;
-                // SAFETY: `available()` was checked by the caller (Conv2d); every vector is inside the
-                // padded buffer by construction of wp and hp, and each output element is written by the
-                // one task that owns its vector.
-                unsafe { run_vectors(self, &geo, buf, vs, o.0) }
+                let buf = &mut buf[..need];
+                fill_padded(parts, self.pad, 0, 0, hp, wp, buf);
+                let vecs: Vec<(usize, usize, usize)> = (0..oh)
+                    .flat_map(|oy| (0..nvx).map(move |v| (oy * wp + v * LANES, oy, v * LANES)))
+                    .collect();
+                let g = geo(offsets(hp * wp, wp));
+                let buf: &[f32] = buf;
+                let chunk = (vecs.len() / (rayon::current_num_threads() * 8)).max(NV * 4);
+                vecs.par_chunks(chunk).for_each(|vs| {
+                    let o = out_ptr;
+                    // SAFETY: `available()` was checked by the caller (Conv2d); every vector is inside
+                    // the padded buffer by construction of wp and hp, and each output element is
+                    // written by the one task that owns its vector.
+                    unsafe { run_vectors(self, &g, buf, vs, o.0) }
+                });
             });
+            return;
+        }
+        // Sparse: each piece (at most 16 rows by 3 vectors of a rect) gets its own small padded copy,
+        // which stays in cache while all output channels are computed from it.
+        let pieces: Vec<Rect> = region
+            .iter()
+            .flat_map(|r| {
+                let (y1, x1) = (r.y1.min(oh), r.x1.min(ow));
+                let x0 = r.x0.min(ow) / LANES * LANES;
+                (r.y0..y1).step_by(16).flat_map(move |y| {
+                    (x0..x1).step_by(NV * LANES).map(move |x| Rect {
+                        y0: y,
+                        y1: (y + 16).min(y1),
+                        x0: x,
+                        x1: (x + NV * LANES).min(x1),
+                    })
+                })
+            })
+            .collect();
+        pieces.par_iter().for_each(|pc| {
+            LOCAL.with(|cell| {
+                let nv = (pc.x1 - pc.x0).div_ceil(LANES);
+                let (lh, lwp) = (pc.y1 - pc.y0 + k - 1, nv * LANES + k - 1);
+                let mut buf = cell.borrow_mut();
+                let need = self.in_c * lh * lwp;
+                if buf.len() < need {
+                    buf.resize(need, 0.0);
+                }
+                let buf = &mut buf[..need];
+                fill_padded(parts, self.pad, pc.y0, pc.x0, lh, lwp, buf);
+                let vecs: Vec<(usize, usize, usize)> = (pc.y0..pc.y1)
+                    .flat_map(|oy| (0..nv).map(move |v| ((oy - pc.y0) * lwp + v * LANES, oy, pc.x0 + v * LANES)))
+                    .collect();
+                let g = geo(offsets(lh * lwp, lwp));
+                let o = out_ptr;
+                // SAFETY: as for the dense case, with the piece's buffer; pieces of disjoint rects
+                // write disjoint outputs.
+                unsafe { run_vectors(self, &g, buf, &vecs, o.0) }
+            })
         });
     }
 }
@@ -192,7 +213,6 @@ unsafe impl Send for SendPtr {}
 unsafe impl Sync for SendPtr {}
 
 struct Geo {
-    wp: usize,
     oh: usize,
     ow: usize,
     /// Buffer offset of tap (channel, ky, kx), in the packed weights' order.
@@ -208,58 +228,58 @@ unsafe impl Sync for Geo {}
 thread_local! {
     /// The padded input buffer, reused between convolutions and steps (it only grows).
     static PAD: std::cell::RefCell<Vec<f32>> = const { std::cell::RefCell::new(Vec::new()) };
+    /// Each worker's buffer for the pieces of sparse regions.
+    static LOCAL: std::cell::RefCell<Vec<f32>> = const { std::cell::RefCell::new(Vec::new()) };
 }
 
 /// Copies the concatenation of `parts` into `buf` (C × hp × wp) with `pad` zeros before, zeros after.
+/// Copies the concatenation of `parts` into `buf` (C planes of hp × wp): buffer (y, x) holds padded
+/// input (y0 + y, x0 + x), that is input (y0 + y − top, x0 + x − left), or 0 outside the input.
 fn fill_padded(
     parts: &[View],
     pad: (usize, usize, usize, usize),
+    y0: usize,
+    x0: usize,
     hp: usize,
     wp: usize,
     buf: &mut [f32],
-    windows: Option<&[Rect]>,
 ) {
     let (l, _, t, _) = pad;
-    let planes: Vec<(&Tensor, usize)> = parts
-        .iter()
-        .flat_map(|p| (p.c0..p.c0 + p.c).map(move |c| (p.t, c)))
-        .collect();
-    let all = [Rect {
-        y0: 0,
-        y1: hp,
-        x0: 0,
-        x1: wp,
-    }];
-    let windows = windows.unwrap_or(&all);
-    buf.par_chunks_mut(hp * wp).zip(planes).for_each(|(dst, (src, c))| {
+    let planes = parts.iter().flat_map(|p| (p.c0..p.c0 + p.c).map(move |c| (p.t, c)));
+    let fill = |dst: &mut [f32], (src, c): (&Tensor, usize)| {
         let (h, w) = (src.h, src.w);
         let s = &src.data[c * h * w..(c + 1) * h * w];
-        for win in windows {
-            for y in win.y0..win.y1 {
-                let row = &mut dst[y * wp + win.x0..y * wp + win.x1];
-                let sy = y as isize - t as isize;
-                if sy < 0 || sy as usize >= h {
-                    row.fill(0.0);
-                    continue;
-                }
-                // Buffer columns win.x0.. hold input columns (x − l); split into zeros, data, zeros.
-                let lo = l.saturating_sub(win.x0).min(row.len());
-                let hi = (l + w).saturating_sub(win.x0).min(row.len()).max(lo);
-                row[..lo].fill(0.0);
-                let first = win.x0 + lo - l;
-                row[lo..hi].copy_from_slice(&s[sy as usize * w + first..sy as usize * w + first + hi - lo]);
-                row[hi..].fill(0.0);
+        // Buffer columns lo..hi hold input columns x0 + x − l.
+        let lo = l.saturating_sub(x0).min(wp);
+        let hi = (l + w).saturating_sub(x0).min(wp).max(lo);
+        for (y, row) in dst.chunks_exact_mut(wp).enumerate() {
+            let sy = (y0 + y) as isize - t as isize;
+            if sy < 0 || sy as usize >= h {
+                row.fill(0.0);
+                continue;
             }
+            row[..lo].fill(0.0);
+            let first = sy as usize * w + x0 + lo - l;
+            row[lo..hi].copy_from_slice(&s[first..first + hi - lo]);
+            row[hi..].fill(0.0);
         }
-    });
+    };
+    if hp * wp * parts.iter().map(|p| p.c).sum::<usize>() > 1 << 16 && rayon::current_thread_index().is_none() {
+        let planes: Vec<_> = planes.collect();
+        buf.par_chunks_mut(hp * wp).zip(planes).for_each(|(d, p)| fill(d, p));
+    } else {
+        buf.chunks_mut(hp * wp).zip(planes).for_each(|(d, p)| fill(d, p));
+    }
 }
 
 #[target_feature(enable = "avx512f")]
-unsafe fn run_vectors(p: &Packed, g: &Geo, buf: &[f32], vs: &[(usize, usize)], out: *mut f32) {
+unsafe fn run_vectors(p: &Packed, g: &Geo, buf: &[f32], vs: &[(usize, usize, usize)], out: *mut f32) {
     let blocks = p.out_c.div_ceil(OCB);
     let mut i = 0;
     while i < vs.len() {
-        let n = (vs.len() - i).min(NV);
+        // Groups of 3, ending in two groups of 2 rather than one lone vector (which is load-bound).
+        let left = vs.len() - i;
+        let n = if left == 4 { 2 } else { left.min(NV) };
         for b in 0..blocks {
             // SAFETY: as in forward_into.
             unsafe {
@@ -279,16 +299,23 @@ unsafe fn run_vectors(p: &Packed, g: &Geo, buf: &[f32], vs: &[(usize, usize)], o
 #[allow(clippy::needless_range_loop)]
 #[target_feature(enable = "avx512f")]
 #[inline]
-unsafe fn block<const N: usize>(p: &Packed, g: &Geo, buf: &[f32], vs: &[(usize, usize)], b: usize, out: *mut f32) {
+unsafe fn block<const N: usize>(
+    p: &Packed,
+    g: &Geo,
+    buf: &[f32],
+    vs: &[(usize, usize, usize)],
+    b: usize,
+    out: *mut f32,
+) {
     let mut acc = [[_mm512_setzero_ps(); OCB]; N];
     for (a, j) in acc.iter_mut().flat_map(|v| v.iter_mut().zip(0..OCB)) {
         *a = _mm512_set1_ps(p.bias[b * OCB + j]);
     }
     let src = buf.as_ptr();
     let mut ptr = [src; N];
-    for (v, &(oy, ox)) in vs.iter().enumerate() {
+    for (v, &(at, _, _)) in vs.iter().enumerate() {
         // SAFETY: inside the padded buffer (see the module comment).
-        ptr[v] = unsafe { src.add(oy * g.wp + ox) };
+        ptr[v] = unsafe { src.add(at) };
     }
     let wblock = &p.w[b * g.offsets.len() * OCB..(b + 1) * g.offsets.len() * OCB];
     for (&off, w) in g.offsets.iter().zip(wblock.chunks_exact(OCB)) {
@@ -305,7 +332,7 @@ unsafe fn block<const N: usize>(p: &Packed, g: &Geo, buf: &[f32], vs: &[(usize, 
         }
     }
     let oc_n = (p.out_c - b * OCB).min(OCB);
-    for (v, &(oy, ox)) in vs.iter().enumerate() {
+    for (v, &(_, oy, ox)) in vs.iter().enumerate() {
         let n = (g.ow - ox).min(LANES);
         let mask: __mmask16 = if n == LANES { 0xffff } else { (1u16 << n) - 1 };
         for j in 0..OCB {

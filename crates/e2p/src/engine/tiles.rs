@@ -30,6 +30,19 @@ pub fn all(h: usize, w: usize) -> Vec<(usize, Rect)> {
     (0..gy * gx).map(|t| (t, rect(h, w, t))).collect()
 }
 
+/// The tiles (in row-major order) as rects, runs of horizontally adjacent tiles joined into one: fewer,
+/// longer rows for the convolutions' copies and vector lists.
+pub fn spans(tiles: &[(usize, Rect)]) -> Vec<Rect> {
+    let mut out: Vec<Rect> = Vec::new();
+    for &(_, r) in tiles {
+        match out.last_mut() {
+            Some(l) if l.y0 == r.y0 && l.x1 == r.x0 => l.x1 = r.x1,
+            _ => out.push(r),
+        }
+    }
+    out
+}
+
 #[derive(Clone, Copy)]
 struct SendPtr(*mut f32);
 // SAFETY: tiles are disjoint, so the tasks write disjoint elements.

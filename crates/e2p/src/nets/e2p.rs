@@ -307,7 +307,7 @@ impl E2p {
         }
         space_to_depth(x, &mut work.xs);
         let tiles = self.active_tiles(&work, fresh, hh, hw);
-        let rects: Vec<Rect> = tiles.iter().map(|t| t.1).collect();
+        let rects = tiles::spans(&tiles);
         let n_tiles = tiles::grid(hh, hw).0 * tiles::grid(hh, hw).1;
         let act = Active {
             tiles: &tiles,
