@@ -8,6 +8,7 @@ pretrained backbone is not available): MSE(i) + 50 MSE(a) + 50 MSE(d) + (1 - SSI
 averaged over the steps of a sequence.
 
     python3 train/train_e2p.py OUT.safetensors DATA.h5 [DATA.h5 ...] [--minutes M] [--seq L] [--batch B]
+        [--init WEIGHTS.safetensors] [--seed N]
 """
 import argparse
 import json
@@ -98,6 +99,7 @@ def main():
     ap.add_argument("--batch", type=int, default=2)
     ap.add_argument("--threads", type=int, default=2)
     ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--init", help="start from these weights (safetensors) instead of PyTorch's initialisation")
     a = ap.parse_args()
     torch.manual_seed(a.seed)
     torch.set_num_threads(a.threads)
@@ -106,6 +108,9 @@ def main():
     for p, (x, y) in zip(a.data, sets):
         print(f"{p}: {len(x)} windows, {x.shape[2]}x{x.shape[3]}", flush=True)
     net = E2P()
+    if a.init:
+        from e2p_torch import load_safetensors
+        net.load_state_dict(load_safetensors(a.init), strict=True)
     opt = torch.optim.Adam(net.parameters(), lr=1e-3, amsgrad=True)
     t0, it, avg = time.time(), 0, None
     while time.time() - t0 < a.minutes * 60:

@@ -2,10 +2,17 @@
 `polfuse-e2p`: E2P (Mei et al., "Deep Polarization Reconstruction with PDAVIS Events", CVPR 2023) and the
 Polarization FireNet baseline on polfuse's own CPU engine.
 
-This first part holds the network inputs and weights: [`voxel::events_to_voxel`] (bit-exact with the
-upstream voxel grid) and [`voxel::legacy_norm`], and [`checkpoint::load`] for upstream torch checkpoints
-(zip and legacy formats) and safetensors, giving a [`checkpoint::StateDict`] whose lookups name the key
-and shapes on error. The engine and the networks are the next part (issue 5). See `e2p.md`.
+Inputs and weights: [`voxel::events_to_voxel`] (bit-exact with the upstream voxel grid),
+[`voxel::legacy_norm`], and [`checkpoint::load`] for upstream torch checkpoints (zip and legacy formats)
+and safetensors, giving a [`checkpoint::StateDict`] whose lookups name the key and shapes on error.
+
+The engine ([`engine`]): NCHW f32 tensors, a direct AVX-512 stride-1 convolution (im2col + `gemm`
+elsewhere and on other CPUs) with fused residual and activation, computed on all of a map or on a
+set of tiles, vector sigmoid/tanh, pooling, bilinear resizing.
+
+The networks ([`nets`]): E2P V16 and E2PSC with their recurrent state and optional sparse execution
+([`nets::e2p::Sparsity`]: only tiles whose input or state changed are computed), FireNet and
+Polarization FireNet. See `e2p.md`.
 */
 
 pub mod checkpoint;

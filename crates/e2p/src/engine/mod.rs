@@ -1,6 +1,7 @@
-//! The CPU inference engine: NCHW f32 tensors (batch 1) and the operations E2P and FireNet use,
-//! convolution on the `gemm` crate with rayon, activations, pooling, bilinear upsampling with
-//! align_corners, concatenation and splitting. It names no model.
+//! The CPU inference engine: NCHW f32 tensors (batch 1) and the operations E2P and FireNet use:
+//! convolution (direct AVX-512 for stride 1, im2col + `gemm` otherwise), on a whole map or on tiles,
+//! activations, pooling, bilinear upsampling with align_corners, space to depth, concatenation and
+//! channel views. It names no model.
 
 pub mod act;
 pub mod conv;

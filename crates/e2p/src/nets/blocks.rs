@@ -69,14 +69,15 @@ impl ConvGru {
             .forward_into(&[x, (&w.hr).into()], &mut w.n, None, act.rects, Act::Tanh);
         let (z, n) = (&w.zr.data[..plane], &w.n.data);
         tiles::for_rows(act.tiles, &mut h.data, c, hh, ww, |s, seg| {
-            let mut m = 0.0f32;
+            // Sixteen partial sums, so that the loop vectorises (one f32 sum in order would not).
+            let mut m = [0.0f32; 16];
             let len = seg.len();
-            for ((v, z), n) in seg.iter_mut().zip(&z[s..s + len]).zip(&n[s..s + len]) {
+            for (k, ((v, z), n)) in seg.iter_mut().zip(&z[s..s + len]).zip(&n[s..s + len]).enumerate() {
                 let new = *v * (1.0 - z) + n * z;
-                m += (new - *v).abs();
+                m[k % 16] += (new - *v).abs();
                 *v = new;
             }
-            m
+            m.iter().sum()
         })
     }
 
