@@ -160,7 +160,7 @@ pub struct E2pState {
 impl E2pState {
     /// Tiles (16x16 at half resolution) computed by the last step, and all tiles.
     pub fn last_active(&self) -> (usize, usize) {
-        self.work.as_ref().map_or((0, 0), |w| (w.computed, w.delta.len()))
+        self.work.as_ref().map_or((0, 0), |w| (w.computed, w.rate.len()))
     }
 }
 
@@ -190,9 +190,12 @@ struct Work {
     w2: Tensor,
     fw1: FusionWork,
     fw2: FusionWork,
-    /// Per tile, the largest mean |state change| (over the six recurrent states) of the last step, 0
-    /// where it was skipped.
-    delta: Vec<f32>,
+    /// Per tile, the largest mean |state change| (over the six recurrent states) of the last step
+    /// that computed it: the rate at which its state is taken to go on changing.
+    rate: Vec<f32>,
+    /// Per tile, the change the skipped steps since it was last computed are taken to have left out
+    /// (the sum of its rate over them).
+    owed: Vec<f32>,
     /// Tiles computed by the last step.
     computed: usize,
 }
@@ -214,8 +217,10 @@ pub struct E2pDebug {
 
 /// Sparse execution. A step computes only the tiles whose input changed by more than
 /// `input_tolerance` (mean |Δ| of the voxel grid over the tile, against the values the tile was last
-/// computed with; 0: any event) or whose recurrent state moved by more than `tolerance` (mean |Δ|) in
-/// the previous step, grown by `halo` tiles for the receptive field. The other tiles keep their states
+/// computed with; 0: any event) or whose recurrent state is due: its last computed step moved it by a
+/// mean |Δ| (its rate), each skipped step is taken to leave that much out, and the tile is computed
+/// again before the left-out change would pass `tolerance`. The set is grown by `halo` tiles for the
+/// receptive field. The other tiles keep their states
 /// and outputs. The pooled branch of the two Fusion_Weight gates runs on the whole map. A `tolerance`
 /// of 0 computes every tile: the dense, exact network.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -357,9 +362,14 @@ impl E2p {
             b.pred
                 .forward_into(&[(&bw.x2).into()], &mut bw.out, None, act.rects, Act::None);
         }
-        work.delta = vec![0.0; n_tiles];
+        if work.rate.len() != n_tiles {
+            (work.rate, work.owed) = (vec![0.0; n_tiles], vec![0.0; n_tiles]);
+        }
+        for (o, r) in work.owed.iter_mut().zip(&work.rate) {
+            *o += r;
+        }
         for (&(t, _), d) in tiles.iter().zip(delta) {
-            work.delta[t] = d;
+            (work.rate[t], work.owed[t]) = (d, 0.0);
         }
         work.computed = tiles.len();
         let out = E2pOutput {
@@ -372,37 +382,22 @@ impl E2p {
     }
 
     /// The tiles this step computes: all of them when dense, on a fresh state or a new size; else those
-    /// whose head output or state moved more than the tolerance, grown by the halo.
+    /// whose input moved or whose state is due (see `Work::owed`), grown by the halo.
     fn active_tiles(&self, work: &Work, fresh: bool, hh: usize, hw: usize) -> Vec<(usize, Rect)> {
         let (gy, gx) = tiles::grid(hh, hw);
         let sp = self.sparsity;
-        let sized = work.delta.len() == gy * gx && work.xs_used.data.len() == work.xs.data.len();
+        let sized = work.rate.len() == gy * gx && work.xs_used.data.len() == work.xs.data.len();
         if sp.tolerance <= 0.0 || fresh || !sized {
             return tiles::all(hh, hw);
         }
         let all = tiles::all(hh, hw);
         let (xs, used) = (&work.xs, &work.xs_used);
         let moved = tiles::mean_abs_diff(&all, &xs.data, &used.data, xs.c, xs.h, xs.w);
+        // A tile is due when the change it is owed plus one more step at its rate passes the tolerance,
+        // or when its input moved.
         let seed: Vec<bool> = (0..gy * gx)
-            .map(|t| work.delta[t] > sp.tolerance || moved[t] > sp.input_tolerance)
+            .map(|t| work.owed[t] + work.rate[t] > sp.tolerance || moved[t] > sp.input_tolerance)
             .collect();
-        if std::env::var_os("E2P_DEBUG").is_some() {
-            let by_in = moved.iter().filter(|&&m| m > sp.input_tolerance).count();
-            let by_st = work.delta.iter().filter(|&&m| m > sp.tolerance).count();
-            let mut mv = moved.clone();
-            mv.sort_by(f32::total_cmp);
-            let mut dl = work.delta.clone();
-            dl.sort_by(f32::total_cmp);
-            eprintln!(
-                "tol {} seeds {} input {by_in} state {by_st}; input p50 {:.2e} p90 {:.2e}; state p50 {:.2e} p90 {:.2e}",
-                sp.tolerance,
-                seed.iter().filter(|&&s| s).count(),
-                mv[mv.len() / 2],
-                mv[mv.len() * 9 / 10],
-                dl[dl.len() / 2],
-                dl[dl.len() * 9 / 10]
-            );
-        }
         let h = sp.halo as isize;
         (0..gy * gx)
             .filter(|&t| {
