@@ -1,4 +1,4 @@
-//! Numerical robustness of E2P: an empty window, a window of 10^7 events, and hundreds of recurrent
+//! Numerical robustness of E2P: an empty window, a window of 10^7 events, and thousands of recurrent
 //! steps keep the outputs finite and bounded (the GRU states are convex blends of tanh values).
 
 use polfuse_e2p::checkpoint::load;
@@ -44,9 +44,12 @@ fn empty_and_huge_windows_and_long_sequences_stay_finite() {
         .step(&Tensor::from_vec(5, 64, 80, v.data), &mut state, None)
         .unwrap();
     check(&out, &state);
+    // Thousands of steps, on a small map (32x48) to keep the test short.
+    let mut state = E2pState::default();
     let mut r = polfuse_io::testing::XorShift::new(9);
-    for k in 0..300 {
-        let data = (0..5 * 64 * 80)
+    let (h, w) = (32, 48);
+    for k in 0..2000 {
+        let data = (0..5 * h * w)
             .map(|_| {
                 if r.below(10) == 0 {
                     (r.below(7) as f32 - 3.0) * (1 + k % 5) as f32
@@ -55,8 +58,8 @@ fn empty_and_huge_windows_and_long_sequences_stay_finite() {
                 }
             })
             .collect();
-        let out = net.step(&Tensor::from_vec(5, 64, 80, data), &mut state, None).unwrap();
-        if k % 50 == 0 || k == 299 {
+        let out = net.step(&Tensor::from_vec(5, h, w, data), &mut state, None).unwrap();
+        if k % 250 == 0 || k == 1999 {
             check(&out, &state);
         }
     }
