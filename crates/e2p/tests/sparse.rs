@@ -128,3 +128,31 @@ fn small_tolerance_stays_close_to_dense() {
         assert!(d < 1e-4, "max |diff| {d}");
     }
 }
+
+/// Odd input sizes (the space-to-depth map is then one row or column larger than the output grid).
+#[test]
+fn odd_sizes_run_sparse() {
+    let Some(mut net) = net() else { return };
+    net.sparsity = Sparsity {
+        tolerance: 0.01,
+        input_tolerance: 0.0,
+        halo: 1,
+    };
+    let (h, w) = (67, 85);
+    let mut r = XorShift::new(3);
+    let mut s = E2pState::default();
+    for k in 0..3 {
+        let data = (0..5 * h * w)
+            .map(|i| {
+                if (i + k) % 97 == 0 {
+                    r.below(3) as f32 - 1.0
+                } else {
+                    0.0
+                }
+            })
+            .collect();
+        let o = net.step(&Tensor::from_vec(5, h, w, data), &mut s, None).unwrap();
+        assert_eq!((o.i.h, o.i.w), (33, 42));
+        assert!(all(&o).iter().all(|v| v.is_finite()));
+    }
+}

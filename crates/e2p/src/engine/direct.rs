@@ -156,6 +156,15 @@ impl Packed {
             });
             return;
         }
+        // Pieces of different rects must not share output vectors (each is written by one task).
+        let used = |r: &&Rect| r.y0 < r.y1.min(oh) && r.x0 < r.x1.min(ow);
+        for (i, a) in region.iter().enumerate().filter(|(_, r)| used(r)) {
+            assert!(a.x0 % LANES == 0, "region columns must start at multiples of {LANES}");
+            for b in region[..i].iter().filter(used) {
+                let overlap = a.y0 < b.y1 && b.y0 < a.y1 && a.x0 < b.x1 && b.x0 < a.x1;
+                assert!(!overlap, "region rects overlap: {a:?} {b:?}");
+            }
+        }
         // Sparse: each piece (at most 16 rows by 3 vectors of a rect) gets its own small padded copy,
         // which stays in cache while all output channels are computed from it.
         let pieces: Vec<Rect> = region

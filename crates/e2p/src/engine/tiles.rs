@@ -62,6 +62,22 @@ pub fn for_rows(
     f: impl Fn(usize, &mut [f32]) -> f32 + Sync,
 ) -> Vec<f32> {
     assert_eq!(out.len(), c * h * w, "tile loop size");
+    // Tiles on the 16-pixel grid, inside the map, in strictly increasing row-major order: disjoint.
+    let on_grid = |r: &Rect| {
+        r.y0 % TILE == 0
+            && r.x0 % TILE == 0
+            && r.y0 < r.y1
+            && r.x0 < r.x1
+            && r.y1 <= (r.y0 + TILE).min(h)
+            && r.x1 <= (r.x0 + TILE).min(w)
+    };
+    assert!(
+        tiles.iter().all(|(_, r)| on_grid(r))
+            && tiles
+                .windows(2)
+                .all(|p| (p[0].1.y0, p[0].1.x0) < (p[1].1.y0, p[1].1.x0)),
+        "tiles must be distinct grid tiles of the map, in order"
+    );
     let ptr = SendPtr(out.as_mut_ptr());
     tiles
         .par_iter()
