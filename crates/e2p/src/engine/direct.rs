@@ -159,7 +159,10 @@ impl Packed {
         // Pieces of different rects must not share output vectors (each is written by one task).
         let used = |r: &&Rect| r.y0 < r.y1.min(oh) && r.x0 < r.x1.min(ow);
         for (i, a) in region.iter().enumerate().filter(|(_, r)| used(r)) {
-            assert!(a.x0 % LANES == 0, "region columns must start at multiples of {LANES}");
+            assert!(
+                a.x0.is_multiple_of(LANES),
+                "region columns must start at multiples of {LANES}"
+            );
             for b in region[..i].iter().filter(used) {
                 let overlap = a.y0 < b.y1 && b.y0 < a.y1 && a.x0 < b.x1 && b.x0 < a.x1;
                 assert!(!overlap, "region rects overlap: {a:?} {b:?}");

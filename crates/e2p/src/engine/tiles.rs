@@ -64,8 +64,8 @@ pub fn for_rows(
     assert_eq!(out.len(), c * h * w, "tile loop size");
     // Tiles on the 16-pixel grid, inside the map, in strictly increasing row-major order: disjoint.
     let on_grid = |r: &Rect| {
-        r.y0 % TILE == 0
-            && r.x0 % TILE == 0
+        r.y0.is_multiple_of(TILE)
+            && r.x0.is_multiple_of(TILE)
             && r.y0 < r.y1
             && r.x0 < r.x1
             && r.y1 <= (r.y0 + TILE).min(h)
