@@ -52,13 +52,13 @@ unsafe impl Sync for SendPtr {}
 /// For every tile, in parallel, and every channel row segment of it in `out` (c × h × w), calls
 /// `f(flat start, segment)` and returns, per tile in the order given, the mean over the tile's
 /// elements of the sums `f` returned for its segments (so `f` returning a segment's Σ|Δ| gives the
-/// tile's mean |Δ|). The tiles must be distinct.
+/// tile's mean |Δ|). The tiles must be distinct. Without `sums`, when the tiles cover the whole map,
+/// `f` gets long runs of whole rows instead and the returned means are 0.
 pub fn for_rows(
     tiles: &[(usize, Rect)],
     out: &mut [f32],
-    c: usize,
-    h: usize,
-    w: usize,
+    (c, h, w): (usize, usize, usize),
+    sums: bool,
     f: impl Fn(usize, &mut [f32]) -> f32 + Sync,
 ) -> Vec<f32> {
     assert_eq!(out.len(), c * h * w, "tile loop size");
@@ -78,6 +78,13 @@ pub fn for_rows(
                 .all(|p| (p[0].1.y0, p[0].1.x0) < (p[1].1.y0, p[1].1.x0)),
         "tiles must be distinct grid tiles of the map, in order"
     );
+    let (gy, gx) = grid(h, w);
+    if !sums && tiles.len() == gy * gx {
+        out.par_chunks_mut(1 << 14).enumerate().for_each(|(k, run)| {
+            f(k << 14, run);
+        });
+        return vec![0.0; tiles.len()];
+    }
     let ptr = SendPtr(out.as_mut_ptr());
     tiles
         .par_iter()

@@ -19,6 +19,8 @@ pub(crate) fn ensure(t: &mut Tensor, c: usize, h: usize, w: usize) {
 pub(crate) struct Active<'a> {
     pub tiles: &'a [(usize, Rect)],
     pub rects: Option<&'a [Rect]>,
+    /// Whether the per-tile state changes are wanted (sparse execution).
+    pub track: bool,
 }
 
 /// ConvGRU: z = σ(update[x, h]), r = σ(reset[x, h]), n = tanh(out[x, h⊙r]), h' = h⊙(1 − z) + n⊙z. The
@@ -58,7 +60,7 @@ impl ConvGru {
         let plane = c * hh * ww;
         let r = &w.zr.data[plane..];
         let hd = &h.data;
-        tiles::for_rows(act.tiles, &mut w.hr.data, c, hh, ww, |s, seg| {
+        tiles::for_rows(act.tiles, &mut w.hr.data, (c, hh, ww), false, |s, seg| {
             let n = seg.len();
             for ((v, h), r) in seg.iter_mut().zip(&hd[s..s + n]).zip(&r[s..s + n]) {
                 *v = h * r;
@@ -68,7 +70,7 @@ impl ConvGru {
         self.out
             .forward_into(&[x, (&w.hr).into()], &mut w.n, None, act.rects, Act::Tanh);
         let (z, n) = (&w.zr.data[..plane], &w.n.data);
-        tiles::for_rows(act.tiles, &mut h.data, c, hh, ww, |s, seg| {
+        tiles::for_rows(act.tiles, &mut h.data, (c, hh, ww), act.track, |s, seg| {
             // Sixteen partial sums, so that the loop vectorises (one f32 sum in order would not).
             let mut m = [0.0f32; 16];
             let len = seg.len();
@@ -88,6 +90,7 @@ impl ConvGru {
         let act = Active {
             tiles: &all,
             rects: None,
+            track: false,
         };
         self.step(x.into(), &mut h, &mut GruWork::default(), &act);
         h

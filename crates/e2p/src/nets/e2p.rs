@@ -118,7 +118,7 @@ impl FusionWeight {
         let c3 = self.conv3.forward_act(&[(&max_pool(&c2, 4)).into()], Act::Relu);
         let up = upsample_bilinear(&c3, c1.h, c1.w);
         ensure(&mut fw.sum, c1.c, c1.h, c1.w);
-        tiles::for_rows(act.tiles, &mut fw.sum.data, c1.c, c1.h, c1.w, |s, seg| {
+        tiles::for_rows(act.tiles, &mut fw.sum.data, (c1.c, c1.h, c1.w), false, |s, seg| {
             let n = seg.len();
             for ((v, a), b) in seg.iter_mut().zip(&c1.data[s..s + n]).zip(&up.data[s..s + n]) {
                 *v = a + b;
@@ -317,10 +317,11 @@ impl E2p {
         let act = Active {
             tiles: &tiles,
             rects: (tiles.len() < n_tiles).then_some(&rects[..]),
+            track: self.sparsity.tolerance > 0.0,
         };
         let xs = &work.xs;
         ensure(&mut work.xs_used, xs.c, xs.h, xs.w);
-        tiles::for_rows(&tiles, &mut work.xs_used.data, xs.c, xs.h, xs.w, |s, seg| {
+        tiles::for_rows(&tiles, &mut work.xs_used.data, (xs.c, xs.h, xs.w), false, |s, seg| {
             seg.copy_from_slice(&xs.data[s..s + seg.len()]);
             0.0
         });
@@ -418,7 +419,7 @@ impl E2p {
 fn gate(x: &Tensor, w: &Tensor, k: usize, out: &mut Tensor, tiles: &[(usize, Rect)]) {
     ensure(out, x.c, x.h, x.w);
     let wk = &w.data[k * x.data.len()..(k + 1) * x.data.len()];
-    tiles::for_rows(tiles, &mut out.data, x.c, x.h, x.w, |s, seg| {
+    tiles::for_rows(tiles, &mut out.data, (x.c, x.h, x.w), false, |s, seg| {
         let n = seg.len();
         for ((v, x), w) in seg.iter_mut().zip(&x.data[s..s + n]).zip(&wk[s..s + n]) {
             *v = x * w;
