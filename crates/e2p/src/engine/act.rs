@@ -35,6 +35,14 @@ impl Act {
         }
     }
 
+    /// As `apply`, in parallel chunks.
+    pub fn apply_par(self, x: &mut [f32]) {
+        use rayon::prelude::*;
+        if self != Act::None {
+            x.par_chunks_mut(1 << 14).for_each(|c| self.apply(c));
+        }
+    }
+
     /// The activation of one vector.
     #[target_feature(enable = "avx512f")]
     #[inline]

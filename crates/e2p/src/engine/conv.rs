@@ -133,23 +133,33 @@ impl Conv2d {
             p.forward_into(parts, out, res, region, act);
             return;
         }
-        let mut x = match parts {
-            [v] if v.c0 == 0 && v.c == v.t.c => self.forward_gemm(v.t),
-            _ => self.forward_gemm(&super::ops::cat_views(parts)),
-        };
-        if let Some(r) = res {
-            assert_eq!(r.data.len(), x.data.len(), "residual shape");
-            x.data.iter_mut().zip(&r.data).for_each(|(a, b)| *a += b);
+        match parts {
+            [v] if v.c0 == 0 && v.c == v.t.c => self.gemm_into(v.t, out),
+            _ => self.gemm_into(&super::ops::cat_views(parts), out),
         }
-        *out = super::ops::activate(x, act);
+        if let Some(r) = res {
+            assert_eq!(r.data.len(), out.data.len(), "residual shape");
+            out.data.iter_mut().zip(&r.data).for_each(|(a, b)| *a += b);
+        }
+        act.apply_par(&mut out.data);
     }
 
+    #[cfg(test)]
     fn forward_gemm(&self, x: &Tensor) -> Tensor {
+        let mut out = Tensor::default();
+        self.gemm_into(x, &mut out);
+        out
+    }
+
+    /// im2col + gemm into `out` (reshaped when needed, its buffer reused otherwise).
+    fn gemm_into(&self, x: &Tensor, out: &mut Tensor) {
         assert_eq!(x.c, self.in_c, "conv input channels");
         let (oh, ow) = self.out_size(x.h, x.w);
         let p = oh * ow;
         let kk = self.in_c * self.k * self.k;
-        let mut out = Tensor::zeros(self.out_c, oh, ow);
+        if (out.c, out.h, out.w) != (self.out_c, oh, ow) {
+            *out = Tensor::zeros(self.out_c, oh, ow);
+        }
         for (o, plane) in out.data.chunks_exact_mut(p).enumerate() {
             plane.iter_mut().for_each(|v| *v = self.bias[o]);
         }
@@ -166,9 +176,8 @@ impl Conv2d {
                 im2col(x, self.k, self.stride, self.pad, oh, ow, &mut buf[..n]);
                 &buf[..n]
             };
-            self.gemm(col, &mut out, p, kk);
+            self.gemm(col, out, p, kk);
         });
-        out
     }
 
     fn gemm(&self, col: &[f32], out: &mut Tensor, p: usize, kk: usize) {

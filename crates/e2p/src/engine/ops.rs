@@ -5,7 +5,7 @@ use rayon::prelude::*;
 
 /// Applies `act` to every element, in parallel chunks.
 pub fn activate(mut x: Tensor, act: Act) -> Tensor {
-    x.data.par_chunks_mut(1 << 14).for_each(|c| act.apply(c));
+    act.apply_par(&mut x.data);
     x
 }
 
@@ -68,8 +68,17 @@ pub fn add(a: &Tensor, b: &Tensor) -> Tensor {
 
 /// Max pooling with kernel = stride = `k`, floor mode.
 pub fn max_pool(x: &Tensor, k: usize) -> Tensor {
+    let mut out = Tensor::default();
+    max_pool_into(x, k, &mut out);
+    out
+}
+
+/// As `max_pool`, into `out` (reshaped when needed).
+pub fn max_pool_into(x: &Tensor, k: usize, out: &mut Tensor) {
     let (oh, ow) = (x.h / k, x.w / k);
-    let mut out = Tensor::zeros(x.c, oh, ow);
+    if (out.c, out.h, out.w) != (x.c, oh, ow) {
+        *out = Tensor::zeros(x.c, oh, ow);
+    }
     for c in 0..x.c {
         for oy in 0..oh {
             for ox in 0..ow {
@@ -83,11 +92,17 @@ pub fn max_pool(x: &Tensor, k: usize) -> Tensor {
             }
         }
     }
-    out
 }
 
 /// Bilinear resize to `oh`×`ow` with align_corners = true: source = dst·(in − 1)/(out − 1), 0 when out = 1.
 pub fn upsample_bilinear(x: &Tensor, oh: usize, ow: usize) -> Tensor {
+    let mut out = Tensor::default();
+    upsample_bilinear_into(x, oh, ow, &mut out);
+    out
+}
+
+/// As `upsample_bilinear`, into `out` (reshaped when needed).
+pub fn upsample_bilinear_into(x: &Tensor, oh: usize, ow: usize, out: &mut Tensor) {
     let coords = |n_in: usize, n_out: usize| -> Vec<(usize, usize, f32)> {
         let scale = if n_out > 1 {
             (n_in - 1) as f32 / (n_out - 1) as f32
@@ -104,7 +119,9 @@ pub fn upsample_bilinear(x: &Tensor, oh: usize, ow: usize) -> Tensor {
             .collect()
     };
     let (ys, xs) = (coords(x.h, oh), coords(x.w, ow));
-    let mut out = Tensor::zeros(x.c, oh, ow);
+    if (out.c, out.h, out.w) != (x.c, oh, ow) {
+        *out = Tensor::zeros(x.c, oh, ow);
+    }
     for c in 0..x.c {
         let src = &x.data[c * x.h * x.w..(c + 1) * x.h * x.w];
         for (oy, &(y0, y1, ly)) in ys.iter().enumerate() {
@@ -115,7 +132,6 @@ pub fn upsample_bilinear(x: &Tensor, oh: usize, ow: usize) -> Tensor {
             }
         }
     }
-    out
 }
 
 /// Space to depth by 2: out[4c + 2·py + px, y, x] = x[c, 2y + py, 2x + px], ⌈H/2⌉×⌈W/2⌉ with zeros past

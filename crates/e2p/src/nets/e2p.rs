@@ -8,7 +8,7 @@ use crate::checkpoint::StateDict;
 use crate::engine::direct::Rect;
 #[cfg(test)]
 use crate::engine::ops::relu;
-use crate::engine::ops::{max_pool, space_to_depth, upsample_bilinear};
+use crate::engine::ops::{max_pool_into, space_to_depth, upsample_bilinear_into};
 use crate::engine::{tiles, Act, Conv2d, Tensor, View};
 use crate::error::{Error, Result};
 
@@ -114,9 +114,12 @@ impl FusionWeight {
         let views = parts.map(View::from);
         self.conv1.forward_into(&views, &mut fw.c1, None, act.rects, Act::Relu);
         let c1 = &fw.c1;
-        let c2 = self.conv2.forward_act(&[c1.into()], Act::Relu);
-        let c3 = self.conv3.forward_act(&[(&max_pool(&c2, 4)).into()], Act::Relu);
-        let up = upsample_bilinear(&c3, c1.h, c1.w);
+        self.conv2.forward_into(&[c1.into()], &mut fw.c2, None, None, Act::Relu);
+        max_pool_into(&fw.c2, 4, &mut fw.pooled);
+        self.conv3
+            .forward_into(&[(&fw.pooled).into()], &mut fw.c3, None, None, Act::Relu);
+        upsample_bilinear_into(&fw.c3, c1.h, c1.w, &mut fw.up);
+        let up = &fw.up;
         ensure(&mut fw.sum, c1.c, c1.h, c1.w);
         tiles::for_rows(act.tiles, &mut fw.sum.data, (c1.c, c1.h, c1.w), false, |s, seg| {
             let n = seg.len();
@@ -134,6 +137,10 @@ impl FusionWeight {
 #[derive(Debug, Clone, Default)]
 struct FusionWork {
     c1: Tensor,
+    c2: Tensor,
+    pooled: Tensor,
+    c3: Tensor,
+    up: Tensor,
     sum: Tensor,
 }
 
