@@ -4,6 +4,7 @@
 //! and +inf at the ends of the range instead of wrapping. sigmoid(x) = 1 / (1 + e^−x) and
 //! tanh(x) = sign(x)·(1 − 2 / (e^{2|x|} + 1)) then have absolute errors of a few 1e-8.
 
+#[cfg(target_arch = "x86_64")]
 use std::arch::x86_64::*;
 
 /// An activation applied to a layer's output.
@@ -21,10 +22,13 @@ impl Act {
         if self == Act::None {
             return;
         }
+        #[cfg(target_arch = "x86_64")]
         if super::direct::available() {
             // SAFETY: AVX-512F is present.
-            unsafe { apply_avx512(self, x) }
-        } else {
+            unsafe { apply_avx512(self, x) };
+            return;
+        }
+        {
             let f: fn(f32) -> f32 = match self {
                 Act::None => |v| v,
                 Act::Relu => |v| v.max(0.0),
@@ -44,6 +48,7 @@ impl Act {
     }
 
     /// The activation of one vector.
+    #[cfg(target_arch = "x86_64")]
     #[target_feature(enable = "avx512f")]
     #[inline]
     pub(crate) fn vec(self, x: __m512) -> __m512 {
@@ -56,6 +61,7 @@ impl Act {
     }
 }
 
+#[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx512f")]
 unsafe fn apply_avx512(act: Act, x: &mut [f32]) {
     let mut chunks = x.chunks_exact_mut(16);
@@ -76,6 +82,7 @@ unsafe fn apply_avx512(act: Act, x: &mut [f32]) {
 }
 
 /// e^x for every lane (0 below −104, +inf above 88.7).
+#[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx512f")]
 #[inline]
 pub(crate) fn exp(x: __m512) -> __m512 {
@@ -94,6 +101,7 @@ pub(crate) fn exp(x: __m512) -> __m512 {
     _mm512_scalef_ps(p, n)
 }
 
+#[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx512f")]
 #[inline]
 fn sigmoid(x: __m512) -> __m512 {
@@ -101,6 +109,7 @@ fn sigmoid(x: __m512) -> __m512 {
     _mm512_div_ps(one, _mm512_add_ps(one, exp(_mm512_sub_ps(_mm512_setzero_ps(), x))))
 }
 
+#[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx512f")]
 #[inline]
 fn tanh(x: __m512) -> __m512 {
@@ -113,7 +122,7 @@ fn tanh(x: __m512) -> __m512 {
     _mm512_castsi512_ps(_mm512_or_si512(_mm512_castps_si512(t), _mm512_and_si512(sign, bits)))
 }
 
-#[cfg(test)]
+#[cfg(all(test, target_arch = "x86_64"))]
 mod tests {
     use super::*;
 

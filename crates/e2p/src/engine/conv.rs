@@ -119,8 +119,8 @@ impl Conv2d {
     }
 
     /// As `forward_act`, into `out` (reshaped when needed), adding `res` (out's shape) before the
-    /// activation when given. With `region`, only those output rectangles are computed where the
-    /// direct kernel runs (elsewhere all of `out` is).
+    /// activation when given. With `region`, only those output rectangles are written (the direct
+    /// kernel computes only them; the portable path computes all and copies them).
     pub fn forward_into(
         &self,
         parts: &[View],
@@ -133,15 +133,34 @@ impl Conv2d {
             p.forward_into(parts, out, res, region, act);
             return;
         }
+        // The portable path computes the whole map; with a region, only the rects are copied out, so
+        // that everything else keeps its values as on the direct path.
+        let mut whole = Tensor::default();
+        let dst = if region.is_some() { &mut whole } else { &mut *out };
         match parts {
-            [v] if v.c0 == 0 && v.c == v.t.c => self.gemm_into(v.t, out),
-            _ => self.gemm_into(&super::ops::cat_views(parts), out),
+            [v] if v.c0 == 0 && v.c == v.t.c => self.gemm_into(v.t, dst),
+            _ => self.gemm_into(&super::ops::cat_views(parts), dst),
         }
         if let Some(r) = res {
-            assert_eq!(r.data.len(), out.data.len(), "residual shape");
-            out.data.iter_mut().zip(&r.data).for_each(|(a, b)| *a += b);
+            assert_eq!(r.data.len(), dst.data.len(), "residual shape");
+            dst.data.iter_mut().zip(&r.data).for_each(|(a, b)| *a += b);
         }
-        act.apply_par(&mut out.data);
+        act.apply_par(&mut dst.data);
+        if let Some(rects) = region {
+            if (out.c, out.h, out.w) != (whole.c, whole.h, whole.w) {
+                *out = Tensor::zeros(whole.c, whole.h, whole.w);
+            }
+            let (h, w) = (whole.h, whole.w);
+            for r in rects {
+                let (x0, x1) = (r.x0.min(w), r.x1.min(w));
+                for c in 0..whole.c {
+                    for y in r.y0..r.y1.min(h) {
+                        let at = (c * h + y) * w;
+                        out.data[at + x0..at + x1].copy_from_slice(&whole.data[at + x0..at + x1]);
+                    }
+                }
+            }
+        }
     }
 
     #[cfg(test)]
@@ -379,7 +398,7 @@ mod tests {
                         let inside = rects
                             .iter()
                             .any(|r| (r.y0..r.y1).contains(&yy) && (r.x0..r.x1).contains(&xx));
-                        if !direct::available() || inside {
+                        if inside {
                             assert!((out.data[i] - dense.data[i]).abs() < 1e-6, "k {k} ({o}, {yy}, {xx})");
                         } else {
                             assert_eq!(out.data[i], 7.0, "k {k} ({o}, {yy}, {xx}) outside the region");

@@ -16,6 +16,7 @@
 
 use super::{Act, Tensor, View};
 use rayon::prelude::*;
+#[cfg(target_arch = "x86_64")]
 use std::arch::x86_64::*;
 
 const LANES: usize = 16;
@@ -24,6 +25,7 @@ const NV: usize = 3;
 
 /// Weights packed for the micro-kernel, with the layer's geometry.
 #[derive(Debug, Clone)]
+#[cfg_attr(not(target_arch = "x86_64"), allow(dead_code))]
 pub struct Packed {
     pub out_c: usize,
     pub in_c: usize,
@@ -36,9 +38,20 @@ pub struct Packed {
     bias: Vec<f32>,
 }
 
-/// True when this CPU runs the AVX-512 kernel.
+/// True when this CPU runs the AVX-512 kernel (never off x86-64: there the engine uses im2col + gemm).
+/// Setting `POLFUSE_NO_AVX512` forces the portable path, to test it or to compare.
 pub fn available() -> bool {
-    std::is_x86_feature_detected!("avx512f")
+    static AVAILABLE: std::sync::OnceLock<bool> = std::sync::OnceLock::new();
+    *AVAILABLE.get_or_init(|| {
+        #[cfg(target_arch = "x86_64")]
+        {
+            std::is_x86_feature_detected!("avx512f") && std::env::var_os("POLFUSE_NO_AVX512").is_none()
+        }
+        #[cfg(not(target_arch = "x86_64"))]
+        {
+            false
+        }
+    })
 }
 
 impl Packed {
@@ -224,6 +237,7 @@ struct SendPtr(*mut f32);
 unsafe impl Send for SendPtr {}
 unsafe impl Sync for SendPtr {}
 
+#[cfg_attr(not(target_arch = "x86_64"), allow(dead_code))]
 struct Geo {
     oh: usize,
     ow: usize,
@@ -284,6 +298,13 @@ fn fill_padded(
     }
 }
 
+/// Off x86-64 no `Packed` is ever built (`available()` is false), so this is never called.
+#[cfg(not(target_arch = "x86_64"))]
+unsafe fn run_vectors(_: &Packed, _: &Geo, _: &[f32], _: &[(usize, usize, usize)], _: *mut f32) {
+    unreachable!("the direct kernel runs only where available() is true")
+}
+
+#[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx512f")]
 unsafe fn run_vectors(p: &Packed, g: &Geo, buf: &[f32], vs: &[(usize, usize, usize)], out: *mut f32) {
     let blocks = p.out_c.div_ceil(OCB);
@@ -309,6 +330,7 @@ unsafe fn run_vectors(p: &Packed, g: &Geo, buf: &[f32], vs: &[(usize, usize, usi
 /// N output vectors × one block of OCB channels. The loops index the accumulators with constant
 /// bounds so that they stay in registers (an iterator over a runtime count spilled them).
 #[allow(clippy::needless_range_loop)]
+#[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx512f")]
 #[inline]
 unsafe fn block<const N: usize>(
