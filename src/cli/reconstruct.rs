@@ -102,8 +102,10 @@ pub fn run(args: &ReconstructArgs) -> anyhow::Result<()> {
     };
     std::fs::create_dir_all(&args.out).with_context(|| format!("cannot create {}", args.out.display()))?;
     let (mw, mh) = (g.width as usize / 2, g.height as usize / 2);
-    let mut stacks =
-        ["intensity", "aolp", "dolp"].map(|n| NpyWriter::create(&args.out.join(format!("{n}.npy")), mh, mw));
+    let mut stacks = Vec::with_capacity(3);
+    for name in ["intensity", "aolp", "dolp"] {
+        stacks.push(NpyWriter::create(&args.out.join(format!("{name}.npy")), mh, mw)?);
+    }
     let mut csv = String::from("index,t_start_us,t_end_us,events,tiles_computed,tiles_total\n");
     let mut t_end = None;
     let bar = ProgressBar::new_spinner();
@@ -123,10 +125,7 @@ pub fn run(args: &ReconstructArgs) -> anyhow::Result<()> {
             .iter_mut()
             .zip([&r.image.intensity, &r.image.aolp, &r.image.dolp])
         {
-            match s {
-                Ok(s) => s.push(img)?,
-                Err(e) => anyhow::bail!("{e}"),
-            }
+            s.push(img)?;
         }
         csv += &format!(
             "{},{},{},{},{},{}\n",
@@ -143,7 +142,7 @@ pub fn run(args: &ReconstructArgs) -> anyhow::Result<()> {
     }
     bar.finish_and_clear();
     for s in stacks {
-        s?.finish()?;
+        s.finish()?;
     }
     write_atomic(&args.out.join("windows.csv"), csv.as_bytes())?;
     let secs = started.elapsed().as_secs_f64();
