@@ -38,23 +38,23 @@ fn all(o: &E2pOutput) -> Vec<f32> {
         .collect()
 }
 
+/// All outputs of a sequence from a fresh state.
+fn run(net: &E2p, xs: &[Tensor]) -> Vec<Vec<f32>> {
+    let mut s = E2pState::default();
+    xs.iter().map(|x| all(&net.step(x, &mut s, None).unwrap())).collect()
+}
+
 #[test]
 fn zero_tolerance_is_the_dense_network() {
     let Some(mut net) = net() else { return };
     let xs: Vec<Tensor> = (0..3).map(|k| window(k, 4000, (0, H, 0, W))).collect();
-    let run = |net: &E2p| {
-        let mut s = E2pState::default();
-        xs.iter()
-            .map(|x| all(&net.step(x, &mut s, None).unwrap()))
-            .collect::<Vec<_>>()
-    };
-    let dense = run(&net);
+    let dense = run(&net, &xs);
     net.sparsity = Sparsity {
         tolerance: 0.0,
         input_tolerance: 1.0,
         halo: 0,
     };
-    assert_eq!(run(&net), dense);
+    assert_eq!(run(&net, &xs), dense);
 }
 
 #[test]
@@ -110,19 +110,13 @@ fn unchanged_tiles_keep_their_outputs_and_states() {
 fn small_tolerance_stays_close_to_dense() {
     let Some(mut net) = net() else { return };
     let xs: Vec<Tensor> = (0..6).map(|k| window(k, 300, (0, 40, 0, 48))).collect();
-    let run = |net: &E2p| {
-        let mut s = E2pState::default();
-        xs.iter()
-            .map(|x| all(&net.step(x, &mut s, None).unwrap()))
-            .collect::<Vec<_>>()
-    };
-    let dense = run(&net);
+    let dense = run(&net, &xs);
     net.sparsity = Sparsity {
         tolerance: 1e-6,
         input_tolerance: 0.0,
         halo: 1,
     };
-    let sparse = run(&net);
+    let sparse = run(&net, &xs);
     for (a, b) in sparse.iter().zip(&dense) {
         let d = a.iter().zip(b).map(|(p, q)| (p - q).abs()).fold(0.0, f32::max);
         assert!(d < 1e-4, "max |diff| {d}");

@@ -286,6 +286,11 @@ fn im2col(x: &Tensor, k: usize, s: usize, pad: (usize, usize, usize, usize), oh:
 mod tests {
     use super::*;
 
+    /// `n` values in [−1, 1] in steps of 1e-3.
+    fn uniform(r: &mut polfuse_io::testing::XorShift, n: usize) -> Vec<f32> {
+        (0..n).map(|_| (r.below(2001) as f32 - 1000.0) / 1000.0).collect()
+    }
+
     /// Direct convolution for reference.
     fn naive(c: &Conv2d, x: &Tensor) -> Tensor {
         let (oh, ow) = c.out_size(x.h, x.w);
@@ -316,11 +321,7 @@ mod tests {
     #[test]
     fn matches_direct_convolution() {
         let mut r = polfuse_io::testing::XorShift::new(3);
-        let mut rnd = |n: usize| {
-            (0..n)
-                .map(|_| (r.below(2001) as f32 - 1000.0) / 1000.0)
-                .collect::<Vec<_>>()
-        };
+        let mut rnd = |n: usize| uniform(&mut r, n);
         for (k, s, pad, h, w) in [
             (3, 1, (1, 1, 1, 1), 7, 9),
             (3, 2, (1, 0, 1, 0), 8, 11),
@@ -356,11 +357,7 @@ mod tests {
     #[test]
     fn region_computes_only_its_rects() {
         let mut r = polfuse_io::testing::XorShift::new(5);
-        let mut rnd = |n: usize| {
-            (0..n)
-                .map(|_| (r.below(2001) as f32 - 1000.0) / 1000.0)
-                .collect::<Vec<_>>()
-        };
+        let mut rnd = |n: usize| uniform(&mut r, n);
         for (k, pad) in [(3, (1, 1, 1, 1)), (1, (0, 0, 0, 0)), (3, (1, 0, 1, 0))] {
             let conv = Conv2d::new(9, 6, k, 1, pad, rnd(9 * 6 * k * k), rnd(9));
             let (x, y) = (
