@@ -23,7 +23,7 @@ impl Act {
             return;
         }
         #[cfg(target_arch = "x86_64")]
-        if super::direct::available() {
+        if super::direct::kernel() == super::direct::Kernel::Avx512 {
             // SAFETY: AVX-512F is present.
             unsafe { apply_avx512(self, x) };
             return;
@@ -128,7 +128,7 @@ mod tests {
 
     #[test]
     fn vector_activations_match_libm() {
-        if !super::super::direct::available() {
+        if super::super::direct::kernel() != super::super::direct::Kernel::Avx512 {
             eprintln!("NOTE: no AVX-512 here; the scalar path is libm itself");
             return;
         }

@@ -1,4 +1,4 @@
-//! Direct stride-1 convolution with AVX-512, without an im2col matrix.
+//! Direct stride-1 convolution with AVX-512 (or AVX2, `direct_avx2`), without an im2col matrix.
 //!
 //! The input (one or more tensors, concatenated along channels) is copied once into a zero-bordered
 //! buffer whose row stride `wp` is the output width rounded up to 16 lanes plus `k − 1`. Output pixel
@@ -19,8 +19,8 @@ use rayon::prelude::*;
 #[cfg(target_arch = "x86_64")]
 use std::arch::x86_64::*;
 
-const LANES: usize = 16;
-const OCB: usize = 8;
+pub(super) const LANES: usize = 16;
+pub(super) const OCB: usize = 8;
 const NV: usize = 3;
 
 /// Weights packed for the micro-kernel, with the layer's geometry.
@@ -33,25 +33,47 @@ pub struct Packed {
     /// (left, right, top, bottom) zero padding.
     pub pad: (usize, usize, usize, usize),
     /// [block][in][ky][kx][OCB], zero for the channels past `out_c` in the last block.
-    w: Vec<f32>,
+    pub(super) w: Vec<f32>,
     /// `out_c` rounded up to OCB, zero past `out_c`.
-    bias: Vec<f32>,
+    pub(super) bias: Vec<f32>,
 }
 
-/// True when this CPU runs the AVX-512 kernel (never off x86-64: there the engine uses im2col + gemm).
-/// Setting `POLFUSE_NO_AVX512` forces the portable path, to test it or to compare.
-pub fn available() -> bool {
-    static AVAILABLE: std::sync::OnceLock<bool> = std::sync::OnceLock::new();
-    *AVAILABLE.get_or_init(|| {
+/// Which direct kernel this CPU runs.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Kernel {
+    Avx512,
+    Avx2,
+    /// None: the engine uses im2col + gemm (always off x86-64).
+    Portable,
+}
+
+/// The best kernel of this CPU, or the one `POLFUSE_KERNEL` (`avx512`, `avx2`, `portable`) asks for
+/// when the CPU has it, to test a path or to compare.
+pub fn kernel() -> Kernel {
+    static KERNEL: std::sync::OnceLock<Kernel> = std::sync::OnceLock::new();
+    *KERNEL.get_or_init(|| {
         #[cfg(target_arch = "x86_64")]
         {
-            std::is_x86_feature_detected!("avx512f") && std::env::var_os("POLFUSE_NO_AVX512").is_none()
+            let avx512 = std::is_x86_feature_detected!("avx512f");
+            let avx2 = std::is_x86_feature_detected!("avx2") && std::is_x86_feature_detected!("fma");
+            match std::env::var("POLFUSE_KERNEL").as_deref() {
+                Ok("portable") => Kernel::Portable,
+                Ok("avx2") if avx2 => Kernel::Avx2,
+                _ if avx512 => Kernel::Avx512,
+                _ if avx2 => Kernel::Avx2,
+                _ => Kernel::Portable,
+            }
         }
         #[cfg(not(target_arch = "x86_64"))]
         {
-            false
+            Kernel::Portable
         }
     })
+}
+
+/// True when a direct kernel runs here.
+pub fn available() -> bool {
+    kernel() != Kernel::Portable
 }
 
 impl Packed {
@@ -238,14 +260,14 @@ unsafe impl Send for SendPtr {}
 unsafe impl Sync for SendPtr {}
 
 #[cfg_attr(not(target_arch = "x86_64"), allow(dead_code))]
-struct Geo {
-    oh: usize,
-    ow: usize,
+pub(super) struct Geo {
+    pub(super) oh: usize,
+    pub(super) ow: usize,
     /// Buffer offset of tap (channel, ky, kx), in the packed weights' order.
-    offsets: Vec<usize>,
-    act: Act,
+    pub(super) offsets: Vec<usize>,
+    pub(super) act: Act,
     /// Added before the activation: an out_c × oh × ow tensor.
-    res: Option<*const f32>,
+    pub(super) res: Option<*const f32>,
 }
 
 // SAFETY: `res` points to a tensor that outlives the convolution and is only read.
@@ -304,9 +326,22 @@ unsafe fn run_vectors(_: &Packed, _: &Geo, _: &[f32], _: &[(usize, usize, usize)
     unreachable!("the direct kernel runs only where available() is true")
 }
 
+/// Runs the vectors with this CPU's kernel.
+#[cfg(target_arch = "x86_64")]
+unsafe fn run_vectors(p: &Packed, g: &Geo, buf: &[f32], vs: &[(usize, usize, usize)], out: *mut f32) {
+    // SAFETY: the kernel's instructions are present (`kernel()`); the rest as in forward_into.
+    unsafe {
+        match kernel() {
+            Kernel::Avx512 => run_vectors_avx512(p, g, buf, vs, out),
+            Kernel::Avx2 => super::direct_avx2::run_vectors(p, g, buf, vs, out),
+            Kernel::Portable => unreachable!("no Packed is built for the portable path"),
+        }
+    }
+}
+
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx512f")]
-unsafe fn run_vectors(p: &Packed, g: &Geo, buf: &[f32], vs: &[(usize, usize, usize)], out: *mut f32) {
+unsafe fn run_vectors_avx512(p: &Packed, g: &Geo, buf: &[f32], vs: &[(usize, usize, usize)], out: *mut f32) {
     let blocks = p.out_c.div_ceil(OCB);
     let mut i = 0;
     while i < vs.len() {

@@ -6,6 +6,7 @@
 pub mod act;
 pub mod conv;
 pub mod direct;
+mod direct_avx2;
 pub mod ops;
 pub mod tiles;
 
