@@ -139,7 +139,7 @@ impl Conv2d {
         let dst = if region.is_some() { &mut whole } else { &mut *out };
         match parts {
             [v] if v.c0 == 0 && v.c == v.t.c => self.gemm_into(v.t, dst),
-            _ => self.gemm_into(&super::ops::cat_views(parts), dst),
+            _ => self.gemm_into(&super::ops::cat(parts), dst),
         }
         if let Some(r) = res {
             assert_eq!(r.data.len(), dst.data.len(), "residual shape");
@@ -147,9 +147,7 @@ impl Conv2d {
         }
         act.apply_par(&mut dst.data);
         if let Some(rects) = region {
-            if (out.c, out.h, out.w) != (whole.c, whole.h, whole.w) {
-                *out = Tensor::zeros(whole.c, whole.h, whole.w);
-            }
+            out.ensure(whole.c, whole.h, whole.w);
             let (h, w) = (whole.h, whole.w);
             for r in rects {
                 let (x0, x1) = (r.x0.min(w), r.x1.min(w));
@@ -176,9 +174,7 @@ impl Conv2d {
         let (oh, ow) = self.out_size(x.h, x.w);
         let p = oh * ow;
         let kk = self.in_c * self.k * self.k;
-        if (out.c, out.h, out.w) != (self.out_c, oh, ow) {
-            *out = Tensor::zeros(self.out_c, oh, ow);
-        }
+        out.ensure(self.out_c, oh, ow);
         for (o, plane) in out.data.chunks_exact_mut(p).enumerate() {
             plane.iter_mut().for_each(|v| *v = self.bias[o]);
         }

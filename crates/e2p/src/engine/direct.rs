@@ -132,9 +132,7 @@ impl Packed {
             "conv input channels"
         );
         let (oh, ow) = self.out_size(h, w);
-        if (out.c, out.h, out.w) != (self.out_c, oh, ow) {
-            *out = Tensor::zeros(self.out_c, oh, ow);
-        }
+        out.ensure(self.out_c, oh, ow);
         let full = [Rect {
             y0: 0,
             y1: oh,

@@ -47,15 +47,12 @@ impl Tensor {
         }
     }
 
-    /// Channels `range` as a new tensor.
-    pub fn channels(&self, range: std::ops::Range<usize>) -> Tensor {
-        let plane = self.h * self.w;
-        Tensor::from_vec(
-            range.len(),
-            self.h,
-            self.w,
-            self.data[range.start * plane..range.end * plane].to_vec(),
-        )
+    /// Reshapes to c×h×w, all zeros, unless the tensor has that shape already (then it is left as it
+    /// is: buffers kept between steps are reused).
+    pub fn ensure(&mut self, c: usize, h: usize, w: usize) {
+        if (self.c, self.h, self.w) != (c, h, w) {
+            *self = Tensor::zeros(c, h, w);
+        }
     }
 }
 

@@ -1,39 +1,10 @@
-//! Element-wise activations, max pooling, bilinear resizing (align_corners = true), concatenation.
+//! Max pooling, bilinear resizing (align_corners = true), space to depth, concatenation.
 
-use super::{Act, Tensor, View};
+use super::{Tensor, View};
 use rayon::prelude::*;
 
-/// Applies `act` to every element, in parallel chunks.
-pub fn activate(mut x: Tensor, act: Act) -> Tensor {
-    act.apply_par(&mut x.data);
-    x
-}
-
-pub fn relu(x: Tensor) -> Tensor {
-    activate(x, Act::Relu)
-}
-
-pub fn sigmoid(x: Tensor) -> Tensor {
-    activate(x, Act::Sigmoid)
-}
-
-pub fn tanh(x: Tensor) -> Tensor {
-    activate(x, Act::Tanh)
-}
-
-/// Channel concatenation of tensors of one spatial size.
-pub fn cat(parts: &[&Tensor]) -> Tensor {
-    let (h, w) = (parts[0].h, parts[0].w);
-    let mut data = Vec::with_capacity(parts.iter().map(|t| t.data.len()).sum());
-    for t in parts {
-        assert_eq!((t.h, t.w), (h, w), "cat of different sizes");
-        data.extend_from_slice(&t.data);
-    }
-    Tensor::from_vec(parts.iter().map(|t| t.c).sum(), h, w, data)
-}
-
 /// Channel concatenation of views of one spatial size.
-pub fn cat_views(parts: &[View]) -> Tensor {
+pub fn cat(parts: &[View]) -> Tensor {
     let (h, w) = (parts[0].t.h, parts[0].t.w);
     let plane = h * w;
     let mut data = Vec::with_capacity(parts.iter().map(|v| v.c * plane).sum());
@@ -44,41 +15,10 @@ pub fn cat_views(parts: &[View]) -> Tensor {
     Tensor::from_vec(parts.iter().map(|v| v.c).sum(), h, w, data)
 }
 
-/// Element-wise product.
-pub fn mul(a: &Tensor, b: &Tensor) -> Tensor {
-    assert_eq!(a.data.len(), b.data.len());
-    Tensor::from_vec(
-        a.c,
-        a.h,
-        a.w,
-        a.data.par_iter().zip(&b.data).map(|(x, y)| x * y).collect(),
-    )
-}
-
-/// Element-wise sum.
-pub fn add(a: &Tensor, b: &Tensor) -> Tensor {
-    assert_eq!(a.data.len(), b.data.len());
-    Tensor::from_vec(
-        a.c,
-        a.h,
-        a.w,
-        a.data.par_iter().zip(&b.data).map(|(x, y)| x + y).collect(),
-    )
-}
-
-/// Max pooling with kernel = stride = `k`, floor mode.
-pub fn max_pool(x: &Tensor, k: usize) -> Tensor {
-    let mut out = Tensor::default();
-    max_pool_into(x, k, &mut out);
-    out
-}
-
-/// As `max_pool`, into `out` (reshaped when needed).
+/// Max pooling with kernel = stride = `k`, floor mode, into `out` (reshaped when needed).
 pub fn max_pool_into(x: &Tensor, k: usize, out: &mut Tensor) {
     let (oh, ow) = (x.h / k, x.w / k);
-    if (out.c, out.h, out.w) != (x.c, oh, ow) {
-        *out = Tensor::zeros(x.c, oh, ow);
-    }
+    out.ensure(x.c, oh, ow);
     for c in 0..x.c {
         for oy in 0..oh {
             for ox in 0..ow {
@@ -95,13 +35,6 @@ pub fn max_pool_into(x: &Tensor, k: usize, out: &mut Tensor) {
 }
 
 /// Bilinear resize to `oh`×`ow` with align_corners = true: source = dst·(in − 1)/(out − 1), 0 when out = 1.
-pub fn upsample_bilinear(x: &Tensor, oh: usize, ow: usize) -> Tensor {
-    let mut out = Tensor::default();
-    upsample_bilinear_into(x, oh, ow, &mut out);
-    out
-}
-
-/// As `upsample_bilinear`, into `out` (reshaped when needed).
 pub fn upsample_bilinear_into(x: &Tensor, oh: usize, ow: usize, out: &mut Tensor) {
     let coords = |n_in: usize, n_out: usize| -> Vec<(usize, usize, f32)> {
         let scale = if n_out > 1 {
@@ -119,9 +52,7 @@ pub fn upsample_bilinear_into(x: &Tensor, oh: usize, ow: usize, out: &mut Tensor
             .collect()
     };
     let (ys, xs) = (coords(x.h, oh), coords(x.w, ow));
-    if (out.c, out.h, out.w) != (x.c, oh, ow) {
-        *out = Tensor::zeros(x.c, oh, ow);
-    }
+    out.ensure(x.c, oh, ow);
     for c in 0..x.c {
         let src = &x.data[c * x.h * x.w..(c + 1) * x.h * x.w];
         for (oy, &(y0, y1, ly)) in ys.iter().enumerate() {
@@ -138,9 +69,7 @@ pub fn upsample_bilinear_into(x: &Tensor, oh: usize, ow: usize, out: &mut Tensor
 /// an odd edge; into `out`, reshaped when needed.
 pub fn space_to_depth(x: &Tensor, out: &mut Tensor) {
     let (oh, ow) = (x.h.div_ceil(2), x.w.div_ceil(2));
-    if (out.c, out.h, out.w) != (4 * x.c, oh, ow) {
-        *out = Tensor::zeros(4 * x.c, oh, ow);
-    }
+    out.ensure(4 * x.c, oh, ow);
     out.data.par_chunks_mut(oh * ow).enumerate().for_each(|(ch, plane)| {
         let (c, py, px) = (ch / 4, ch % 4 / 2, ch % 2);
         let src = &x.data[c * x.h * x.w..(c + 1) * x.h * x.w];

@@ -7,13 +7,6 @@ use crate::engine::direct::Rect;
 use crate::engine::{tiles, Act, Conv2d, Tensor, View};
 use crate::error::Result;
 
-/// Reshapes `t` to c×h×w (zeros) unless it already has that shape.
-pub(crate) fn ensure(t: &mut Tensor, c: usize, h: usize, w: usize) {
-    if (t.c, t.h, t.w) != (c, h, w) {
-        *t = Tensor::zeros(c, h, w);
-    }
-}
-
 /// The tiles a step computes: (index, rect) pairs, each index once, and the same as rects for the
 /// convolutions (None = all of the map).
 pub(crate) struct Active<'a> {
@@ -56,7 +49,7 @@ impl ConvGru {
         let (c, hh, ww) = (self.c, h.h, h.w);
         self.update_reset
             .forward_into(&[x, (&*h).into()], &mut w.zr, None, act.rects, Act::Sigmoid);
-        ensure(&mut w.hr, c, hh, ww);
+        w.hr.ensure(c, hh, ww);
         let plane = c * hh * ww;
         let r = &w.zr.data[plane..];
         let hd = &h.data;

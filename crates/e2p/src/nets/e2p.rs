@@ -3,11 +3,9 @@
 //! ConvGRU, residual block, a second ConvGRU and residual block, joined twice by Fusion_Weight_IAD, then
 //! a 3x3 prediction conv with no activation. Field names follow the state_dict keys.
 
-use super::blocks::{ensure, Active, ConvGru, GruWork, ResidualBlock};
+use super::blocks::{Active, ConvGru, GruWork, ResidualBlock};
 use crate::checkpoint::StateDict;
 use crate::engine::direct::Rect;
-#[cfg(test)]
-use crate::engine::ops::relu;
 use crate::engine::ops::{max_pool_into, space_to_depth, upsample_bilinear_into};
 use crate::engine::{tiles, Act, Conv2d, Tensor, View};
 use crate::error::{Error, Result};
@@ -69,7 +67,11 @@ impl Rppp {
     /// The head as published (strided convolutions), for tests of the space-to-depth form.
     #[cfg(test)]
     fn forward_reference(&self, x: &Tensor) -> Tensor {
-        let outs: Vec<Tensor> = self.patterns.iter().map(|c| relu(c.forward(x))).collect();
+        let outs: Vec<Tensor> = self
+            .patterns
+            .iter()
+            .map(|c| c.forward_act(&[x.into()], Act::Relu))
+            .collect();
         let views: Vec<View> = outs.iter().map(View::from).collect();
         self.conv.forward_act(&views, Act::Relu)
     }
@@ -120,7 +122,7 @@ impl FusionWeight {
             .forward_into(&[(&fw.pooled).into()], &mut fw.c3, None, None, Act::Relu);
         upsample_bilinear_into(&fw.c3, c1.h, c1.w, &mut fw.up);
         let up = &fw.up;
-        ensure(&mut fw.sum, c1.c, c1.h, c1.w);
+        fw.sum.ensure(c1.c, c1.h, c1.w);
         tiles::for_rows(act.tiles, &mut fw.sum.data, (c1.c, c1.h, c1.w), false, |s, seg| {
             let n = seg.len();
             for ((v, a), b) in seg.iter_mut().zip(&c1.data[s..s + n]).zip(&up.data[s..s + n]) {
@@ -327,7 +329,7 @@ impl E2p {
             track: self.sparsity.tolerance > 0.0,
         };
         let xs = &work.xs;
-        ensure(&mut work.xs_used, xs.c, xs.h, xs.w);
+        work.xs_used.ensure(xs.c, xs.h, xs.w);
         tiles::for_rows(&tiles, &mut work.xs_used.data, (xs.c, xs.h, xs.w), false, |s, seg| {
             seg.copy_from_slice(&xs.data[s..s + seg.len()]);
             0.0
@@ -424,7 +426,7 @@ impl E2p {
 
 /// out = x ⊙ w[k·C..(k+1)·C] on the tiles (out takes x's shape).
 fn gate(x: &Tensor, w: &Tensor, k: usize, out: &mut Tensor, tiles: &[(usize, Rect)]) {
-    ensure(out, x.c, x.h, x.w);
+    out.ensure(x.c, x.h, x.w);
     let wk = &w.data[k * x.data.len()..(k + 1) * x.data.len()];
     tiles::for_rows(tiles, &mut out.data, (x.c, x.h, x.w), false, |s, seg| {
         let n = seg.len();

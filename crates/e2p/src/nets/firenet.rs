@@ -5,8 +5,7 @@
 
 use super::blocks::{ConvGru, ResidualBlock};
 use crate::checkpoint::StateDict;
-use crate::engine::ops::relu;
-use crate::engine::{Conv2d, Tensor};
+use crate::engine::{Act, Conv2d, Tensor};
 use crate::error::{Error, Result};
 use crate::voxel::{events_to_voxel, legacy_norm};
 use polfuse_io::polarization::{aolp_u8_from_stokes, unit_to_u8};
@@ -44,7 +43,7 @@ impl FireNet {
         if x.c != 5 {
             return Err(Error::Input(format!("FireNet needs 5 bins, got {}", x.c)));
         }
-        let h = relu(self.head.forward(x));
+        let h = self.head.forward_act(&[x.into()], Act::Relu);
         let h = self.head_gru.forward(&h, state[0].as_ref());
         state[0] = Some(h.clone());
         let r = self.res0.forward(&h);
