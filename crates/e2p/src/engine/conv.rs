@@ -287,6 +287,14 @@ mod tests {
         (0..n).map(|_| (r.below(2001) as f32 - 1000.0) / 1000.0).collect()
     }
 
+    fn max_diff(a: &Tensor, b: &Tensor) -> f32 {
+        a.data
+            .iter()
+            .zip(&b.data)
+            .map(|(p, q)| (p - q).abs())
+            .fold(0.0, f32::max)
+    }
+
     /// Direct convolution for reference.
     fn naive(c: &Conv2d, x: &Tensor) -> Tensor {
         let (oh, ow) = c.out_size(x.h, x.w);
@@ -328,23 +336,12 @@ mod tests {
             let (ic, oc) = (3, 4);
             let conv = Conv2d::new(oc, ic, k, s, pad, rnd(oc * ic * k * k), rnd(oc));
             let x = Tensor::from_vec(ic, h, w, rnd(ic * h * w));
-            let (a, b) = (conv.forward(&x), naive(&conv, &x));
-            assert_eq!((conv.forward_gemm(&x).h, conv.forward_gemm(&x).w), (b.h, b.w));
-            let g = conv.forward_gemm(&x);
-            let dg = g
-                .data
-                .iter()
-                .zip(&b.data)
-                .map(|(p, q)| (p - q).abs())
-                .fold(0.0, f32::max);
+            let (a, g, b) = (conv.forward(&x), conv.forward_gemm(&x), naive(&conv, &x));
+            assert_eq!((g.h, g.w), (b.h, b.w));
+            let dg = max_diff(&g, &b);
             assert!(dg < 1e-5, "gemm path k {k} s {s} pad {pad:?}: {dg}");
             assert_eq!((a.h, a.w), (b.h, b.w));
-            let d = a
-                .data
-                .iter()
-                .zip(&b.data)
-                .map(|(p, q)| (p - q).abs())
-                .fold(0.0, f32::max);
+            let d = max_diff(&a, &b);
             assert!(d < 1e-5, "k {k} s {s} pad {pad:?}: {d}");
         }
     }

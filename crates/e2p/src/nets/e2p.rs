@@ -329,11 +329,16 @@ impl E2p {
             track: self.sparsity.tolerance > 0.0,
         };
         let xs = &work.xs;
-        work.xs_used.ensure(xs.c, xs.h, xs.w);
-        tiles::for_rows(&tiles, &mut work.xs_used.data, (xs.c, xs.h, xs.w), false, |s, seg| {
-            seg.copy_from_slice(&xs.data[s..s + seg.len()]);
-            0.0
-        });
+        if act.track {
+            work.xs_used.ensure(xs.c, xs.h, xs.w);
+            tiles::for_rows(&tiles, &mut work.xs_used.data, (xs.c, xs.h, xs.w), false, |s, seg| {
+                seg.copy_from_slice(&xs.data[s..s + seg.len()]);
+                0.0
+            });
+        } else {
+            // Dense steps need no record of the input; a later sparse step then starts dense.
+            work.xs_used = Tensor::default();
+        }
         let heads = &self.heads[2 * (x.h % 2) + x.w % 2];
         heads.forward_into(&[xs.into()], &mut work.patterns, None, act.rects, Act::Relu);
         let mut delta = vec![0.0f32; tiles.len()];
