@@ -1,7 +1,6 @@
 //! `polfuse calibrate`: contrast thresholds per polarizer channel from frame pairs and events.
 
 use super::reader_args::ReaderArgs;
-use anyhow::Context;
 use clap::Args;
 use polfuse_fusion::calibration::{CalibrationOptions, Calibrator};
 use polfuse_fusion::{LogDomain, Thresholds};
@@ -28,11 +27,7 @@ pub struct CalibrateArgs {
 
 /// Runs `polfuse calibrate`.
 pub fn run(args: &CalibrateArgs) -> anyhow::Result<()> {
-    let options = args.reader.options()?;
-    let mut r = match &args.file {
-        Some(p) => polfuse_io::open(p, &options).with_context(|| format!("cannot open {}", p.display()))?,
-        None => crate::sample::open(&options)?,
-    };
+    let mut r = args.reader.open(args.file.as_deref())?;
     let info = r.info().clone();
     let domain = LogDomain {
         offset: args.log_offset,

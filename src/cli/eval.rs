@@ -3,7 +3,6 @@
 use super::filter_args::FilterArgs;
 use super::reader_args::ReaderArgs;
 use crate::eval::holdout::{self, HoldoutSettings};
-use anyhow::Context;
 use clap::{Args, ValueEnum};
 use std::path::PathBuf;
 
@@ -50,13 +49,7 @@ pub struct EvalArgs {
 
 /// Runs `polfuse eval`.
 pub fn run(args: &EvalArgs) -> anyhow::Result<()> {
-    let options = args.reader.options()?;
-    let open = || -> anyhow::Result<Box<dyn polfuse_io::RecordingReader>> {
-        Ok(match &args.file {
-            Some(p) => polfuse_io::open(p, &options).with_context(|| format!("cannot open {}", p.display()))?,
-            None => crate::sample::open(&options)?,
-        })
-    };
+    let open = || args.reader.open(args.file.as_deref());
     if args.protocol == Protocol::Truth {
         let (filter, calibrate) = args.filter.config(polfuse_io::MosaicLayout::E2P)?;
         anyhow::ensure!(

@@ -1,7 +1,6 @@
 //! `polfuse info`: what a recording holds.
 
 use super::reader_args::ReaderArgs;
-use anyhow::Context;
 use clap::Args;
 use indicatif::{ProgressBar, ProgressStyle};
 use polfuse_io::summary::{summarize, Summary};
@@ -24,11 +23,7 @@ pub struct InfoArgs {
 
 /// Runs `polfuse info`.
 pub fn run(args: &InfoArgs) -> anyhow::Result<()> {
-    let options = args.reader.options()?;
-    let mut reader: Box<dyn RecordingReader> = match &args.file {
-        Some(p) => polfuse_io::open(p, &options).with_context(|| format!("cannot open {}", p.display()))?,
-        None => crate::sample::open(&options).context("cannot open the embedded sample")?,
-    };
+    let mut reader: Box<dyn RecordingReader> = args.reader.open(args.file.as_deref())?;
     let bar = ProgressBar::new_spinner();
     bar.set_style(ProgressStyle::with_template("{spinner} {msg} [{elapsed}]").expect("static template"));
     bar.enable_steady_tick(Duration::from_millis(200));

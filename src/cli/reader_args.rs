@@ -24,6 +24,15 @@ pub struct ReaderArgs {
 }
 
 impl ReaderArgs {
+    /// Opens `file`, or the embedded sample without one, with these settings.
+    pub fn open(&self, file: Option<&std::path::Path>) -> anyhow::Result<Box<dyn polfuse_io::RecordingReader>> {
+        let options = self.options()?;
+        Ok(match file {
+            Some(p) => polfuse_io::open(p, &options).with_context(|| format!("cannot open {}", p.display()))?,
+            None => crate::sample::open(&options).context("cannot open the embedded sample")?,
+        })
+    }
+
     /// Validated reader settings.
     pub fn options(&self) -> anyhow::Result<ReaderOptions> {
         let geometry = match &self.geometry {

@@ -62,11 +62,7 @@ pub struct ReconstructArgs {
 
 /// Runs `polfuse reconstruct`.
 pub fn run(args: &ReconstructArgs) -> anyhow::Result<()> {
-    let options = args.reader.options()?;
-    let reader = match &args.file {
-        Some(p) => polfuse_io::open(p, &options).with_context(|| format!("cannot open {}", p.display()))?,
-        None => crate::sample::open(&options)?,
-    };
+    let reader = args.reader.open(args.file.as_deref())?;
     let mut rec = Recording::new(reader);
     let info = rec.info().clone();
     let g = info.geometry;
