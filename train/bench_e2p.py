@@ -19,6 +19,7 @@ sys.path.insert(0, os.path.dirname(__file__))
 from e2p_torch import E2P, load_safetensors  # noqa: E402
 
 FULL = os.path.join("..", "shared", "fixtures", "parity", "full")
+ROUNDS = 5
 
 
 def main():
@@ -40,21 +41,25 @@ def main():
     print(f"PyTorch E2P parity on the full fixtures: max |diff| {worst:.2e} (tolerance 2e-5)")
     assert worst <= 2e-5, "the PyTorch peer must pass parity before its timing counts"
     x = torch.from_numpy(np.load(os.path.join(FULL, "e2p_input_step0.npy")))
-    times = []
-    with torch.no_grad():
-        net(x)
-        for _ in range(7):
-            t = time.perf_counter()
+    # Rounds alternate the two engines, so that load on a shared machine hits both alike; the median of
+    # the per-round ratios is the figure.
+    ratios = []
+    for k in range(ROUNDS):
+        times = []
+        with torch.no_grad():
             net(x)
-            times.append(time.perf_counter() - t)
-    t_torch = statistics.median(times)
-    print(f"PyTorch {torch.__version__} on {torch.get_num_threads()} threads: {t_torch * 1e3:.1f} ms per step")
-    r = subprocess.run(["cargo", "bench", "-q", "-p", "polfuse-e2p", "--bench", "e2p_step"], check=True, capture_output=True, text=True)
-    line = [l for l in r.stdout.splitlines() if "E2P V16" in l][-1]
-    print(line)
-    t_ours = float(re.search(r"([0-9.]+) ms median", line).group(1)) / 1e3
-    print(f"time ratio polfuse / PyTorch = {t_ours / t_torch:.2f}")
-
+            for _ in range(7):
+                t = time.perf_counter()
+                net(x)
+                times.append(time.perf_counter() - t)
+        t_torch = statistics.median(times)
+        r = subprocess.run(["cargo", "bench", "-q", "-p", "polfuse-e2p", "--bench", "e2p_step"], check=True, capture_output=True, text=True)
+        line = [l for l in r.stdout.splitlines() if "E2P V16" in l][-1]
+        t_ours = float(re.search(r"([0-9.]+) ms median", line).group(1)) / 1e3
+        ratios.append(t_ours / t_torch)
+        print(f"round {k + 1}: PyTorch {torch.__version__} {t_torch * 1e3:.1f} ms, polfuse {t_ours * 1e3:.1f} ms "
+              f"per step ({torch.get_num_threads()} threads): ratio {ratios[-1]:.2f}")
+    print(f"time ratio polfuse / PyTorch = {statistics.median(ratios):.2f} (median of {ROUNDS} rounds)")
 
 if __name__ == "__main__":
     main()
