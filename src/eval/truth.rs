@@ -7,7 +7,7 @@
 use polfuse_fusion::polarization_readout::{filter_polarization, frame_polarization};
 use polfuse_fusion::{CfConfig, ComplementaryFilter};
 use polfuse_io::{Frame, Item, PolarizationImage, StokesConvention};
-use polfuse_sim::{preset, SimConfig, Simulator};
+use polfuse_sim::{preset, Preset, SimConfig, Simulator};
 use serde::Serialize;
 use std::f64::consts::PI;
 
@@ -59,8 +59,20 @@ pub fn run(
     filter: &CfConfig,
     truth_every_us: i64,
 ) -> anyhow::Result<TruthResult> {
+    let p = preset(scene, seed, polfuse_io::SensorGeometry::DAVIS346)?;
+    run_preset(p, seconds, seed, filter, truth_every_us)
+}
+
+/// [`run`] on a preset built by the caller (for example with other sensor settings).
+pub fn run_preset(
+    p: Preset,
+    seconds: f64,
+    seed: u64,
+    filter: &CfConfig,
+    truth_every_us: i64,
+) -> anyhow::Result<TruthResult> {
     let g = polfuse_io::SensorGeometry::DAVIS346;
-    let p = preset(scene, seed, g)?;
+    let scene = p.name.clone();
     let cfg = SimConfig {
         dvs: p.dvs,
         aps: p.aps,
@@ -121,7 +133,7 @@ pub fn run(
         dolp_mae: s.dolp_mae / samples as f64,
     };
     Ok(TruthResult {
-        scene: scene.into(),
+        scene,
         seconds,
         seed,
         samples,

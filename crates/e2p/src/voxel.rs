@@ -30,22 +30,36 @@ impl VoxelGrid {
 
 /// The voxel grid of `events` (coordinates already in the grid's frame).
 pub fn events_to_voxel(events: &EventBatch, bins: usize, height: usize, width: usize) -> Result<VoxelGrid> {
-    let mut g = VoxelGrid::zeros(bins, height, width);
+    let mut data = Vec::new();
+    voxel_into(events, bins, height, width, &mut data)?;
+    Ok(VoxelGrid {
+        bins,
+        height,
+        width,
+        data,
+    })
+}
+
+/// [`events_to_voxel`] into a kept buffer: `out` becomes the bins×height×width grid, reusing its
+/// allocation.
+pub fn voxel_into(events: &EventBatch, bins: usize, height: usize, width: usize, out: &mut Vec<f32>) -> Result<()> {
     if let Some(i) = (0..events.len()).find(|&i| events.x[i] as usize >= width || events.y[i] as usize >= height) {
         return Err(Error::Input(format!(
             "event at ({}, {}) outside the {width}x{height} voxel grid",
             events.x[i], events.y[i]
         )));
     }
+    out.clear();
+    out.resize(bins * height * width, 0.0);
     let n = events.len();
     if n < 3 || bins == 0 {
-        return Ok(g);
+        return Ok(());
     }
     let t0 = events.t[0];
     let ts = |i: usize| (events.t[i] - t0) as f32;
     let (first, dt) = (ts(0), ts(n - 1) - ts(0));
     if dt == 0.0 {
-        return Ok(g);
+        return Ok(());
     }
     let scale = (bins - 1) as f32;
     let plane = height * width;
@@ -55,17 +69,17 @@ pub fn events_to_voxel(events: &EventBatch, bins: usize, height: usize, width: u
         let at = events.y[i] as usize * width + events.x[i] as usize;
         for b in 0..bins {
             let w = (1.0 - (tstar - b as f32).abs()).max(0.0);
-            g.data[b * plane + at] += p * w;
+            out[b * plane + at] += p * w;
         }
     }
-    Ok(g)
+    Ok(())
 }
 
 /// LegacyNorm (FireNet): over the non-zero entries, v ← (v − mean)/(std + 1e-6) with the population
 /// std; zeros stay zero.
-pub fn legacy_norm(g: &mut VoxelGrid) {
+pub fn legacy_norm(data: &mut [f32]) {
     let (mut n, mut s, mut s2) = (0usize, 0f32, 0f32);
-    for &v in &g.data {
+    for &v in data.iter() {
         if v != 0.0 {
             n += 1;
             s += v;
@@ -77,7 +91,7 @@ pub fn legacy_norm(g: &mut VoxelGrid) {
     }
     let mean = s / n as f32;
     let std = (s2 / n as f32 - mean * mean).max(0.0).sqrt();
-    for v in g.data.iter_mut().filter(|v| **v != 0.0) {
+    for v in data.iter_mut().filter(|v| **v != 0.0) {
         *v = (*v - mean) / (std + 1e-6);
     }
 }

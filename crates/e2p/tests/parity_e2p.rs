@@ -203,7 +203,7 @@ fn firenet_matches_upstream_on_both_sets() {
                 Tensor::zeros(5, shape.0, shape.1)
             };
             shape = (x.h, x.w);
-            let out = net.step(&x, &mut state).unwrap();
+            let out = net.step(&x, &mut state).unwrap().clone();
             close(
                 &format!("firenet {set} step {k}"),
                 &out.data,
@@ -214,18 +214,8 @@ fn firenet_matches_upstream_on_both_sets() {
         if set == "small" {
             let (_, want) = npy(&d.join("firenet_states_after_step2.npy"));
             let half = want.len() / 2;
-            close(
-                "firenet head state",
-                &state[0].as_ref().unwrap().data,
-                &want[..half],
-                tol,
-            );
-            close(
-                "firenet resblock state",
-                &state[1].as_ref().unwrap().data,
-                &want[half..],
-                tol,
-            );
+            close("firenet head state", &state.head.data, &want[..half], tol);
+            close("firenet resblock state", &state.res0.data, &want[half..], tol);
         }
     }
 }

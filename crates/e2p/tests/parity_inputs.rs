@@ -65,7 +65,7 @@ fn firenet_channel_voxels_and_legacy_norm_match_upstream() {
         let mut g = events_to_voxel(&ch, 5, 32, 40).unwrap();
         let (_, raw) = npy(&p.join(format!("small/firenet_input_raw_step{k}.npy")));
         assert!(max_diff(&g.data, &raw) <= 1e-6, "raw step {k}");
-        legacy_norm(&mut g);
+        legacy_norm(&mut g.data);
         let (_, normed) = npy(&p.join(format!("small/firenet_input_step{k}.npy")));
         let d = max_diff(&g.data, &normed);
         assert!(d <= 2e-6, "normalised step {k}: {d}");

@@ -65,6 +65,14 @@ impl EventBatch {
         self.t.is_empty()
     }
 
+    /// Removes every event, keeping the allocation (for batches reused between windows).
+    pub fn clear(&mut self) {
+        self.t.clear();
+        self.x.clear();
+        self.y.clear();
+        self.polarity.clear();
+    }
+
     /// Appends one event.
     #[inline]
     pub fn push(&mut self, e: Event) {

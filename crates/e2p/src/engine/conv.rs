@@ -135,30 +135,35 @@ impl Conv2d {
         }
         // The portable path computes the whole map; with a region, only the rects are copied out, so
         // that everything else keeps its values as on the direct path.
-        let mut whole = Tensor::default();
-        let dst = if region.is_some() { &mut whole } else { &mut *out };
-        match parts {
-            [v] if v.c0 == 0 && v.c == v.t.c => self.gemm_into(v.t, dst),
-            _ => self.gemm_into(&super::ops::cat(parts), dst),
-        }
-        if let Some(r) = res {
-            assert_eq!(r.data.len(), dst.data.len(), "residual shape");
-            dst.data.iter_mut().zip(&r.data).for_each(|(a, b)| *a += b);
-        }
-        act.apply_par(&mut dst.data);
-        if let Some(rects) = region {
-            out.ensure(whole.c, whole.h, whole.w);
-            let (h, w) = (whole.h, whole.w);
-            for r in rects {
-                let (x0, x1) = (r.x0.min(w), r.x1.min(w));
-                for c in 0..whole.c {
-                    for y in r.y0..r.y1.min(h) {
-                        let at = (c * h + y) * w;
-                        out.data[at + x0..at + x1].copy_from_slice(&whole.data[at + x0..at + x1]);
+        SCRATCH.with(|cell| {
+            let (whole, joined) = &mut *cell.borrow_mut();
+            let dst = if region.is_some() { &mut *whole } else { &mut *out };
+            match parts {
+                [v] if v.c0 == 0 && v.c == v.t.c => self.gemm_into(v.t, dst),
+                _ => {
+                    super::ops::cat_into(parts, joined);
+                    self.gemm_into(joined, dst)
+                }
+            }
+            if let Some(r) = res {
+                assert_eq!(r.data.len(), dst.data.len(), "residual shape");
+                dst.data.iter_mut().zip(&r.data).for_each(|(a, b)| *a += b);
+            }
+            act.apply_par(&mut dst.data);
+            if let Some(rects) = region {
+                out.ensure(whole.c, whole.h, whole.w);
+                let (h, w) = (whole.h, whole.w);
+                for r in rects {
+                    let (x0, x1) = (r.x0.min(w), r.x1.min(w));
+                    for c in 0..whole.c {
+                        for y in r.y0..r.y1.min(h) {
+                            let at = (c * h + y) * w;
+                            out.data[at + x0..at + x1].copy_from_slice(&whole.data[at + x0..at + x1]);
+                        }
                     }
                 }
             }
-        }
+        })
     }
 
     #[cfg(test)]
@@ -233,6 +238,8 @@ impl Conv2d {
 thread_local! {
     /// The im2col buffer, reused between convolutions and steps (it only grows).
     static COL: std::cell::RefCell<Vec<f32>> = const { std::cell::RefCell::new(Vec::new()) };
+    /// The portable path's whole-map output (for regions) and concatenated input, reused likewise.
+    static SCRATCH: std::cell::RefCell<(Tensor, Tensor)> = std::cell::RefCell::new(Default::default());
 }
 
 /// Writes every element of `col` (C·k·k rows of oh·ow), zeros where the window is in the padding, so a

@@ -147,18 +147,19 @@ impl Packed {
             assert_eq!((r.c, r.h, r.w), (self.out_c, oh, ow), "residual shape");
         }
         let out_ptr = SendPtr(out.data.as_mut_ptr());
-        let geo = |offsets: Vec<usize>| Geo {
+        let geo = |offsets: &[usize]| Geo {
             oh,
             ow,
-            offsets,
+            offsets: offsets.as_ptr(),
+            taps: offsets.len(),
             act,
             res: res.map(|r| r.data.as_ptr()),
         };
-        let k = self.k;
-        let offsets = |plane: usize, wp: usize| -> Vec<usize> {
-            (0..self.in_c * k * k)
-                .map(|t| (t / (k * k)) * plane + (t % (k * k) / k) * wp + t % k)
-                .collect()
+        let (in_c, k) = (self.in_c, self.k);
+        // Buffer offset of each tap, for planes of `plane` values and rows of `wp`.
+        let offsets = move |plane: usize, wp: usize, out: &mut Vec<usize>| {
+            out.clear();
+            out.extend((0..in_c * k * k).map(|t| (t / (k * k)) * plane + (t % (k * k) / k) * wp + t % k));
         };
         if region.len() == 1 && region[0] == full[0] {
             // Dense: one padded copy of the whole input, vectors along the rows.
@@ -173,19 +174,30 @@ impl Packed {
                 }
                 let buf = &mut buf[..need];
                 fill_padded(parts, self.pad, 0, 0, hp, wp, buf);
-                let vecs: Vec<(usize, usize, usize)> = (0..oh)
-                    .flat_map(|oy| (0..nvx).map(move |v| (oy * wp + v * LANES, oy, v * LANES)))
-                    .collect();
-                let g = geo(offsets(hp * wp, wp));
-                let buf: &[f32] = buf;
-                let chunk = (vecs.len() / (rayon::current_num_threads() * 8)).max(NV * 4);
-                vecs.par_chunks(chunk).for_each(|vs| {
-                    let o = out_ptr;
-                    // SAFETY: `available()` was checked by the caller (Conv2d); every vector is inside
-                    // the padded buffer by construction of wp and hp, and each output element is
-                    // written by the one task that owns its vector.
-                    unsafe { run_vectors(self, &g, buf, vs, o.0) }
-                });
+                OFFSETS.with(|offs| {
+                    let mut offs = offs.borrow_mut();
+                    offsets(hp * wp, wp, &mut offs);
+                    let g = geo(&offs);
+                    let buf: &[f32] = buf;
+                    // Vector j is output row j / nvx, columns from (j % nvx)·LANES.
+                    let total = oh * nvx;
+                    let chunk = (total / (rayon::current_num_threads() * 8)).max(NV * 4);
+                    (0..total.div_ceil(chunk)).into_par_iter().for_each(|ci| {
+                        VECTORS.with(|vs| {
+                            let mut vs = vs.borrow_mut();
+                            vs.clear();
+                            vs.extend((ci * chunk..total.min((ci + 1) * chunk)).map(|j| {
+                                let (oy, v) = (j / nvx, j % nvx);
+                                (oy * wp + v * LANES, oy, v * LANES)
+                            }));
+                            let o = out_ptr;
+                            // SAFETY: `available()` was checked by the caller (Conv2d); every vector is
+                            // inside the padded buffer by construction of wp and hp, and each output
+                            // element is written by the one task that owns its vector.
+                            unsafe { run_vectors(self, &g, buf, &vs, o.0) }
+                        })
+                    });
+                })
             });
             return;
         }
@@ -203,9 +215,10 @@ impl Packed {
         }
         // Sparse: each piece (at most 16 rows by 3 vectors of a rect) gets its own small padded copy,
         // which stays in cache while all output channels are computed from it.
-        let pieces: Vec<Rect> = region
-            .iter()
-            .flat_map(|r| {
+        PIECES.with(|pieces| {
+            let mut pieces = pieces.borrow_mut();
+            pieces.clear();
+            pieces.extend(region.iter().flat_map(|r| {
                 let (y1, x1) = (r.y1.min(oh), r.x1.min(ow));
                 let x0 = r.x0.min(ow) / LANES * LANES;
                 (r.y0..y1).step_by(16).flat_map(move |y| {
@@ -216,28 +229,35 @@ impl Packed {
                         x1: (x + NV * LANES).min(x1),
                     })
                 })
-            })
-            .collect();
-        pieces.par_iter().for_each(|pc| {
-            LOCAL.with(|cell| {
-                let nv = (pc.x1 - pc.x0).div_ceil(LANES);
-                let (lh, lwp) = (pc.y1 - pc.y0 + k - 1, nv * LANES + k - 1);
-                let mut buf = cell.borrow_mut();
-                let need = self.in_c * lh * lwp;
-                if buf.len() < need {
-                    buf.resize(need, 0.0);
-                }
-                let buf = &mut buf[..need];
-                fill_padded(parts, self.pad, pc.y0, pc.x0, lh, lwp, buf);
-                let vecs: Vec<(usize, usize, usize)> = (pc.y0..pc.y1)
-                    .flat_map(|oy| (0..nv).map(move |v| ((oy - pc.y0) * lwp + v * LANES, oy, pc.x0 + v * LANES)))
-                    .collect();
-                let g = geo(offsets(lh * lwp, lwp));
-                let o = out_ptr;
-                // SAFETY: as for the dense case, with the piece's buffer; pieces of disjoint rects
-                // write disjoint outputs.
-                unsafe { run_vectors(self, &g, buf, &vecs, o.0) }
-            })
+            }));
+            pieces.par_iter().for_each(|pc| {
+                LOCAL.with(|cell| {
+                    let nv = (pc.x1 - pc.x0).div_ceil(LANES);
+                    let (lh, lwp) = (pc.y1 - pc.y0 + k - 1, nv * LANES + k - 1);
+                    let mut buf = cell.borrow_mut();
+                    let need = self.in_c * lh * lwp;
+                    if buf.len() < need {
+                        buf.resize(need, 0.0);
+                    }
+                    let buf = &mut buf[..need];
+                    fill_padded(parts, self.pad, pc.y0, pc.x0, lh, lwp, buf);
+                    VECTORS.with(|vs| {
+                        OFFSETS.with(|offs| {
+                            let (mut vs, mut offs) = (vs.borrow_mut(), offs.borrow_mut());
+                            vs.clear();
+                            vs.extend((pc.y0..pc.y1).flat_map(|oy| {
+                                (0..nv).map(move |v| ((oy - pc.y0) * lwp + v * LANES, oy, pc.x0 + v * LANES))
+                            }));
+                            offsets(lh * lwp, lwp, &mut offs);
+                            let g = geo(&offs);
+                            let o = out_ptr;
+                            // SAFETY: as for the dense case, with the piece's buffer; pieces of disjoint
+                            // rects write disjoint outputs.
+                            unsafe { run_vectors(self, &g, buf, &vs, o.0) }
+                        })
+                    })
+                })
+            });
         });
     }
 }
@@ -261,21 +281,35 @@ unsafe impl Sync for SendPtr {}
 pub(super) struct Geo {
     pub(super) oh: usize,
     pub(super) ow: usize,
-    /// Buffer offset of tap (channel, ky, kx), in the packed weights' order.
-    pub(super) offsets: Vec<usize>,
+    /// Buffer offset of tap (channel, ky, kx), in the packed weights' order: `taps` values, in a list
+    /// the convolution keeps alive while its kernels run.
+    offsets: *const usize,
+    taps: usize,
     pub(super) act: Act,
     /// Added before the activation: an out_c × oh × ow tensor.
     pub(super) res: Option<*const f32>,
 }
 
-// SAFETY: `res` points to a tensor that outlives the convolution and is only read.
+// SAFETY: `res` and `offsets` point to data that outlives the convolution and is only read.
 unsafe impl Sync for Geo {}
+
+impl Geo {
+    pub(super) fn offsets(&self) -> &[usize] {
+        // SAFETY: see the field: the list outlives every use of the Geo built from it.
+        unsafe { std::slice::from_raw_parts(self.offsets, self.taps) }
+    }
+}
 
 thread_local! {
     /// The padded input buffer, reused between convolutions and steps (it only grows).
     static PAD: std::cell::RefCell<Vec<f32>> = const { std::cell::RefCell::new(Vec::new()) };
     /// Each worker's buffer for the pieces of sparse regions.
     static LOCAL: std::cell::RefCell<Vec<f32>> = const { std::cell::RefCell::new(Vec::new()) };
+    /// Tap offsets and output vectors of the running task, and a region's pieces: the lists a
+    /// convolution builds, kept so that a steady step allocates nothing.
+    static OFFSETS: std::cell::RefCell<Vec<usize>> = const { std::cell::RefCell::new(Vec::new()) };
+    static VECTORS: std::cell::RefCell<Vec<(usize, usize, usize)>> = const { std::cell::RefCell::new(Vec::new()) };
+    static PIECES: std::cell::RefCell<Vec<Rect>> = const { std::cell::RefCell::new(Vec::new()) };
 }
 
 /// Copies the concatenation of `parts` into `buf` (C × hp × wp) with `pad` zeros before, zeros after.
@@ -291,7 +325,16 @@ fn fill_padded(
     buf: &mut [f32],
 ) {
     let (l, _, t, _) = pad;
-    let planes = parts.iter().flat_map(|p| (p.c0..p.c0 + p.c).map(move |c| (p.t, c)));
+    // Plane i of the concatenation: (tensor, channel).
+    let plane = |mut i: usize| {
+        for p in parts {
+            if i < p.c {
+                return (p.t, p.c0 + i);
+            }
+            i -= p.c;
+        }
+        unreachable!("plane index within the input channels")
+    };
     let fill = |dst: &mut [f32], (src, c): (&Tensor, usize)| {
         let (h, w) = (src.h, src.w);
         let s = &src.data[c * h * w..(c + 1) * h * w];
@@ -311,10 +354,11 @@ fn fill_padded(
         }
     };
     if hp * wp * parts.iter().map(|p| p.c).sum::<usize>() > 1 << 16 && rayon::current_thread_index().is_none() {
-        let planes: Vec<_> = planes.collect();
-        buf.par_chunks_mut(hp * wp).zip(planes).for_each(|(d, p)| fill(d, p));
+        buf.par_chunks_mut(hp * wp)
+            .enumerate()
+            .for_each(|(i, d)| fill(d, plane(i)));
     } else {
-        buf.chunks_mut(hp * wp).zip(planes).for_each(|(d, p)| fill(d, p));
+        buf.chunks_mut(hp * wp).enumerate().for_each(|(i, d)| fill(d, plane(i)));
     }
 }
 
@@ -384,8 +428,8 @@ unsafe fn block<const N: usize>(
         // SAFETY: inside the padded buffer (see the module comment).
         ptr[v] = unsafe { src.add(at) };
     }
-    let wblock = &p.w[b * g.offsets.len() * OCB..(b + 1) * g.offsets.len() * OCB];
-    for (&off, w) in g.offsets.iter().zip(wblock.chunks_exact(OCB)) {
+    let wblock = &p.w[b * g.offsets().len() * OCB..(b + 1) * g.offsets().len() * OCB];
+    for (&off, w) in g.offsets().iter().zip(wblock.chunks_exact(OCB)) {
         let mut x = [_mm512_setzero_ps(); N];
         for v in 0..N {
             // SAFETY: ptr[v] + off + 15 < in_c·plane (see the module comment).

@@ -46,9 +46,9 @@ unsafe fn half_block(
     }
     // SAFETY: the buffer holds at + off + 15 for every tap (see `direct`), so at + 8·half + off + 7 too.
     let src = unsafe { buf.as_ptr().add(at + 8 * half) };
-    let taps = g.offsets.len();
+    let taps = g.offsets().len();
     let wblock = &p.w[b * taps * OCB..(b + 1) * taps * OCB];
-    for (&off, w) in g.offsets.iter().zip(wblock.chunks_exact(OCB)) {
+    for (&off, w) in g.offsets().iter().zip(wblock.chunks_exact(OCB)) {
         let x = unsafe { _mm256_loadu_ps(src.add(off)) };
         for j in 0..OCB {
             acc[j] = _mm256_fmadd_ps(x, _mm256_set1_ps(w[j]), acc[j]);

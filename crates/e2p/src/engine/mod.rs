@@ -48,10 +48,13 @@ impl Tensor {
     }
 
     /// Reshapes to c×h×w, all zeros, unless the tensor has that shape already (then it is left as it
-    /// is: buffers kept between steps are reused).
+    /// is: buffers kept between steps are reused). The allocation is kept either way, so a scratch
+    /// tensor that serves several shapes stops allocating once it has held the largest.
     pub fn ensure(&mut self, c: usize, h: usize, w: usize) {
         if (self.c, self.h, self.w) != (c, h, w) {
-            *self = Tensor::zeros(c, h, w);
+            self.data.clear();
+            self.data.resize(c * h * w, 0.0);
+            (self.c, self.h, self.w) = (c, h, w);
         }
     }
 }

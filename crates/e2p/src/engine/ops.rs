@@ -5,14 +5,22 @@ use rayon::prelude::*;
 
 /// Channel concatenation of views of one spatial size.
 pub fn cat(parts: &[View]) -> Tensor {
+    let mut out = Tensor::default();
+    cat_into(parts, &mut out);
+    out
+}
+
+/// [`cat`] into `out`, reusing its buffer.
+pub fn cat_into(parts: &[View], out: &mut Tensor) {
     let (h, w) = (parts[0].t.h, parts[0].t.w);
     let plane = h * w;
-    let mut data = Vec::with_capacity(parts.iter().map(|v| v.c * plane).sum());
+    out.data.clear();
     for v in parts {
         assert_eq!((v.t.h, v.t.w), (h, w), "cat of different sizes");
-        data.extend_from_slice(&v.t.data[v.c0 * plane..(v.c0 + v.c) * plane]);
+        out.data
+            .extend_from_slice(&v.t.data[v.c0 * plane..(v.c0 + v.c) * plane]);
     }
-    Tensor::from_vec(parts.iter().map(|v| v.c).sum(), h, w, data)
+    (out.c, out.h, out.w) = (parts.iter().map(|v| v.c).sum(), h, w);
 }
 
 /// Max pooling with kernel = stride = `k`, floor mode, into `out` (reshaped when needed).

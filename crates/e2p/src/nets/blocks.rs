@@ -75,19 +75,6 @@ impl ConvGru {
             m.iter().sum()
         })
     }
-
-    /// One dense step from an optional state, returning the new state.
-    pub(crate) fn forward(&self, x: &Tensor, h: Option<&Tensor>) -> Tensor {
-        let mut h = h.cloned().unwrap_or_else(|| Tensor::zeros(self.c, x.h, x.w));
-        let all = tiles::all(x.h, x.w);
-        let act = Active {
-            tiles: &all,
-            rects: None,
-            track: false,
-        };
-        self.step(x.into(), &mut h, &mut GruWork::default(), &act);
-        h
-    }
 }
 
 /// out = ReLU(conv2(ReLU(conv1(x))) + x).
@@ -108,11 +95,5 @@ impl ResidualBlock {
     pub(crate) fn step(&self, x: &Tensor, out: &mut Tensor, t: &mut Tensor, rects: Option<&[Rect]>) {
         self.conv1.forward_into(&[x.into()], t, None, rects, Act::Relu);
         self.conv2.forward_into(&[(&*t).into()], out, Some(x), rects, Act::Relu);
-    }
-
-    pub(crate) fn forward(&self, x: &Tensor) -> Tensor {
-        let (mut out, mut t) = (Tensor::zeros(0, 0, 0), Tensor::zeros(0, 0, 0));
-        self.step(x, &mut out, &mut t, None);
-        out
     }
 }

@@ -3,11 +3,11 @@
 //! FireNet baseline of the E2P paper: FireNet run per polarizer channel at quarter resolution, each
 //! channel its own sequence, then Stokes on the uint8 outputs (`e2p.md` §7).
 
-use super::blocks::{ConvGru, ResidualBlock};
+use super::blocks::{Active, ConvGru, GruWork, ResidualBlock};
 use crate::checkpoint::StateDict;
-use crate::engine::{Act, Conv2d, Tensor};
+use crate::engine::{tiles, Act, Conv2d, Tensor};
 use crate::error::{Error, Result};
-use crate::voxel::{events_to_voxel, legacy_norm};
+use crate::voxel::{legacy_norm, voxel_into};
 use polfuse_io::polarization::{aolp_u8_from_stokes, unit_to_u8};
 use polfuse_io::{EventBatch, MosaicLayout, PolarizerAngle};
 
@@ -23,8 +23,20 @@ pub struct FireNet {
     pred: Conv2d,
 }
 
-/// [head GRU, resblock-0 GRU] states, None after a reset.
-pub type FireNetState = [Option<Tensor>; 2];
+/// A FireNet sequence: the two ConvGRU states and the intermediates kept between steps, so that a
+/// step allocates nothing once they exist. `Default` is a fresh sequence (zero states).
+#[derive(Debug, Clone, Default)]
+pub struct FireNetState {
+    /// Head ConvGRU state (empty before the first step).
+    pub head: Tensor,
+    /// Residual-block-0 ConvGRU state (empty before the first step).
+    pub res0: Tensor,
+    x: Tensor,
+    gru: GruWork,
+    t: Tensor,
+    r: Tensor,
+    pred: Tensor,
+}
 
 impl FireNet {
     pub fn new(sd: &StateDict) -> Result<Self> {
@@ -38,18 +50,29 @@ impl FireNet {
         })
     }
 
-    /// One step on a LegacyNorm-ed 5×H×W voxel grid; returns the raw image (no activation).
-    pub fn step(&self, x: &Tensor, state: &mut FireNetState) -> Result<Tensor> {
+    /// One step on a LegacyNorm-ed 5×H×W voxel grid; returns the raw image (no activation), kept in
+    /// `state`. A state of another size starts a fresh sequence.
+    pub fn step<'s>(&self, x: &Tensor, state: &'s mut FireNetState) -> Result<&'s Tensor> {
         if x.c != 5 {
             return Err(Error::Input(format!("FireNet needs 5 bins, got {}", x.c)));
         }
-        let h = self.head.forward_act(&[x.into()], Act::Relu);
-        let h = self.head_gru.forward(&h, state[0].as_ref());
-        state[0] = Some(h.clone());
-        let r = self.res0.forward(&h);
-        let r = self.res0_gru.forward(&r, state[1].as_ref());
-        state[1] = Some(r.clone());
-        Ok(self.pred.forward(&self.res1.forward(&r)))
+        let s = state;
+        s.head.ensure(C, x.h, x.w);
+        s.res0.ensure(C, x.h, x.w);
+        let all = tiles::all(x.h, x.w);
+        let act = Active {
+            tiles: &all,
+            rects: None,
+            track: false,
+        };
+        self.head.forward_into(&[x.into()], &mut s.x, None, None, Act::Relu);
+        self.head_gru.step((&s.x).into(), &mut s.head, &mut s.gru, &act);
+        self.res0.step(&s.head, &mut s.r, &mut s.t, None);
+        self.res0_gru.step((&s.r).into(), &mut s.res0, &mut s.gru, &act);
+        self.res1.step(&s.res0, &mut s.r, &mut s.t, None);
+        self.pred
+            .forward_into(&[(&s.r).into()], &mut s.pred, None, None, Act::None);
+        Ok(&s.pred)
     }
 }
 
@@ -59,6 +82,9 @@ pub struct PolarizationFireNet {
     net: FireNet,
     mosaic: MosaicLayout,
     states: [FireNetState; 4],
+    /// One channel's events and voxel grid, kept between steps.
+    events: EventBatch,
+    voxel: Tensor,
 }
 
 /// The baseline's uint8 intensity, AoLP and DoLP images and the four raw channel outputs.
@@ -78,6 +104,8 @@ impl PolarizationFireNet {
             net: FireNet::new(sd)?,
             mosaic,
             states: Default::default(),
+            events: EventBatch::default(),
+            voxel: Tensor::default(),
         })
     }
 
@@ -92,21 +120,23 @@ impl PolarizationFireNet {
         let mut outs: Vec<Tensor> = Vec::with_capacity(4);
         for (k, angle) in PolarizerAngle::ALL.iter().enumerate() {
             let (dx, dy) = self.mosaic.offset_of(*angle).expect("polarized");
-            let ch: EventBatch = events
-                .iter()
-                .filter(|e| {
-                    e.x as usize % 2 == dx && e.y as usize % 2 == dy && (e.x as usize) / 2 < w && (e.y as usize) / 2 < h
-                })
-                .map(|e| polfuse_io::Event {
-                    x: e.x / 2,
-                    y: e.y / 2,
-                    ..e
-                })
-                .collect();
-            let mut g = events_to_voxel(&ch, 5, h, w)?;
-            legacy_norm(&mut g);
-            let x = Tensor::from_vec(5, h, w, g.data);
-            outs.push(self.net.step(&x, &mut self.states[k])?);
+            let ch = &mut self.events;
+            ch.clear();
+            for e in events.iter() {
+                let (x, y) = (e.x as usize, e.y as usize);
+                if x % 2 == dx && y % 2 == dy && x / 2 < w && y / 2 < h {
+                    ch.push(polfuse_io::Event {
+                        x: e.x / 2,
+                        y: e.y / 2,
+                        ..e
+                    });
+                }
+            }
+            let v = &mut self.voxel;
+            voxel_into(ch, 5, h, w, &mut v.data)?;
+            (v.c, v.h, v.w) = (5, h, w);
+            legacy_norm(&mut v.data);
+            outs.push(self.net.step(v, &mut self.states[k])?.clone());
         }
         let u: Vec<Vec<u8>> = outs
             .iter()
