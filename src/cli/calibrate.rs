@@ -25,14 +25,12 @@ pub struct CalibrateArgs {
     pub reader: ReaderArgs,
 }
 
-/// Runs `polfuse calibrate`.
-pub fn run(args: &CalibrateArgs) -> anyhow::Result<()> {
-    let mut r = args.reader.open(args.file.as_deref())?;
+/// Calibrates thresholds on a whole recording (every frame pair and the events between them).
+pub fn calibrate_pass(
+    r: &mut dyn polfuse_io::RecordingReader,
+    domain: LogDomain,
+) -> anyhow::Result<polfuse_fusion::calibration::Calibration> {
     let info = r.info().clone();
-    let domain = LogDomain {
-        offset: args.log_offset,
-        ..LogDomain::default()
-    };
     let mut cal = Calibrator::new(
         info.geometry,
         info.mosaic,
@@ -58,6 +56,18 @@ pub fn run(args: &CalibrateArgs) -> anyhow::Result<()> {
         "{}: calibration needs at least two frames",
         info.path.display()
     );
+    Ok(c)
+}
+
+/// Runs `polfuse calibrate`.
+pub fn run(args: &CalibrateArgs) -> anyhow::Result<()> {
+    let mut r = args.reader.open(args.file.as_deref())?;
+    let info = r.info().clone();
+    let domain = LogDomain {
+        offset: args.log_offset,
+        ..LogDomain::default()
+    };
+    let c = calibrate_pass(r.as_mut(), domain)?;
     let fallback = Thresholds {
         domain,
         ..Thresholds::default()

@@ -1,8 +1,11 @@
 //! `polfuse eval`: score a method on a recording with a protocol.
 
+use super::arbiter_args::ArbiterArgs;
+use super::e2p_args::E2pArgs;
 use super::filter_args::FilterArgs;
 use super::reader_args::ReaderArgs;
 use crate::eval::holdout::{self, HoldoutSettings};
+use crate::eval::truth::NetworkSetup;
 use clap::{Args, ValueEnum};
 use std::path::PathBuf;
 
@@ -41,6 +44,16 @@ pub struct EvalArgs {
     pub seed: u64,
     #[arg(long, default_value_t = 5.0)]
     pub truth_every_ms: f64,
+    /// Truth protocol: also score E2P (one step every --e2p-every-ms on the events since the last) and
+    /// the arbiter, at the samples where E2P steps.
+    #[arg(long)]
+    pub with_e2p: bool,
+    #[arg(long, default_value_t = 50.0)]
+    pub e2p_every_ms: f64,
+    #[command(flatten)]
+    pub e2p: E2pArgs,
+    #[command(flatten)]
+    pub arbiter: ArbiterArgs,
     #[command(flatten)]
     pub filter: FilterArgs,
     #[command(flatten)]
@@ -56,12 +69,24 @@ pub fn run(args: &EvalArgs) -> anyhow::Result<()> {
             !calibrate,
             "--thresholds auto is for recordings; with --protocol truth give a value or a file"
         );
+        let network = if args.with_e2p {
+            let every_us = (args.e2p_every_ms * 1000.0).round() as i64;
+            anyhow::ensure!(every_us > 0, "--e2p-every-ms must be positive");
+            Some(NetworkSetup {
+                net: args.e2p.e2p()?,
+                every_us,
+                arbiter: args.arbiter.config(),
+            })
+        } else {
+            None
+        };
         let r = crate::eval::truth::run(
             &args.scene,
             args.seconds,
             args.seed,
             &filter,
             (args.truth_every_ms * 1000.0).round() as i64,
+            network,
         )?;
         if args.json {
             println!("{}", serde_json::to_string_pretty(&r)?);
@@ -74,11 +99,28 @@ pub fn run(args: &EvalArgs) -> anyhow::Result<()> {
                 "{:<8} {:>16} {:>16} {:>10}",
                 "method", "intensity |Δln|", "AoLP (w) deg", "DoLP MAE"
             );
-            for (name, e) in [("cf", r.cf), ("frames", r.frames)] {
+            let row = |name: &str, e: crate::eval::truth::Errors| {
                 println!(
                     "{name:<8} {:>16.4} {:>16.2} {:>10.4}",
                     e.intensity_log_mae, e.aolp_weighted_mae_deg, e.dolp_mae
+                )
+            };
+            row("cf", r.cf);
+            row("frames", r.frames);
+            if let Some(n) = &r.network {
+                println!(
+                    "at the {} E2P steps (every {:.1} ms):",
+                    n.samples,
+                    n.every_us as f64 / 1e3
                 );
+                for (name, e) in [
+                    ("e2p", n.e2p),
+                    ("arbiter", n.arbiter),
+                    ("cf", n.cf),
+                    ("frames", n.frames),
+                ] {
+                    row(name, e);
+                }
             }
         }
         return Ok(());

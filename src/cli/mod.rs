@@ -1,10 +1,13 @@
 //! Command-line definitions and dispatch. One module per subcommand; [`reader_args`] holds the flags
 //! every command that reads a recording shares, validated into `polfuse_io::ReaderOptions`.
 
+pub mod arbiter_args;
 pub mod calibrate;
 pub mod convert_weights;
+pub mod e2p_args;
 pub mod eval;
 pub mod filter_args;
+pub mod fuse;
 pub mod info;
 pub mod reader_args;
 pub mod reconstruct;
@@ -26,6 +29,8 @@ pub struct Cli {
 /// The subcommands.
 #[derive(Debug, Subcommand)]
 pub enum Command {
+    /// Fuse a recording: frames, complementary filter, E2P and the arbiter, side by side.
+    Fuse(fuse::FuseArgs),
     /// Describe a recording: format, size, counts, time span, frame rate, exposure, event rates.
     Info(info::InfoArgs),
     /// Estimate ON/OFF contrast thresholds per polarizer channel and save them for `--thresholds FILE`.
@@ -59,6 +64,7 @@ pub fn init_logging(verbose: u8) {
 /// Runs a parsed command line.
 pub fn run(cli: Cli) -> anyhow::Result<()> {
     match cli.command {
+        Command::Fuse(a) => fuse::run(&a),
         Command::Info(a) => info::run(&a),
         Command::Eval(a) => eval::run(&a),
         Command::Calibrate(a) => calibrate::run(&a),

@@ -1,19 +1,18 @@
 //! `polfuse reconstruct`: polarization from the events of a recording with E2P (dense or sparse) or the
 //! Polarization FireNet baseline, streamed to .npy stacks.
 
+use super::e2p_args::E2pArgs;
 use super::reader_args::ReaderArgs;
-use crate::reconstruct::{Reconstructor, SHIPPED_E2P};
+use crate::reconstruct::Reconstructor;
 use anyhow::Context;
 use clap::{Args, ValueEnum};
 use indicatif::{ProgressBar, ProgressStyle};
-use polfuse_e2p::checkpoint::{load, load_bytes};
-use polfuse_e2p::nets::e2p::{E2p, Sparsity};
 use polfuse_e2p::nets::firenet::PolarizationFireNet;
 use polfuse_io::format::atomic::write_atomic;
 use polfuse_io::format::npy::NpyWriter;
 use polfuse_io::format::Recording;
 use polfuse_io::window::{WindowSpec, Windows};
-use std::path::{Path, PathBuf};
+use std::path::PathBuf;
 use std::time::Instant;
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
@@ -35,21 +34,11 @@ pub struct ReconstructArgs {
     pub out: PathBuf,
     #[arg(long, value_enum, default_value_t = Method::E2p)]
     pub method: Method,
-    /// Weights: torch .pth/.pth.tar or .safetensors (default for e2p: the shipped weights).
-    #[arg(long)]
-    pub weights: Option<PathBuf>,
     /// Windows: <N>ms, <N>us, <N>ev or between-frames.
     #[arg(long, default_value = "50ms")]
     pub window: WindowSpec,
-    /// Sparse E2P: skip tiles whose state moved less than this (mean |change|); 0 = dense.
-    #[arg(long, default_value_t = 0.0)]
-    pub tolerance: f32,
-    /// Sparse E2P: tiles whose voxel input moved more than this are computed (0: any event).
-    #[arg(long, default_value_t = 0.0)]
-    pub input_tolerance: f32,
-    /// Sparse E2P: computed tiles are grown by this many 16x16 tiles.
-    #[arg(long, default_value_t = 1)]
-    pub halo: usize,
+    #[command(flatten)]
+    pub e2p: E2pArgs,
     /// Start a new sequence (reset the recurrent state) every this many windows; 0 = never.
     #[arg(long, default_value_t = 0)]
     pub reset_every: usize,
@@ -74,25 +63,12 @@ pub fn run(args: &ReconstructArgs) -> anyhow::Result<()> {
         g.height
     );
     let mut net = match args.method {
-        Method::E2p => {
-            let sd = match &args.weights {
-                Some(p) => load(p).with_context(|| format!("cannot load weights {}", p.display()))?,
-                None => load_bytes(Path::new("<embedded>/data/e2p_v16_sim.safetensors"), SHIPPED_E2P)?,
-            };
-            let mut e = E2p::new(&sd)?;
-            e.sparsity = Sparsity {
-                tolerance: args.tolerance,
-                input_tolerance: args.input_tolerance,
-                halo: args.halo,
-            };
-            Reconstructor::e2p(e)
-        }
+        Method::E2p => Reconstructor::e2p(args.e2p.e2p()?),
         Method::Firenet => {
-            let p = args
-                .weights
-                .as_ref()
+            let sd = args
+                .e2p
+                .state_dict()?
                 .context("--method firenet needs --weights (firenet_1000.pth.tar)")?;
-            let sd = load(p).with_context(|| format!("cannot load weights {}", p.display()))?;
             Reconstructor::FireNet(Box::new(PolarizationFireNet::new(&sd, info.mosaic)?))
         }
     };

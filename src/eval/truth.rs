@@ -1,12 +1,13 @@
 //! Scoring against exact ground truth on simulated data: the complementary filter and the frame-only
 //! baseline (polarization of the latest frame) are compared with the simulator's truth at every truth
-//! sample after the first frame (frame times and every `truth_every_us`). Metrics follow `metrics.md`:
+//! sample after the first frame (frame times and every `truth_every_us`); with a network, E2P and the
+//! arbiter are scored at the samples where E2P steps, beside the filter and the frames at those samples. Metrics follow `metrics.md`:
 //! intensity as mean |ln(I + 1/255) − ln(I_gt + 1/255)| (full-scale units, robust across HDR), AoLP as the
 //! DoLP-weighted circular π-periodic mean absolute error in degrees, DoLP as mean absolute error.
 
-use polfuse_fusion::polarization_readout::{filter_polarization, frame_polarization};
-use polfuse_fusion::{CfConfig, ComplementaryFilter};
-use polfuse_io::{Frame, Item, PolarizationImage, StokesConvention};
+use crate::fuse::{Fuser, Method};
+use polfuse_fusion::CfConfig;
+use polfuse_io::{Item, PolarizationImage};
 use polfuse_sim::{preset, Preset, SimConfig, Simulator};
 use serde::Serialize;
 use std::f64::consts::PI;
@@ -29,6 +30,29 @@ pub struct TruthResult {
     pub events: u64,
     pub cf: Errors,
     pub frames: Errors,
+    /// With a network: the truth samples at its steps, and E2P and the arbiter scored there (with the
+    /// filter and the frames at the same samples, for a fair comparison).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub network: Option<NetworkResult>,
+}
+
+/// The scores at the network's steps.
+#[derive(Debug, Clone, Serialize)]
+pub struct NetworkResult {
+    pub samples: usize,
+    pub every_us: i64,
+    pub e2p: Errors,
+    pub arbiter: Errors,
+    pub cf: Errors,
+    pub frames: Errors,
+}
+
+/// A network to score beside the filter: E2P steps every `every_us` (on the events since its last
+/// step), and the arbiter blends it with the filter.
+pub struct NetworkSetup {
+    pub net: polfuse_e2p::nets::e2p::E2p,
+    pub every_us: i64,
+    pub arbiter: polfuse_fusion::ArbiterConfig,
 }
 
 /// The per-sample errors of `est` against `gt`.
@@ -37,7 +61,9 @@ pub fn errors(est: &PolarizationImage, gt: &PolarizationImage) -> Errors {
     let n = gt.intensity.len() as f64;
     let (mut ei, mut ed, mut ea, mut wsum) = (0.0, 0.0, 0.0, 0.0);
     for i in 0..gt.intensity.len() {
-        ei += ((est.intensity[i] as f64 + eps).ln() - (gt.intensity[i] as f64 + eps).ln()).abs();
+        // Negative intensities (not physical) score as 0.
+        let lg = |v: f32| ((v as f64).max(0.0) + eps).ln();
+        ei += (lg(est.intensity[i]) - lg(gt.intensity[i])).abs();
         ed += (est.dolp[i] as f64 - gt.dolp[i] as f64).abs();
         let d = (est.aolp[i] as f64 - gt.aolp[i] as f64 + PI / 2.0).rem_euclid(PI) - PI / 2.0;
         let w = gt.dolp[i] as f64;
@@ -51,16 +77,41 @@ pub fn errors(est: &PolarizationImage, gt: &PolarizationImage) -> Errors {
     }
 }
 
-/// Simulates `scene` for `seconds` and scores both methods every `truth_every_us`.
+/// Simulates `scene` for `seconds` and scores the methods every `truth_every_us`.
 pub fn run(
     scene: &str,
     seconds: f64,
     seed: u64,
     filter: &CfConfig,
     truth_every_us: i64,
+    network: Option<NetworkSetup>,
 ) -> anyhow::Result<TruthResult> {
     let p = preset(scene, seed, polfuse_io::SensorGeometry::DAVIS346)?;
-    run_preset(p, seconds, seed, filter, truth_every_us)
+    run_preset(p, seconds, seed, filter, truth_every_us, network)
+}
+
+#[derive(Default)]
+struct Sums {
+    sum: Errors,
+    n: usize,
+}
+
+impl Sums {
+    fn add(&mut self, e: Errors) {
+        self.sum.intensity_log_mae += e.intensity_log_mae;
+        self.sum.aolp_weighted_mae_deg += e.aolp_weighted_mae_deg;
+        self.sum.dolp_mae += e.dolp_mae;
+        self.n += 1;
+    }
+
+    fn mean(&self) -> Errors {
+        let n = self.n.max(1) as f64;
+        Errors {
+            intensity_log_mae: self.sum.intensity_log_mae / n,
+            aolp_weighted_mae_deg: self.sum.aolp_weighted_mae_deg / n,
+            dolp_mae: self.sum.dolp_mae / n,
+        }
+    }
 }
 
 /// [`run`] on a preset built by the caller (for example with other sensor settings).
@@ -70,6 +121,7 @@ pub fn run_preset(
     seed: u64,
     filter: &CfConfig,
     truth_every_us: i64,
+    network: Option<NetworkSetup>,
 ) -> anyhow::Result<TruthResult> {
     let g = polfuse_io::SensorGeometry::DAVIS346;
     let scene = p.name.clone();
@@ -81,36 +133,47 @@ pub fn run_preset(
         ..SimConfig::default()
     };
     let mut sim = Simulator::new(p.scene.as_ref(), cfg)?;
-    let mut cf = ComplementaryFilter::new(g, filter.clone())?;
-    let mut latest: Option<Frame> = None;
-    let (mut sum_cf, mut sum_fr, mut samples, mut events) = (Errors::default(), Errors::default(), 0usize, 0u64);
-    let mut scratch = Vec::new();
-    let mut failure: Option<anyhow::Error> = None;
-    let add = |s: &mut Errors, e: Errors| {
-        s.intensity_log_mae += e.intensity_log_mae;
-        s.aolp_weighted_mae_deg += e.aolp_weighted_mae_deg;
-        s.dolp_mae += e.dolp_mae;
+    let every = network.as_ref().map(|n| n.every_us);
+    let mut methods = vec![Method::Frames, Method::Cf];
+    if network.is_some() {
+        methods.extend([Method::E2p, Method::Arbiter]);
+    }
+    let (net, arbiter) = match network {
+        Some(n) => (Some(n.net), n.arbiter),
+        None => (None, Default::default()),
     };
+    let mut fuser = Fuser::new(g, filter.mosaic, &methods, filter.clone(), net, arbiter)?;
+    // All samples: [frames, cf]; network samples: [frames, cf, e2p, arbiter].
+    let (mut all, mut at_net) = ([Sums::default(), Sums::default()], [(); 4].map(|_| Sums::default()));
+    let (mut events, mut next_step) = (0u64, None::<i64>);
+    let mut failure: Option<anyhow::Error> = None;
     let run = sim.run((seconds * 1e6).round() as i64, &mut |item| {
         let step = (|| -> anyhow::Result<()> {
             match item {
                 Item::Events(b) => {
                     events += b.len() as u64;
-                    if cf.has_frame() {
-                        cf.events(&b)?;
-                    }
+                    fuser.events(&b)?;
                 }
-                Item::Frame(f) => {
-                    cf.frame(&f)?;
-                    latest = Some(f);
-                }
+                Item::Frame(f) => fuser.frame(f)?,
                 Item::Truth(t) => {
-                    let Some(f) = &latest else { return Ok(()) };
-                    let est = filter_polarization(&cf, t.timestamp_us, StokesConvention::E2p, &mut scratch)?;
-                    let base = frame_polarization(f, filter.mosaic, StokesConvention::E2p)?;
-                    add(&mut sum_cf, errors(&est, &t.image));
-                    add(&mut sum_fr, errors(&base, &t.image));
-                    samples += 1;
+                    let ts = t.timestamp_us;
+                    let step = every.is_some_and(|e| ts >= *next_step.get_or_insert(ts + e));
+                    if step {
+                        next_step = next_step.map(|n| n + every.unwrap_or(0));
+                    }
+                    let r = fuser.readout(ts, step)?;
+                    if r.images.is_empty() {
+                        return Ok(());
+                    }
+                    for (k, (_, img)) in r.images.iter().enumerate() {
+                        let e = errors(img, &t.image);
+                        if k < 2 {
+                            all[k].add(e);
+                        }
+                        if step {
+                            at_net[k].add(e);
+                        }
+                    }
                 }
             }
             Ok(())
@@ -126,19 +189,23 @@ pub fn run_preset(
         return Err(e);
     }
     run?;
+    let samples = all[1].n;
     anyhow::ensure!(samples > 0, "no truth sample after the first frame; simulate longer");
-    let avg = |s: Errors| Errors {
-        intensity_log_mae: s.intensity_log_mae / samples as f64,
-        aolp_weighted_mae_deg: s.aolp_weighted_mae_deg / samples as f64,
-        dolp_mae: s.dolp_mae / samples as f64,
-    };
     Ok(TruthResult {
         scene,
         seconds,
         seed,
         samples,
         events,
-        cf: avg(sum_cf),
-        frames: avg(sum_fr),
+        frames: all[0].mean(),
+        cf: all[1].mean(),
+        network: every.map(|every_us| NetworkResult {
+            samples: at_net[0].n,
+            every_us,
+            frames: at_net[0].mean(),
+            cf: at_net[1].mean(),
+            e2p: at_net[2].mean(),
+            arbiter: at_net[3].mean(),
+        }),
     })
 }

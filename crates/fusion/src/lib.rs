@@ -1,6 +1,7 @@
 /*!
 `polfuse-fusion`: the per-pixel complementary filter of Scheerlinck et al. (2018) on the raw PDAVIS
-mosaic, the frame-only baseline, and contrast-threshold calibration.
+mosaic, the frame-only baseline, contrast-threshold calibration, and the arbiter that blends an
+event-driven estimate (E2P) with a frame-anchored one.
 
 Main types:
 - [`ComplementaryFilter`] with [`CfConfig`] and [`AdaptiveGain`]: exact asynchronous per-event update,
@@ -8,9 +9,12 @@ Main types:
 - [`LogDomain`]: frame samples to log irradiance (ln(DN₈ + offset) − ln(exposure_ms)) and back.
 - [`Thresholds`]: ON/OFF contrast thresholds per polarizer channel or per pixel, and their JSON file.
 - [`calibration::Calibrator`]: threshold estimation per channel from frame pairs and events.
+- [`Arbiter`] with [`ArbiterConfig`]: per-macro-pixel blend weights from recent event activity and
+  frame exposure quality, blending in Stokes space.
 - [`polarization_readout`]: polarization (intensity, AoLP, DoLP) from the filter or straight from a frame.
 */
 
+pub mod arbiter;
 pub mod calibration;
 pub mod complementary_filter;
 pub mod error;
@@ -18,6 +22,7 @@ pub mod log_domain;
 pub mod polarization_readout;
 pub mod thresholds;
 
+pub use arbiter::{Arbiter, ArbiterConfig};
 pub use complementary_filter::{AdaptiveGain, CfConfig, ComplementaryFilter};
 pub use error::{Error, Result};
 pub use log_domain::LogDomain;

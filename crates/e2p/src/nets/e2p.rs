@@ -460,7 +460,8 @@ impl E2pOutput {
         }
     }
 
-    /// Physical units on the macro-pixel grid: intensity = i, AoLP = π·(a − ½) radians folded into
+    /// Physical units on the macro-pixel grid: intensity = i clamped at 0 (the raw output is
+    /// unbounded; a negative intensity is not physical), AoLP = π·(a − ½) radians folded into
     /// (−π/2, π/2], DoLP = d clamped to [0, 1]; non-finite values become 0.
     pub fn to_polarization(&self) -> polfuse_io::PolarizationImage {
         let a = self.aolp_unit();
@@ -468,7 +469,7 @@ impl E2pOutput {
         let mut img = polfuse_io::PolarizationImage::zeros(w, h);
         let finite = |v: f32| if v.is_finite() { v } else { 0.0 };
         for k in 0..w * h {
-            img.intensity[k] = finite(self.i.data[k]);
+            img.intensity[k] = finite(self.i.data[k]).max(0.0);
             let mut phi = polfuse_io::polarization::unit_to_aolp(finite(a.data[k]) as f64);
             phi = polfuse_io::polarization::aolp_of((2.0 * phi).cos(), (2.0 * phi).sin());
             img.aolp[k] = phi as f32;

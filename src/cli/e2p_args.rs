@@ -1,0 +1,50 @@
+//! Flags of the E2P network shared by `reconstruct` and `fuse`.
+
+use crate::reconstruct::SHIPPED_E2P;
+use anyhow::Context;
+use clap::Args;
+use polfuse_e2p::checkpoint::{load, load_bytes, StateDict};
+use polfuse_e2p::nets::e2p::{E2p, Sparsity};
+use std::path::{Path, PathBuf};
+
+/// Network weights and sparse execution.
+#[derive(Debug, Clone, Args)]
+pub struct E2pArgs {
+    /// Weights: torch .pth/.pth.tar or .safetensors (default for E2P: the shipped weights).
+    #[arg(long)]
+    pub weights: Option<PathBuf>,
+    /// Sparse E2P: skip tiles whose state moved less than this (mean |change|); 0 = dense.
+    #[arg(long, default_value_t = 0.0)]
+    pub tolerance: f32,
+    /// Sparse E2P: tiles whose voxel input moved more than this are computed (0: any event).
+    #[arg(long, default_value_t = 0.0)]
+    pub input_tolerance: f32,
+    /// Sparse E2P: computed tiles are grown by this many 16x16 tiles.
+    #[arg(long, default_value_t = 1)]
+    pub halo: usize,
+}
+
+impl E2pArgs {
+    /// The weights given, loaded.
+    pub fn state_dict(&self) -> anyhow::Result<Option<StateDict>> {
+        self.weights
+            .as_ref()
+            .map(|p| load(p).with_context(|| format!("cannot load weights {}", p.display())))
+            .transpose()
+    }
+
+    /// E2P with the weights given (or the shipped ones) and the sparsity settings.
+    pub fn e2p(&self) -> anyhow::Result<E2p> {
+        let sd = match self.state_dict()? {
+            Some(sd) => sd,
+            None => load_bytes(Path::new("<embedded>/data/e2p_v16_sim.safetensors"), SHIPPED_E2P)?,
+        };
+        let mut e = E2p::new(&sd)?;
+        e.sparsity = Sparsity {
+            tolerance: self.tolerance,
+            input_tolerance: self.input_tolerance,
+            halo: self.halo,
+        };
+        Ok(e)
+    }
+}

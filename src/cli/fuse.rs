@@ -1,0 +1,169 @@
+//! `polfuse fuse`: offline fusion of a recording with the frame baseline, the complementary filter, E2P
+//! and the arbiter, read out on a regular time grid and streamed to one .npy stack per method and
+//! quantity.
+
+use super::arbiter_args::ArbiterArgs;
+use super::calibrate::calibrate_pass;
+use super::e2p_args::E2pArgs;
+use super::filter_args::FilterArgs;
+use super::reader_args::ReaderArgs;
+use crate::fuse::{Fuser, Method};
+use anyhow::Context;
+use clap::Args;
+use indicatif::{ProgressBar, ProgressStyle};
+use polfuse_io::format::atomic::write_atomic;
+use polfuse_io::format::npy::NpyWriter;
+use polfuse_io::window::WindowSpec;
+use polfuse_io::Item;
+use std::path::PathBuf;
+use std::time::Instant;
+
+/// Arguments of `polfuse fuse`.
+#[derive(Debug, Args)]
+pub struct FuseArgs {
+    /// Recording (default: the embedded sample).
+    pub file: Option<PathBuf>,
+    /// Output folder: METHOD/intensity.npy, METHOD/aolp.npy (radians), METHOD/dolp.npy (F x H/2 x W/2
+    /// float32) for each method, and readouts.csv; each file written atomically.
+    #[arg(long, short)]
+    pub out: PathBuf,
+    /// Methods, comma-separated: frames, cf, e2p, arbiter.
+    #[arg(long, value_delimiter = ',', default_value = "frames,cf,e2p,arbiter")]
+    pub method: Vec<Method>,
+    /// Readout interval (<N>ms or <N>us); E2P takes one step per readout on the events since the last.
+    #[arg(long, default_value = "50ms")]
+    pub every: WindowSpec,
+    /// Stop after this many seconds of recording.
+    #[arg(long)]
+    pub seconds: Option<f64>,
+    #[command(flatten)]
+    pub arbiter: ArbiterArgs,
+    #[command(flatten)]
+    pub filter: FilterArgs,
+    #[command(flatten)]
+    pub e2p: E2pArgs,
+    #[command(flatten)]
+    pub reader: ReaderArgs,
+}
+
+/// Runs `polfuse fuse`.
+pub fn run(args: &FuseArgs) -> anyhow::Result<()> {
+    let WindowSpec::Duration(every) = args.every else {
+        anyhow::bail!("--every must be a duration such as 50ms or 20000us");
+    };
+    let mut methods = args.method.clone();
+    methods.dedup();
+    let mut reader = args.reader.open(args.file.as_deref())?;
+    let info = reader.info().clone();
+    let g = info.geometry;
+    let (mut cf, auto) = args.filter.config(info.mosaic)?;
+    if auto {
+        let mut first = args.reader.open(args.file.as_deref())?;
+        let c = calibrate_pass(first.as_mut(), cf.thresholds.domain)?;
+        cf.thresholds = c.thresholds(&cf.thresholds);
+    }
+    let needs_net = methods.iter().any(|m| matches!(m, Method::E2p | Method::Arbiter));
+    let net = if needs_net { Some(args.e2p.e2p()?) } else { None };
+    let mut fuser = Fuser::new(g, info.mosaic, &methods, cf, net, args.arbiter.config())?;
+    let (mw, mh) = (g.width as usize / 2, g.height as usize / 2);
+    let mut stacks = Vec::new();
+    for m in &methods {
+        let dir = args.out.join(m.name());
+        std::fs::create_dir_all(&dir).with_context(|| format!("cannot create {}", dir.display()))?;
+        for q in ["intensity", "aolp", "dolp"] {
+            stacks.push(NpyWriter::create(&dir.join(format!("{q}.npy")), mh, mw)?);
+        }
+    }
+    let mut csv = String::from("index,t_us,events,tiles_computed,tiles_total\n");
+    let bar = ProgressBar::new_spinner();
+    bar.set_style(ProgressStyle::with_template("{spinner} {msg} [{elapsed}]").expect("template"));
+    let started = Instant::now();
+    let mut written = 0usize;
+    let mut emit = |fuser: &mut Fuser, t: i64| -> anyhow::Result<()> {
+        let r = fuser.readout(t, true)?;
+        if r.images.is_empty() {
+            return Ok(());
+        }
+        for ((_, img), s) in r.images.iter().zip(stacks.chunks_mut(3)) {
+            s[0].push(&img.intensity)?;
+            s[1].push(&img.aolp)?;
+            s[2].push(&img.dolp)?;
+        }
+        csv += &format!("{written},{t},{},{},{}\n", r.events, r.tiles.0, r.tiles.1);
+        written += 1;
+        bar.set_message(format!("{written} readouts, up to {:.2} s", t as f64 * 1e-6));
+        bar.tick();
+        Ok(())
+    };
+    let (mut next, mut end, mut pending) = (None::<i64>, None::<i64>, false);
+    let mut last_t = i64::MIN;
+    'items: while let Some(item) = reader.next_item()? {
+        match item {
+            Item::Events(mut b) => {
+                let Some(t0) = b.first_t() else { continue };
+                let stop = *end.get_or_insert_with(|| args.seconds.map_or(i64::MAX, |s| t0 + (s * 1e6) as i64));
+                while !b.is_empty() {
+                    let nt = *next.get_or_insert(t0 + every);
+                    let head = b.split_before(nt.min(stop));
+                    if let Some(t) = head.last_t() {
+                        last_t = t;
+                        pending = true;
+                    }
+                    fuser.events(&head)?;
+                    if b.is_empty() {
+                        break;
+                    }
+                    if b.first_t().is_some_and(|t| t >= stop) {
+                        break 'items;
+                    }
+                    emit(&mut fuser, nt)?;
+                    (next, pending) = (Some(nt + every), false);
+                }
+            }
+            Item::Frame(f) => {
+                let t = f.timestamp_us;
+                let stop = *end.get_or_insert_with(|| args.seconds.map_or(i64::MAX, |s| t + (s * 1e6) as i64));
+                if t >= stop {
+                    break;
+                }
+                let mut nt = *next.get_or_insert(t + every);
+                while t >= nt {
+                    emit(&mut fuser, nt)?;
+                    nt += every;
+                }
+                next = Some(nt);
+                last_t = t;
+                fuser.frame(f)?;
+                pending = true;
+            }
+            _ => {}
+        }
+    }
+    if pending {
+        emit(&mut fuser, last_t)?;
+    }
+    bar.finish_and_clear();
+    anyhow::ensure!(
+        written > 0,
+        "{}: no readout{}",
+        info.path.display(),
+        if fuser.needs_frames() && !fuser.has_frame() {
+            " (no APS frame for frames, cf and arbiter: try --method e2p)"
+        } else {
+            ""
+        }
+    );
+    for s in stacks {
+        s.finish()?;
+    }
+    write_atomic(&args.out.join("readouts.csv"), csv.as_bytes())?;
+    println!(
+        "{}: {written} readouts every {:.1} ms -> {} ({}; {mw}x{mh}); {:.1} ms per readout",
+        info.path.display(),
+        every as f64 / 1e3,
+        args.out.display(),
+        methods.iter().map(|m| m.name()).collect::<Vec<_>>().join(", "),
+        started.elapsed().as_secs_f64() * 1e3 / written as f64
+    );
+    Ok(())
+}

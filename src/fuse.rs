@@ -1,0 +1,223 @@
+//! Offline fusion: one pass over a recording's events and frames in time order feeds the methods asked
+//! for, and a readout at any time gives each method's polarization on the macro-pixel grid:
+//! - `frames`: the latest APS frame (what a plain polarization camera gives);
+//! - `cf`: the complementary filter on the raw mosaic;
+//! - `e2p`: E2P on the events since the previous readout (one recurrent step per readout);
+//! - `arbiter`: E2P blended with the filter by the [`Arbiter`] (static, well-exposed regions fall back
+//!   to the filter, moving or badly exposed ones follow E2P).
+//!
+//! Work a method does not need is skipped: without `cf` or `arbiter` no filter runs, without `e2p` or
+//! `arbiter` no network.
+
+use crate::reconstruct::Reconstructor;
+use polfuse_e2p::nets::e2p::E2p;
+use polfuse_fusion::polarization_readout::{filter_polarization, frame_polarization};
+use polfuse_fusion::{Arbiter, ArbiterConfig, CfConfig, ComplementaryFilter};
+use polfuse_io::{EventBatch, Frame, PolarizationImage, SensorGeometry, StokesConvention};
+use std::fmt;
+use std::str::FromStr;
+
+/// A fusion method.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+pub enum Method {
+    Frames,
+    Cf,
+    E2p,
+    Arbiter,
+}
+
+impl Method {
+    pub const ALL: [Method; 4] = [Method::Frames, Method::Cf, Method::E2p, Method::Arbiter];
+
+    pub fn name(self) -> &'static str {
+        match self {
+            Method::Frames => "frames",
+            Method::Cf => "cf",
+            Method::E2p => "e2p",
+            Method::Arbiter => "arbiter",
+        }
+    }
+
+    /// Whether the method needs APS frames.
+    pub fn needs_frames(self) -> bool {
+        self != Method::E2p
+    }
+}
+
+impl fmt::Display for Method {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        f.write_str(self.name())
+    }
+}
+
+impl FromStr for Method {
+    type Err = String;
+    fn from_str(s: &str) -> Result<Self, String> {
+        Method::ALL
+            .into_iter()
+            .find(|m| m.name() == s.trim())
+            .ok_or_else(|| format!("unknown method '{s}' (frames, cf, e2p, arbiter)"))
+    }
+}
+
+/// The methods' state over one recording.
+pub struct Fuser {
+    geometry: SensorGeometry,
+    mosaic: polfuse_io::MosaicLayout,
+    methods: Vec<Method>,
+    cf: Option<ComplementaryFilter>,
+    net: Option<Reconstructor>,
+    arbiter: Option<Arbiter>,
+    latest: Option<Frame>,
+    /// Events since the previous readout (the network's next window).
+    window: EventBatch,
+    e2p_out: Option<PolarizationImage>,
+    scratch: Vec<f32>,
+    weights: Vec<f32>,
+}
+
+/// One readout: an image per requested method, in the order asked for.
+pub struct Readout {
+    pub t_us: i64,
+    pub images: Vec<(Method, PolarizationImage)>,
+    /// Events in the network's window, and its tiles computed / in all (0, 0 without a network).
+    pub events: usize,
+    pub tiles: (usize, usize),
+}
+
+impl Fuser {
+    /// `net` is needed for `e2p` and `arbiter`.
+    pub fn new(
+        geometry: SensorGeometry,
+        mosaic: polfuse_io::MosaicLayout,
+        methods: &[Method],
+        cf: CfConfig,
+        net: Option<E2p>,
+        arbiter: ArbiterConfig,
+    ) -> anyhow::Result<Self> {
+        anyhow::ensure!(!methods.is_empty(), "no method asked for");
+        let wants = |m: &[Method]| methods.iter().any(|x| m.contains(x));
+        let needs_net = wants(&[Method::E2p, Method::Arbiter]);
+        anyhow::ensure!(!needs_net || net.is_some(), "e2p and arbiter need E2P weights");
+        Ok(Self {
+            geometry,
+            mosaic,
+            methods: methods.to_vec(),
+            cf: if wants(&[Method::Cf, Method::Arbiter]) {
+                Some(ComplementaryFilter::new(geometry, cf)?)
+            } else {
+                None
+            },
+            net: if needs_net { net.map(Reconstructor::e2p) } else { None },
+            arbiter: if wants(&[Method::Arbiter]) {
+                Some(Arbiter::new(geometry, arbiter)?)
+            } else {
+                None
+            },
+            latest: None,
+            window: EventBatch::new(),
+            e2p_out: None,
+            scratch: Vec::new(),
+            weights: Vec::new(),
+        })
+    }
+
+    /// True once a frame arrived (the frame-based methods have an estimate).
+    pub fn has_frame(&self) -> bool {
+        self.latest.is_some()
+    }
+
+    /// Whether any requested method needs frames.
+    pub fn needs_frames(&self) -> bool {
+        self.methods.iter().any(|m| m.needs_frames())
+    }
+
+    /// Events in time order (after everything fed so far).
+    pub fn events(&mut self, b: &EventBatch) -> anyhow::Result<()> {
+        if let Some(cf) = &mut self.cf {
+            if cf.has_frame() {
+                cf.events(b)?;
+            }
+        }
+        if let Some(a) = &mut self.arbiter {
+            a.events(b)?;
+        }
+        if self.net.is_some() {
+            self.window.extend_from(b);
+        }
+        Ok(())
+    }
+
+    /// A frame, after the events up to its timestamp.
+    pub fn frame(&mut self, f: Frame) -> anyhow::Result<()> {
+        if let Some(cf) = &mut self.cf {
+            cf.frame(&f)?;
+        }
+        if let Some(a) = &mut self.arbiter {
+            a.frame(&f)?;
+        }
+        self.latest = Some(f);
+        Ok(())
+    }
+
+    /// Every requested method's estimate at `t` (none before the first frame when a method needs
+    /// frames). With `step_network`, the network first takes the events since its previous step;
+    /// otherwise its last output is reused.
+    pub fn readout(&mut self, t: i64, step_network: bool) -> anyhow::Result<Readout> {
+        let (mut events, mut tiles) = (0, (0, 0));
+        if let (Some(net), true) = (&mut self.net, step_network) {
+            events = self.window.len();
+            let r = net.step(&self.window, self.geometry)?;
+            self.window.clear();
+            tiles = r.tiles;
+            self.e2p_out = Some(r.image);
+        }
+        if self.needs_frames() && !self.has_frame() {
+            // Nothing to show before the first frame; the network still took its step.
+            return Ok(Readout {
+                t_us: t,
+                images: Vec::new(),
+                events,
+                tiles,
+            });
+        }
+        let cf_image = match &self.cf {
+            Some(cf) if cf.has_frame() => Some(filter_polarization(cf, t, StokesConvention::E2p, &mut self.scratch)?),
+            _ => None,
+        };
+        let (mw, mh) = self.geometry.macro_size();
+        let mut images = Vec::with_capacity(self.methods.len());
+        for &m in &self.methods {
+            let img = match m {
+                Method::Frames => match &self.latest {
+                    Some(f) => frame_polarization(f, self.mosaic, StokesConvention::E2p)?,
+                    None => anyhow::bail!("frames: no frame before {t} µs"),
+                },
+                Method::Cf => cf_image
+                    .clone()
+                    .ok_or_else(|| anyhow::anyhow!("cf: no frame before {t} µs"))?,
+                Method::E2p => self.e2p_out.clone().unwrap_or_else(|| PolarizationImage::zeros(mw, mh)),
+                Method::Arbiter => {
+                    let frame_side = cf_image
+                        .as_ref()
+                        .ok_or_else(|| anyhow::anyhow!("arbiter: no frame before {t} µs"))?;
+                    match (&self.arbiter, &self.e2p_out) {
+                        (Some(a), Some(e)) => {
+                            let mut out = PolarizationImage::zeros(mw, mh);
+                            a.blend(t, e, frame_side, &mut self.weights, &mut out)?;
+                            out
+                        }
+                        _ => frame_side.clone(),
+                    }
+                }
+            };
+            images.push((m, img));
+        }
+        Ok(Readout {
+            t_us: t,
+            images,
+            events,
+            tiles,
+        })
+    }
+}

@@ -1,0 +1,162 @@
+//! `polfuse fuse` end to end on the embedded sample (frames, complementary filter, E2P and the arbiter
+//! side by side), the arbiter against ground truth through `polfuse eval --protocol truth --with-e2p`,
+//! and clear errors for bad settings and for recordings the methods cannot use.
+
+use polfuse::io::testing::read_npy;
+use std::path::Path;
+use std::process::Command;
+
+fn polfuse() -> Command {
+    Command::new(env!("CARGO_BIN_EXE_polfuse"))
+}
+
+fn run_ok(args: &[&str], out: &Path) -> String {
+    let o = polfuse().args(args).arg("--out").arg(out).output().unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    String::from_utf8_lossy(&o.stdout).into()
+}
+
+/// (shape, intensity, aolp, dolp) of one method's folder, with the physical ranges checked.
+fn method(dir: &Path) -> (Vec<usize>, Vec<f64>, Vec<f64>, Vec<f64>) {
+    let (shape, i) = read_npy(&dir.join("intensity.npy"));
+    let (sa, a) = read_npy(&dir.join("aolp.npy"));
+    let (sd, d) = read_npy(&dir.join("dolp.npy"));
+    assert_eq!(shape[1..], [130, 173], "{}", dir.display());
+    assert_eq!((sa, sd), (shape.clone(), shape.clone()));
+    assert!(
+        i.iter().all(|v| v.is_finite() && *v >= 0.0),
+        "{}: intensity",
+        dir.display()
+    );
+    let half_pi = std::f64::consts::FRAC_PI_2 + 1e-6;
+    assert!(
+        a.iter().all(|v| v.abs() <= half_pi),
+        "{}: AoLP in radians",
+        dir.display()
+    );
+    assert!(
+        d.iter().all(|v| (0.0..=1.0).contains(v)),
+        "{}: DoLP in [0, 1]",
+        dir.display()
+    );
+    (shape, i, a, d)
+}
+
+#[test]
+fn all_methods_on_the_embedded_sample() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("fused");
+    let msg = run_ok(&["fuse", "--seconds", "0.5", "--every", "10ms"], &out);
+    assert!(msg.contains("frames, cf, e2p, arbiter"), "{msg}");
+    let csv = std::fs::read_to_string(out.join("readouts.csv")).unwrap();
+    let times: Vec<i64> = csv
+        .lines()
+        .skip(1)
+        .map(|l| l.split(',').nth(1).unwrap().parse().unwrap())
+        .collect();
+    assert!(times.len() >= 40, "{} readouts in 0.5 s at 10 ms", times.len());
+    // A regular grid, and a last readout at the last item before the cut.
+    let full = &times[..times.len() - 1];
+    assert!(full.windows(2).all(|w| w[1] - w[0] == 10_000), "{times:?}");
+    let last = times[times.len() - 1] - full[full.len() - 1];
+    assert!(last > 0 && last <= 10_000, "{times:?}");
+    let plane = 130 * 173;
+    let mut stacks = Vec::new();
+    for m in ["frames", "cf", "e2p", "arbiter"] {
+        let (shape, i, _, d) = method(&out.join(m));
+        assert_eq!(shape[0], times.len(), "{m}: one image per readout");
+        stacks.push((i, d));
+    }
+    // The frame baseline only changes with a new frame (25 fps: at most every third 10 ms readout has
+    // one); the filter moves with the events in between.
+    let changed = |v: &Vec<f64>, k: usize| v[k * plane..(k + 1) * plane] != v[(k + 1) * plane..(k + 2) * plane];
+    let n = times.len() - 1;
+    let frames_changed = (0..n).filter(|&k| changed(&stacks[0].0, k)).count();
+    let cf_changed = (0..n).filter(|&k| changed(&stacks[1].0, k)).count();
+    assert!(
+        frames_changed <= n / 2 + 1 && cf_changed == n,
+        "frames {frames_changed}, cf {cf_changed} of {n}"
+    );
+    // The arbiter lies between E2P and the filter: in Stokes space it is a convex blend, so its
+    // intensity never leaves [min, max] of the two (up to f32 rounding).
+    let (cf, e2p, arb) = (&stacks[1].0, &stacks[2].0, &stacks[3].0);
+    for k in 0..cf.len() {
+        let (lo, hi) = (cf[k].min(e2p[k]), cf[k].max(e2p[k]));
+        assert!(
+            arb[k] >= lo - 1e-5 && arb[k] <= hi + 1e-5,
+            "{k}: {} not in [{lo}, {hi}]",
+            arb[k]
+        );
+    }
+}
+
+#[test]
+fn a_single_method_runs_alone() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("cf");
+    run_ok(&["fuse", "--seconds", "0.3", "--method", "cf"], &out);
+    assert!(out.join("cf/dolp.npy").is_file());
+    for other in ["frames", "e2p", "arbiter"] {
+        assert!(!out.join(other).exists(), "{other} was not asked for");
+    }
+}
+
+#[test]
+fn the_arbiter_falls_back_to_the_filter_where_the_scene_is_static() {
+    let o = polfuse()
+        .args(["eval", "--protocol", "truth", "--scene", "static", "--seconds", "0.6"])
+        .args(["--thresholds", "0.2", "--with-e2p", "--json"])
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let v: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    let n = &v["network"];
+    assert!(n["samples"].as_u64().unwrap() >= 10, "{n}");
+    for k in ["intensity_log_mae", "aolp_weighted_mae_deg", "dolp_mae"] {
+        let (arb, cf, e2p) = (
+            n["arbiter"][k].as_f64().unwrap(),
+            n["cf"][k].as_f64().unwrap(),
+            n["e2p"][k].as_f64().unwrap(),
+        );
+        // Static: E2P forgets what it never saw move; the arbiter keeps the filter's estimate.
+        assert!(
+            arb <= 1.3 * cf && arb < 0.5 * e2p,
+            "{k}: arbiter {arb}, cf {cf}, e2p {e2p}"
+        );
+    }
+}
+
+#[test]
+fn bad_settings_and_unusable_recordings_are_clear_errors() {
+    let dir = tempfile::tempdir().unwrap();
+    let fail = |args: &[&str], want: &str| {
+        let o = polfuse()
+            .args(args)
+            .arg("--out")
+            .arg(dir.path().join("x"))
+            .output()
+            .unwrap();
+        let err = String::from_utf8_lossy(&o.stderr);
+        assert!(!o.status.success() && err.contains(want), "{args:?}: {err}");
+    };
+    fail(&["fuse", "--every", "100ev"], "--every must be a duration");
+    fail(&["fuse", "--method", "cf,bogus"], "unknown method 'bogus'");
+    // Events only (RPG text without images): the frame-based methods have nothing to anchor on.
+    let seq = dir.path().join("seq");
+    std::fs::create_dir_all(&seq).unwrap();
+    let mut text = String::from("346 260\n");
+    for k in 0..3000 {
+        text += &format!("0.{:06} {} {} {}\n", k * 100, (k * 7) % 346, (k * 13) % 260, k % 2);
+    }
+    std::fs::write(seq.join("events.txt"), text).unwrap();
+    let events = seq.join("events.txt");
+    let events = events.to_str().unwrap();
+    fail(&["fuse", events, "--method", "cf"], "no APS frame");
+    let out = dir.path().join("e2p");
+    run_ok(&["fuse", events, "--method", "e2p"], &out);
+    let (shape, ..) = method(&out.join("e2p"));
+    assert_eq!(
+        shape[0], 6,
+        "0.3 s of events at 50 ms: five full readouts and the last partial one"
+    );
+}
