@@ -104,14 +104,7 @@ impl Arbiter {
     }
 
     fn check_time(&self, t: i64, what: &'static str) -> Result<()> {
-        if t < self.t_latest {
-            return Err(Error::TimeWentBackwards {
-                what,
-                t_us: t,
-                last_us: self.t_latest,
-            });
-        }
-        Ok(())
+        crate::error::ensure_forward(what, t, self.t_latest)
     }
 
     /// Adds a batch of events (time-ordered, after everything seen so far) to the activity traces.
@@ -123,13 +116,7 @@ impl Arbiter {
         let mut prev = first;
         for i in 0..batch.len() {
             let (t, x, y) = (batch.t[i], batch.x[i], batch.y[i]);
-            if t < prev {
-                return Err(Error::TimeWentBackwards {
-                    what: "event",
-                    t_us: t,
-                    last_us: prev,
-                });
-            }
+            crate::error::ensure_forward("event", t, prev)?;
             prev = t;
             if x >= w || y >= h {
                 return Err(Error::Size(format!("event at ({x}, {y}) outside the {w}x{h} sensor")));

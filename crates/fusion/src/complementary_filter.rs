@@ -196,14 +196,7 @@ impl ComplementaryFilter {
     }
 
     fn check_time(&self, t: i64, what: &'static str) -> Result<()> {
-        if t < self.t_latest {
-            return Err(Error::TimeWentBackwards {
-                what,
-                t_us: t,
-                last_us: self.t_latest,
-            });
-        }
-        Ok(())
+        crate::error::ensure_forward(what, t, self.t_latest)
     }
 
     /// Applies time-ordered events. O(1) per event.

@@ -27,3 +27,11 @@ pub enum Error {
     #[error("{path}: {message}")]
     File { path: PathBuf, message: String },
 }
+
+/// [`Error::TimeWentBackwards`] unless `t_us` ≥ `last_us`.
+pub(crate) fn ensure_forward(what: &'static str, t_us: i64, last_us: i64) -> Result<()> {
+    if t_us < last_us {
+        return Err(Error::TimeWentBackwards { what, t_us, last_us });
+    }
+    Ok(())
+}
