@@ -13,7 +13,7 @@ use crate::reconstruct::Reconstructor;
 use polfuse_e2p::nets::e2p::E2p;
 use polfuse_fusion::polarization_readout::{filter_polarization, frame_polarization};
 use polfuse_fusion::{Arbiter, ArbiterConfig, CfConfig, ComplementaryFilter};
-use polfuse_io::{EventBatch, Frame, PolarizationImage, SensorGeometry, StokesConvention};
+use polfuse_io::{EventBatch, Frame, Item, PolarizationImage, RecordingReader, SensorGeometry, StokesConvention};
 use std::fmt;
 use std::str::FromStr;
 
@@ -77,7 +77,10 @@ pub struct Fuser {
 }
 
 /// One readout: an image per requested method, in the order asked for.
+#[derive(Debug, Clone)]
 pub struct Readout {
+    /// Position among the readouts with images (set by [`run_grid`]; 0 from [`Fuser::readout`]).
+    pub index: usize,
     pub t_us: i64,
     pub images: Vec<(Method, PolarizationImage)>,
     /// Events in the network's window, and its tiles computed / in all (0, 0 without a network).
@@ -175,6 +178,7 @@ impl Fuser {
         if self.needs_frames() && !self.has_frame() {
             // Nothing to show before the first frame; the network still took its step.
             return Ok(Readout {
+                index: 0,
                 t_us: t,
                 images: Vec::new(),
                 events,
@@ -214,10 +218,82 @@ impl Fuser {
             images.push((m, img));
         }
         Ok(Readout {
+            index: 0,
             t_us: t,
             images,
             events,
             tiles,
         })
     }
+}
+
+/// Feeds a whole recording to `fuser` in time order and reads it out every `every_us` from the first
+/// item on, plus once at the last item when anything came after the last grid time; stops after
+/// `seconds` of recording when given. Readouts with images (after the first frame where a method needs
+/// frames) go to `on`, numbered from 0. Returns how many there were.
+pub fn run_grid(
+    reader: &mut dyn RecordingReader,
+    fuser: &mut Fuser,
+    every_us: i64,
+    seconds: Option<f64>,
+    mut on: impl FnMut(Readout) -> anyhow::Result<()>,
+) -> anyhow::Result<usize> {
+    anyhow::ensure!(every_us > 0, "the readout interval must be positive, not {every_us} µs");
+    let mut written = 0usize;
+    let mut emit = |fuser: &mut Fuser, t: i64| -> anyhow::Result<()> {
+        let mut r = fuser.readout(t, true)?;
+        if r.images.is_empty() {
+            return Ok(());
+        }
+        r.index = written;
+        written += 1;
+        on(r)
+    };
+    let (mut next, mut end, mut pending) = (None::<i64>, None::<i64>, false);
+    let mut last_t = i64::MIN;
+    let stop_after = |t0: i64| seconds.map_or(i64::MAX, |s| t0.saturating_add((s * 1e6) as i64));
+    'items: while let Some(item) = reader.next_item()? {
+        match item {
+            Item::Events(mut b) => {
+                let Some(t0) = b.first_t() else { continue };
+                let stop = *end.get_or_insert_with(|| stop_after(t0));
+                while !b.is_empty() {
+                    let nt = *next.get_or_insert(t0 + every_us);
+                    let head = b.split_before(nt.min(stop));
+                    if let Some(t) = head.last_t() {
+                        (last_t, pending) = (t, true);
+                    }
+                    fuser.events(&head)?;
+                    if b.is_empty() {
+                        break;
+                    }
+                    if b.first_t().is_some_and(|t| t >= stop) {
+                        break 'items;
+                    }
+                    emit(fuser, nt)?;
+                    (next, pending) = (Some(nt + every_us), false);
+                }
+            }
+            Item::Frame(f) => {
+                let t = f.timestamp_us;
+                let stop = *end.get_or_insert_with(|| stop_after(t));
+                if t >= stop {
+                    break;
+                }
+                let mut nt = *next.get_or_insert(t + every_us);
+                while t >= nt {
+                    emit(fuser, nt)?;
+                    nt += every_us;
+                }
+                next = Some(nt);
+                fuser.frame(f)?;
+                (last_t, pending) = (t, true);
+            }
+            _ => {}
+        }
+    }
+    if pending {
+        emit(fuser, last_t)?;
+    }
+    Ok(written)
 }

@@ -7,14 +7,13 @@ use super::calibrate::calibrate_pass;
 use super::e2p_args::E2pArgs;
 use super::filter_args::FilterArgs;
 use super::reader_args::ReaderArgs;
-use crate::fuse::{Fuser, Method};
+use crate::fuse::{run_grid, Fuser, Method};
 use anyhow::Context;
 use clap::Args;
 use indicatif::{ProgressBar, ProgressStyle};
 use polfuse_io::format::atomic::write_atomic;
 use polfuse_io::format::npy::NpyWriter;
 use polfuse_io::window::WindowSpec;
-use polfuse_io::Item;
 use std::path::PathBuf;
 use std::time::Instant;
 
@@ -78,70 +77,17 @@ pub fn run(args: &FuseArgs) -> anyhow::Result<()> {
     let bar = ProgressBar::new_spinner();
     bar.set_style(ProgressStyle::with_template("{spinner} {msg} [{elapsed}]").expect("template"));
     let started = Instant::now();
-    let mut written = 0usize;
-    let mut emit = |fuser: &mut Fuser, t: i64| -> anyhow::Result<()> {
-        let r = fuser.readout(t, true)?;
-        if r.images.is_empty() {
-            return Ok(());
-        }
+    let written = run_grid(reader.as_mut(), &mut fuser, every, args.seconds, |r| {
         for ((_, img), s) in r.images.iter().zip(stacks.chunks_mut(3)) {
             s[0].push(&img.intensity)?;
             s[1].push(&img.aolp)?;
             s[2].push(&img.dolp)?;
         }
-        csv += &format!("{written},{t},{},{},{}\n", r.events, r.tiles.0, r.tiles.1);
-        written += 1;
-        bar.set_message(format!("{written} readouts, up to {:.2} s", t as f64 * 1e-6));
+        csv += &format!("{},{},{},{},{}\n", r.index, r.t_us, r.events, r.tiles.0, r.tiles.1);
+        bar.set_message(format!("{} readouts, up to {:.2} s", r.index + 1, r.t_us as f64 * 1e-6));
         bar.tick();
         Ok(())
-    };
-    let (mut next, mut end, mut pending) = (None::<i64>, None::<i64>, false);
-    let mut last_t = i64::MIN;
-    'items: while let Some(item) = reader.next_item()? {
-        match item {
-            Item::Events(mut b) => {
-                let Some(t0) = b.first_t() else { continue };
-                let stop = *end.get_or_insert_with(|| args.seconds.map_or(i64::MAX, |s| t0 + (s * 1e6) as i64));
-                while !b.is_empty() {
-                    let nt = *next.get_or_insert(t0 + every);
-                    let head = b.split_before(nt.min(stop));
-                    if let Some(t) = head.last_t() {
-                        last_t = t;
-                        pending = true;
-                    }
-                    fuser.events(&head)?;
-                    if b.is_empty() {
-                        break;
-                    }
-                    if b.first_t().is_some_and(|t| t >= stop) {
-                        break 'items;
-                    }
-                    emit(&mut fuser, nt)?;
-                    (next, pending) = (Some(nt + every), false);
-                }
-            }
-            Item::Frame(f) => {
-                let t = f.timestamp_us;
-                let stop = *end.get_or_insert_with(|| args.seconds.map_or(i64::MAX, |s| t + (s * 1e6) as i64));
-                if t >= stop {
-                    break;
-                }
-                let mut nt = *next.get_or_insert(t + every);
-                while t >= nt {
-                    emit(&mut fuser, nt)?;
-                    nt += every;
-                }
-                next = Some(nt);
-                last_t = t;
-                fuser.frame(f)?;
-                pending = true;
-            }
-            _ => {}
-        }
-    }
-    if pending {
-        emit(&mut fuser, last_t)?;
-    }
+    })?;
     bar.finish_and_clear();
     anyhow::ensure!(
         written > 0,

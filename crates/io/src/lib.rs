@@ -16,6 +16,7 @@ Conventions (see `docs/conventions.md` of the shared reference): top-left origin
 timestamps, frames stamped at mid-exposure.
 */
 
+pub mod display;
 pub mod error;
 pub mod event;
 pub mod format;
