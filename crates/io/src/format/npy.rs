@@ -1,10 +1,10 @@
-//! A streaming NumPy `.npy` writer for stacks of float32 images (F × H × W, little-endian, C order):
+//! NumPy `.npy` stacks of float32 images (F × H × W, little-endian, C order). The writer streams:
 //! frames are appended as they come, so memory stays bounded, and the header, written with room for
 //! any frame count, gets the final count at `finish`. The file is atomic: it appears only when
-//! finished.
+//! finished. [`read_stack`] reads such a stack back (what `polfuse fuse` and `reconstruct` write).
 
 use super::atomic::AtomicFile;
-use crate::error::{Error, Result};
+use crate::error::{Error, Position, Result};
 use std::path::Path;
 
 /// Header length including magic and length fields: a multiple of 64 as the format recommends.
@@ -50,6 +50,111 @@ impl NpyWriter {
     }
 }
 
+/// A float32 F × H × W stack read from disk.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Stack {
+    pub frames: usize,
+    pub h: usize,
+    pub w: usize,
+    pub data: Vec<f32>,
+}
+
+impl Stack {
+    /// Frame `k` (h·w values).
+    pub fn frame(&self, k: usize) -> &[f32] {
+        &self.data[k * self.h * self.w..(k + 1) * self.h * self.w]
+    }
+}
+
+/// Reads a little-endian float32 C-order `.npy` of 3 dimensions (format versions 1 to 3).
+pub fn read_stack(path: &Path) -> Result<Stack> {
+    let b = std::fs::read(path).map_err(|e| Error::io(path, "read", e))?;
+    let at = |o: usize| Position::Byte(o as u64);
+    if b.len() < 10 || &b[..6] != b"\x93NUMPY" {
+        return Err(Error::corrupt(
+            path,
+            at(0),
+            "the .npy magic \\x93NUMPY",
+            format!("{:?}", &b[..b.len().min(6)]),
+        ));
+    }
+    let (len, start): (usize, usize) = match b[6] {
+        1 => (u16::from_le_bytes([b[8], b[9]]) as usize, 10),
+        2 | 3 if b.len() >= 12 => (u32::from_le_bytes([b[8], b[9], b[10], b[11]]) as usize, 12),
+        v => {
+            return Err(Error::Unsupported {
+                path: path.into(),
+                what: format!(".npy format version {v}"),
+            })
+        }
+    };
+    let end = start
+        .checked_add(len)
+        .filter(|&e| e <= b.len())
+        .ok_or_else(|| Error::truncated(path, at(start), format!("a header of {len} bytes")))?;
+    let head = String::from_utf8_lossy(&b[start..end]);
+    let field = |key: &str| -> Option<String> {
+        let i = head.find(&format!("'{key}'"))? + key.len() + 2;
+        let rest = head[i..].trim_start().strip_prefix(':')?.trim_start();
+        Some(rest.to_string())
+    };
+    let descr = field("descr").unwrap_or_default();
+    if !descr.starts_with("'<f4'") {
+        return Err(Error::corrupt(
+            path,
+            at(start),
+            "descr '<f4' (little-endian float32)",
+            descr.chars().take(12).collect::<String>(),
+        ));
+    }
+    if field("fortran_order").is_none_or(|f| !f.starts_with("False")) {
+        return Err(Error::Unsupported {
+            path: path.into(),
+            what: "Fortran-order arrays".into(),
+        });
+    }
+    let shape = field("shape").unwrap_or_default();
+    let dims: Vec<usize> = shape
+        .strip_prefix('(')
+        .and_then(|s| s.split(')').next())
+        .map(|s| {
+            s.split(',')
+                .filter(|d| !d.trim().is_empty())
+                .filter_map(|d| d.trim().parse().ok())
+                .collect()
+        })
+        .unwrap_or_default();
+    let [frames, h, w] = dims[..] else {
+        return Err(Error::corrupt(
+            path,
+            at(start),
+            "a shape of 3 dimensions (F, H, W)",
+            shape.chars().take(40).collect::<String>(),
+        ));
+    };
+    let n = frames.checked_mul(h).and_then(|v| v.checked_mul(w)).ok_or_else(|| {
+        Error::corrupt(
+            path,
+            at(start),
+            "a shape that fits in memory",
+            format!("({frames}, {h}, {w})"),
+        )
+    })?;
+    let body = &b[end..];
+    if body.len() / 4 < n {
+        return Err(Error::truncated(
+            path,
+            at(end + body.len() / 4 * 4),
+            format!("{n} float32 values ({frames}x{h}x{w}), found {}", body.len() / 4),
+        ));
+    }
+    let data = body[..n * 4]
+        .chunks_exact(4)
+        .map(|c| f32::from_le_bytes([c[0], c[1], c[2], c[3]]))
+        .collect();
+    Ok(Stack { frames, h, w, data })
+}
+
 fn header(frames: u64, h: usize, w: usize) -> Vec<u8> {
     let dict = format!("{{'descr': '<f4', 'fortran_order': False, 'shape': ({frames}, {h}, {w}), }}");
     let mut b = b"\x93NUMPY\x01\x00".to_vec();
@@ -82,5 +187,33 @@ mod tests {
             vec![0.0, 1.0, 2.0, 3.0, 4.0, 5.5, -1.0, -1.0, -1.0, -1.0, -1.0, -1.0]
         );
         assert_eq!(std::fs::read(&p).unwrap().len(), HEADER + 12 * 4);
+        let s = read_stack(&p).unwrap();
+        assert_eq!((s.frames, s.h, s.w), (2, 2, 3));
+        assert_eq!(s.frame(1), &[-1.0; 6]);
+    }
+
+    #[test]
+    fn bad_stacks_are_clear_errors() {
+        let dir = tempfile::tempdir().unwrap();
+        let p = dir.path().join("x.npy");
+        let mut w = NpyWriter::create(&p, 2, 2).unwrap();
+        w.push(&[1.0; 4]).unwrap();
+        w.finish().unwrap();
+        let good = std::fs::read(&p).unwrap();
+        let cut = dir.path().join("cut.npy");
+        std::fs::write(&cut, &good[..good.len() - 3]).unwrap();
+        let e = read_stack(&cut).unwrap_err().to_string();
+        assert!(
+            e.contains("cut.npy") && e.contains("truncated") && e.contains("4 float32"),
+            "{e}"
+        );
+        let f8 = dir.path().join("f8.npy");
+        let mut bad = good.clone();
+        let at = bad.windows(3).position(|w| w == b"<f4").unwrap();
+        bad[at + 2] = b'8';
+        std::fs::write(&f8, &bad).unwrap();
+        assert!(read_stack(&f8).unwrap_err().to_string().contains("float32"));
+        std::fs::write(&f8, b"not numpy").unwrap();
+        assert!(read_stack(&f8).unwrap_err().to_string().contains("magic"));
     }
 }

@@ -1,0 +1,60 @@
+//! Live fusion for the viewer: a worker thread runs every method over a recording (`run_grid`) and
+//! sends each readout to the interface as it is made.
+
+use polfuse::cli::e2p_args::E2pArgs;
+use polfuse::cli::reader_args::ReaderArgs;
+use polfuse::fuse::{run_grid, Fuser, Method, Readout};
+use polfuse_fusion::{ArbiterConfig, CfConfig};
+use std::path::PathBuf;
+use std::sync::mpsc::{channel, Receiver};
+
+/// What the worker reports.
+pub enum Message {
+    Readout(Box<Readout>),
+    /// The recording is done, after this many readouts.
+    Done(usize),
+    Failed(String),
+}
+
+/// Starts fusing `file` (or the embedded sample) in the background; `wake` is called after each message
+/// (to repaint the interface). The worker stops when the receiver is dropped.
+pub fn start(
+    file: Option<PathBuf>,
+    reader: ReaderArgs,
+    e2p: E2pArgs,
+    every_us: i64,
+    wake: impl Fn() + Send + 'static,
+) -> Receiver<Message> {
+    let (tx, rx) = channel();
+    std::thread::spawn(move || {
+        let run = || -> anyhow::Result<usize> {
+            let mut r = reader.open(file.as_deref())?;
+            let info = r.info().clone();
+            let cf = CfConfig {
+                mosaic: info.mosaic,
+                ..CfConfig::default()
+            };
+            let mut fuser = Fuser::new(
+                info.geometry,
+                info.mosaic,
+                &Method::ALL,
+                cf,
+                Some(e2p.e2p()?),
+                ArbiterConfig::default(),
+            )?;
+            run_grid(r.as_mut(), &mut fuser, every_us, None, |readout| {
+                tx.send(Message::Readout(Box::new(readout)))
+                    .map_err(|_| anyhow::anyhow!("the viewer closed"))?;
+                wake();
+                Ok(())
+            })
+        };
+        let msg = match run() {
+            Ok(n) => Message::Done(n),
+            Err(e) => Message::Failed(format!("{e:#}")),
+        };
+        let _ = tx.send(msg);
+        wake();
+    });
+    rx
+}

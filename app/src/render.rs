@@ -1,0 +1,56 @@
+//! What the viewer draws for one estimate: intensity grey, AoLP through HSV with low-DoLP pixels black,
+//! DoLP through HOT (`polfuse_io::display`), as RGB bytes ready for a texture.
+
+use polfuse_io::display::{aolp_rgb, dolp_rgb, intensity_rgb};
+use polfuse_io::PolarizationImage;
+
+/// Display settings.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Settings {
+    /// Intensity is multiplied by this before clipping to [0, 1].
+    pub gain: f64,
+    /// AoLP pixels whose DoLP is below this are black.
+    pub mask: f64,
+}
+
+impl Default for Settings {
+    fn default() -> Self {
+        Self {
+            gain: 1.0,
+            mask: polfuse_io::display::AOLP_MASK,
+        }
+    }
+}
+
+/// The quantities shown for each method, in column order.
+pub const QUANTITIES: [&str; 3] = ["intensity", "AoLP", "DoLP"];
+
+/// Intensity, AoLP and DoLP of `img` as packed RGB bytes (width·height·3 each).
+pub fn render(img: &PolarizationImage, s: &Settings) -> [Vec<u8>; 3] {
+    let pack = |v: Vec<[u8; 3]>| v.into_iter().flatten().collect::<Vec<u8>>();
+    [
+        pack(intensity_rgb(img, s.gain)),
+        pack(aolp_rgb(img, s.mask)),
+        pack(dolp_rgb(img)),
+    ]
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn three_rgb_images_of_the_macro_grid() {
+        let mut img = PolarizationImage::zeros(4, 2);
+        img.intensity[0] = 0.5;
+        img.dolp[1] = 1.0;
+        let out = render(&img, &Settings { gain: 2.0, mask: 0.35 });
+        for o in &out {
+            assert_eq!(o.len(), 4 * 2 * 3);
+        }
+        assert_eq!(&out[0][..3], &[255, 255, 255], "gain 2 saturates 0.5");
+        assert_eq!(&out[1][..3], &[0, 0, 0], "DoLP 0 masks the AoLP");
+        assert_ne!(&out[1][3..6], &[0, 0, 0], "DoLP 1 shows it");
+        assert_eq!(&out[2][3..6], &[255, 255, 255], "DoLP 1 is white in HOT");
+    }
+}

@@ -1,0 +1,150 @@
+//! The window: a control bar (source, progress, time slider, follow-live, intensity gain, AoLP mask) over
+//! a grid with one row per method (frames, complementary filter, E2P, arbiter) and one column per
+//! quantity (intensity, AoLP, DoLP). Textures are redrawn only when the readout or a setting changes.
+
+use crate::live::Message;
+use crate::render::{render, Settings, QUANTITIES};
+use crate::timeline::Timeline;
+use eframe::egui;
+use std::sync::mpsc::Receiver;
+
+pub struct Viewer {
+    title: String,
+    timeline: Timeline,
+    live: Option<Receiver<Message>>,
+    status: String,
+    /// Run index shown, and whether to jump to each new readout.
+    shown: usize,
+    follow: bool,
+    settings: Settings,
+    /// Textures per (method row, quantity), and what they show.
+    textures: Vec<[Option<egui::TextureHandle>; 3]>,
+    drawn: Option<(usize, Settings)>,
+}
+
+impl Viewer {
+    pub fn new(title: String, timeline: Timeline, live: Option<Receiver<Message>>) -> Self {
+        let status = match (&live, timeline.range()) {
+            (Some(_), _) => "fusing…".to_string(),
+            (None, Some((a, b))) => format!("{} readouts", b - a + 1),
+            (None, None) => "empty".to_string(),
+        };
+        Self {
+            title,
+            timeline,
+            live,
+            status,
+            shown: 0,
+            follow: true,
+            settings: Settings::default(),
+            textures: Vec::new(),
+            drawn: None,
+        }
+    }
+
+    fn receive(&mut self) {
+        let Some(rx) = &self.live else { return };
+        while let Ok(m) = rx.try_recv() {
+            match m {
+                Message::Readout(r) => {
+                    self.status = format!("fusing… {:.2} s", r.t_us as f64 * 1e-6);
+                    self.timeline.push(*r);
+                }
+                Message::Done(n) => {
+                    self.status = if n == 0 {
+                        "done: no readout (the frame-based methods need APS frames)".into()
+                    } else {
+                        format!("done: {n} readouts")
+                    };
+                }
+                Message::Failed(e) => self.status = format!("failed: {e}"),
+            }
+        }
+        if let (true, Some((_, last))) = (self.follow, self.timeline.range()) {
+            self.shown = last;
+        }
+    }
+
+    fn redraw(&mut self, ctx: &egui::Context) {
+        let Some(r) = self.timeline.get(self.shown) else { return };
+        if self.drawn == Some((self.shown, self.settings)) {
+            return;
+        }
+        self.textures.resize_with(r.images.len(), Default::default);
+        for (row, (m, img)) in r.images.iter().enumerate() {
+            for (q, rgb) in render(img, &self.settings).into_iter().enumerate() {
+                let image = egui::ColorImage::from_rgb([img.width, img.height], &rgb);
+                let options = egui::TextureOptions::NEAREST;
+                match &mut self.textures[row][q] {
+                    Some(t) => t.set(image, options),
+                    slot => *slot = Some(ctx.load_texture(format!("{m}-{}", QUANTITIES[q]), image, options)),
+                }
+            }
+        }
+        self.drawn = Some((self.shown, self.settings));
+    }
+}
+
+impl eframe::App for Viewer {
+    fn ui(&mut self, ui: &mut egui::Ui, _frame: &mut eframe::Frame) {
+        self.receive();
+        let ctx = ui.ctx().clone();
+        egui::Panel::top("controls").show(ui, |ui| {
+            ui.horizontal(|ui| {
+                ui.strong(&self.title);
+                ui.label(&self.status);
+            });
+            ui.horizontal(|ui| {
+                if let Some((first, last)) = self.timeline.range() {
+                    let slider = egui::Slider::new(&mut self.shown, first..=last).text("readout");
+                    if ui.add(slider).changed() {
+                        self.follow = self.shown == last;
+                    }
+                    ui.checkbox(&mut self.follow, "follow");
+                    if let Some(r) = self.timeline.get(self.shown) {
+                        ui.label(format!("t = {:.3} s, {} events", r.t_us as f64 * 1e-6, r.events));
+                    }
+                }
+                ui.separator();
+                ui.add(
+                    egui::Slider::new(&mut self.settings.gain, 0.25..=8.0)
+                        .logarithmic(true)
+                        .text("gain"),
+                );
+                ui.add(egui::Slider::new(&mut self.settings.mask, 0.0..=1.0).text("AoLP mask (DoLP)"));
+            });
+        });
+        self.redraw(&ctx);
+        egui::CentralPanel::default().show(ui, |ui| {
+            let Some(r) = self.timeline.get(self.shown) else {
+                ui.label("waiting for the first readout…");
+                return;
+            };
+            let names: Vec<String> = r.images.iter().map(|(m, _)| m.to_string()).collect();
+            let (w, h) = r.images.first().map_or((1, 1), |(_, i)| (i.width, i.height));
+            let label_w = 70.0;
+            let cell_w = ((ui.available_width() - label_w) / 3.0 - 8.0).max(32.0);
+            let rows = names.len().max(1) as f32;
+            let cell_h = ((ui.available_height() - 24.0) / rows - 8.0).max(24.0);
+            let scale = (cell_w / w as f32).min(cell_h / h as f32);
+            let size = egui::vec2(w as f32 * scale, h as f32 * scale);
+            egui::Grid::new("estimates").spacing([6.0, 6.0]).show(ui, |ui| {
+                ui.label("");
+                for q in QUANTITIES {
+                    ui.strong(q);
+                }
+                ui.end_row();
+                for (row, name) in names.iter().enumerate() {
+                    ui.strong(name);
+                    for tex in self.textures.get(row).into_iter().flatten().flatten() {
+                        ui.add(
+                            egui::Image::from_texture(egui::load::SizedTexture::from_handle(tex))
+                                .fit_to_exact_size(size),
+                        );
+                    }
+                    ui.end_row();
+                }
+            });
+        });
+    }
+}
