@@ -16,6 +16,7 @@ use polfuse_fusion::{Arbiter, ArbiterConfig, CfConfig, ComplementaryFilter};
 use polfuse_io::{EventBatch, Frame, Item, PolarizationImage, RecordingReader, SensorGeometry, StokesConvention};
 use std::fmt;
 use std::str::FromStr;
+use std::time::{Duration, Instant};
 
 /// A fusion method.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
@@ -60,6 +61,31 @@ impl FromStr for Method {
     }
 }
 
+/// Time spent in each part of the fusion, for run time against error.
+#[derive(Debug, Clone, Copy, Default)]
+pub struct Costs {
+    /// Frame baseline: polarization of the latest frame at each readout.
+    pub frames: Duration,
+    /// Complementary filter: events, frames and readouts.
+    pub filter: Duration,
+    /// E2P: voxel grids and steps.
+    pub network: Duration,
+    /// The arbiter's own work: activity traces, frame quality, blending.
+    pub arbiter: Duration,
+}
+
+impl Costs {
+    /// What a method costs on its own (the arbiter needs the filter and the network).
+    pub fn of(&self, m: Method) -> Duration {
+        match m {
+            Method::Frames => self.frames,
+            Method::Cf => self.filter,
+            Method::E2p => self.network,
+            Method::Arbiter => self.filter + self.network + self.arbiter,
+        }
+    }
+}
+
 /// The methods' state over one recording.
 pub struct Fuser {
     geometry: SensorGeometry,
@@ -74,6 +100,7 @@ pub struct Fuser {
     e2p_out: Option<PolarizationImage>,
     scratch: Vec<f32>,
     weights: Vec<f32>,
+    costs: Costs,
 }
 
 /// One readout: an image per requested method, in the order asked for.
@@ -122,12 +149,18 @@ impl Fuser {
             e2p_out: None,
             scratch: Vec::new(),
             weights: Vec::new(),
+            costs: Costs::default(),
         })
     }
 
     /// True once a frame arrived (the frame-based methods have an estimate).
     pub fn has_frame(&self) -> bool {
         self.latest.is_some()
+    }
+
+    /// Time spent so far, per part.
+    pub fn costs(&self) -> Costs {
+        self.costs
     }
 
     /// Whether any requested method needs frames.
@@ -139,14 +172,20 @@ impl Fuser {
     pub fn events(&mut self, b: &EventBatch) -> anyhow::Result<()> {
         if let Some(cf) = &mut self.cf {
             if cf.has_frame() {
+                let t = Instant::now();
                 cf.events(b)?;
+                self.costs.filter += t.elapsed();
             }
         }
         if let Some(a) = &mut self.arbiter {
+            let t = Instant::now();
             a.events(b)?;
+            self.costs.arbiter += t.elapsed();
         }
         if self.net.is_some() {
+            let t = Instant::now();
             self.window.extend_from(b);
+            self.costs.network += t.elapsed();
         }
         Ok(())
     }
@@ -154,10 +193,14 @@ impl Fuser {
     /// A frame, after the events up to its timestamp.
     pub fn frame(&mut self, f: Frame) -> anyhow::Result<()> {
         if let Some(cf) = &mut self.cf {
+            let t = Instant::now();
             cf.frame(&f)?;
+            self.costs.filter += t.elapsed();
         }
         if let Some(a) = &mut self.arbiter {
+            let t = Instant::now();
             a.frame(&f)?;
+            self.costs.arbiter += t.elapsed();
         }
         self.latest = Some(f);
         Ok(())
@@ -170,7 +213,9 @@ impl Fuser {
         let (mut events, mut tiles) = (0, (0, 0));
         if let (Some(net), true) = (&mut self.net, step_network) {
             events = self.window.len();
+            let started = Instant::now();
             let r = net.step(&self.window, self.geometry)?;
+            self.costs.network += started.elapsed();
             self.window.clear();
             tiles = r.tiles;
             self.e2p_out = Some(r.image);
@@ -185,16 +230,23 @@ impl Fuser {
                 tiles,
             });
         }
+        let started = Instant::now();
         let cf_image = match &self.cf {
             Some(cf) if cf.has_frame() => Some(filter_polarization(cf, t, StokesConvention::E2p, &mut self.scratch)?),
             _ => None,
         };
+        self.costs.filter += started.elapsed();
         let (mw, mh) = self.geometry.macro_size();
         let mut images = Vec::with_capacity(self.methods.len());
         for &m in &self.methods {
             let img = match m {
                 Method::Frames => match &self.latest {
-                    Some(f) => frame_polarization(f, self.mosaic, StokesConvention::E2p)?,
+                    Some(f) => {
+                        let started = Instant::now();
+                        let img = frame_polarization(f, self.mosaic, StokesConvention::E2p)?;
+                        self.costs.frames += started.elapsed();
+                        img
+                    }
                     None => anyhow::bail!("frames: no frame before {t} µs"),
                 },
                 Method::Cf => cf_image
@@ -207,8 +259,10 @@ impl Fuser {
                         .ok_or_else(|| anyhow::anyhow!("arbiter: no frame before {t} µs"))?;
                     match (&self.arbiter, &self.e2p_out) {
                         (Some(a), Some(e)) => {
+                            let started = Instant::now();
                             let mut out = PolarizationImage::zeros(mw, mh);
                             a.blend(t, e, frame_side, &mut self.weights, &mut out)?;
+                            self.costs.arbiter += started.elapsed();
                             out
                         }
                         _ => frame_side.clone(),

@@ -96,12 +96,25 @@ pub fn run(args: &EvalArgs) -> anyhow::Result<()> {
                 r.scene, r.seconds, r.seed, r.samples, r.events
             );
             println!(
-                "{:<8} {:>16} {:>16} {:>10}",
-                "method", "intensity |Δln|", "AoLP (w) deg", "DoLP MAE"
+                "{:<8} {:>16} {:>16} {:>10} {:>16}",
+                "method", "intensity |Δln|", "AoLP (w) deg", "DoLP MAE", "compute ms / s"
+            );
+            println!(
+                "(compute: ms per second of recording, with readouts every {} ms{})",
+                args.truth_every_ms,
+                if args.with_e2p {
+                    format!(" and E2P every {} ms", args.e2p_every_ms)
+                } else {
+                    String::new()
+                }
             );
             let row = |name: &str, e: crate::eval::truth::Errors| {
+                let cost = r
+                    .compute_ms_per_s
+                    .get(name)
+                    .map_or(String::new(), |c| format!("{c:.1}"));
                 println!(
-                    "{name:<8} {:>16.4} {:>16.2} {:>10.4}",
+                    "{name:<8} {:>16.4} {:>16.2} {:>10.4} {cost:>16}",
                     e.intensity_log_mae, e.aolp_weighted_mae_deg, e.dolp_mae
                 )
             };

@@ -30,6 +30,9 @@ pub struct TruthResult {
     pub events: u64,
     pub cf: Errors,
     pub frames: Errors,
+    /// Compute time per second of recording, ms, of each method scored (the arbiter's includes the
+    /// filter and the network it needs).
+    pub compute_ms_per_s: std::collections::BTreeMap<String, f64>,
     /// With a network: the truth samples at its steps, and E2P and the arbiter scored there (with the
     /// filter and the frames at the same samples, for a fair comparison).
     #[serde(skip_serializing_if = "Option::is_none")]
@@ -191,6 +194,11 @@ pub fn run_preset(
     run?;
     let samples = all[1].n;
     anyhow::ensure!(samples > 0, "no truth sample after the first frame; simulate longer");
+    let costs = fuser.costs();
+    let compute_ms_per_s = methods
+        .iter()
+        .map(|&m| (m.name().to_string(), costs.of(m).as_secs_f64() * 1e3 / seconds))
+        .collect();
     Ok(TruthResult {
         scene,
         seconds,
@@ -199,6 +207,7 @@ pub fn run_preset(
         events,
         frames: all[0].mean(),
         cf: all[1].mean(),
+        compute_ms_per_s,
         network: every.map(|every_us| NetworkResult {
             samples: at_net[0].n,
             every_us,
