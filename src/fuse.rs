@@ -126,6 +126,10 @@ impl Fuser {
         arbiter: ArbiterConfig,
     ) -> anyhow::Result<Self> {
         anyhow::ensure!(!methods.is_empty(), "no method asked for");
+        anyhow::ensure!(
+            matches!(mosaic, polfuse_io::MosaicLayout::Polarized(_)),
+            "polarization needs a polarized mosaic, and this one is 'none' (a plain DAVIS; --mosaic overrides)"
+        );
         let wants = |m: &[Method]| methods.iter().any(|x| m.contains(x));
         let needs_net = wants(&[Method::E2p, Method::Arbiter]);
         anyhow::ensure!(!needs_net || net.is_some(), "e2p and arbiter need E2P weights");

@@ -63,7 +63,8 @@ pub fn run(args: &FuseArgs) -> anyhow::Result<()> {
     }
     let needs_net = methods.iter().any(|m| matches!(m, Method::E2p | Method::Arbiter));
     let net = if needs_net { Some(args.e2p.e2p()?) } else { None };
-    let mut fuser = Fuser::new(g, info.mosaic, &methods, cf, net, args.arbiter.config())?;
+    let mut fuser = Fuser::new(g, info.mosaic, &methods, cf, net, args.arbiter.config())
+        .with_context(|| info.path.display().to_string())?;
     let (mw, mh) = (g.width as usize / 2, g.height as usize / 2);
     let mut stacks = Vec::new();
     for m in &methods {
