@@ -2,6 +2,7 @@
 //! every command that reads a recording shares, validated into `polfuse_io::ReaderOptions`.
 
 pub mod arbiter_args;
+pub mod bench;
 pub mod calibrate;
 pub mod convert_weights;
 pub mod e2p_args;
@@ -29,6 +30,8 @@ pub struct Cli {
 /// The subcommands.
 #[derive(Debug, Subcommand)]
 pub enum Command {
+    /// Run time against error of every method on simulated presets with exact ground truth.
+    Bench(bench::BenchArgs),
     /// Fuse a recording: frames, complementary filter, E2P and the arbiter, side by side.
     Fuse(fuse::FuseArgs),
     /// Describe a recording: format, size, counts, time span, frame rate, exposure, event rates.
@@ -64,6 +67,7 @@ pub fn init_logging(verbose: u8) {
 /// Runs a parsed command line.
 pub fn run(cli: Cli) -> anyhow::Result<()> {
     match cli.command {
+        Command::Bench(a) => bench::run(&a),
         Command::Fuse(a) => fuse::run(&a),
         Command::Info(a) => info::run(&a),
         Command::Eval(a) => eval::run(&a),

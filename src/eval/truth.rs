@@ -1,6 +1,7 @@
 //! Scoring against exact ground truth on simulated data: the complementary filter and the frame-only
-//! baseline (polarization of the latest frame) are compared with the simulator's truth at every truth
-//! sample after the first frame (frame times and every `truth_every_us`); with a network, E2P and the
+//! baseline (polarization of the latest frame) are compared with the simulator's truth every
+//! `truth_every_us` after the first frame (not at the extra samples the simulator gives at frame times,
+//! where the frames would be favoured); with a network, E2P and the
 //! arbiter are scored at the samples where E2P steps, beside the filter and the frames at those samples. Metrics follow `metrics.md`:
 //! intensity as mean |ln(I + 1/255) − ln(I_gt + 1/255)| (full-scale units, robust across HDR), AoLP as the
 //! DoLP-weighted circular π-periodic mean absolute error in degrees, DoLP as mean absolute error.
@@ -158,6 +159,9 @@ pub fn run_preset(
                     fuser.events(&b)?;
                 }
                 Item::Frame(f) => fuser.frame(f)?,
+                // The simulator also gives truth at every frame time, where the frame baseline is at its
+                // best; only the regular grid, which knows nothing of the frames, is scored.
+                Item::Truth(t) if t.timestamp_us % truth_every_us != 0 => {}
                 Item::Truth(t) => {
                     let ts = t.timestamp_us;
                     let step = every.is_some_and(|e| ts >= *next_step.get_or_insert(ts + e));

@@ -1,0 +1,109 @@
+//! `polfuse bench`: run time against error for every method on simulated presets with exact ground
+//! truth. Every method is read out at the same times (every E2P step), so errors and compute are
+//! comparable; compute is per second of recording.
+
+use super::arbiter_args::ArbiterArgs;
+use super::e2p_args::E2pArgs;
+use super::filter_args::FilterArgs;
+use crate::eval::truth::{self, Errors, NetworkSetup};
+use clap::Args;
+use indicatif::{ProgressBar, ProgressStyle};
+use serde::Serialize;
+
+/// Arguments of `polfuse bench`.
+#[derive(Debug, Args)]
+pub struct BenchArgs {
+    /// Simulator presets, comma-separated.
+    #[arg(
+        long,
+        value_delimiter = ',',
+        default_value = "static,slow-pan,fast-motion,hdr,polarized-objects,mixed"
+    )]
+    pub scenes: Vec<String>,
+    #[arg(long, default_value_t = 1.0)]
+    pub seconds: f64,
+    #[arg(long, default_value_t = 0)]
+    pub seed: u64,
+    /// Readout (and E2P step) interval, ms.
+    #[arg(long, default_value_t = 50.0)]
+    pub every_ms: f64,
+    /// Print one JSON object.
+    #[arg(long)]
+    pub json: bool,
+    #[command(flatten)]
+    pub e2p: E2pArgs,
+    #[command(flatten)]
+    pub arbiter: ArbiterArgs,
+    #[command(flatten)]
+    pub filter: FilterArgs,
+}
+
+/// One method on one scene.
+#[derive(Debug, Serialize)]
+struct Row {
+    scene: String,
+    method: String,
+    #[serde(flatten)]
+    errors: Errors,
+    compute_ms_per_s: f64,
+}
+
+/// Runs `polfuse bench`.
+pub fn run(args: &BenchArgs) -> anyhow::Result<()> {
+    let (filter, auto) = args.filter.config(polfuse_io::MosaicLayout::E2P)?;
+    anyhow::ensure!(!auto, "--thresholds auto is for recordings; give a value or a file");
+    let every_us = (args.every_ms * 1000.0).round() as i64;
+    anyhow::ensure!(every_us > 0, "--every-ms must be positive");
+    let bar = ProgressBar::new(args.scenes.len() as u64);
+    bar.set_style(ProgressStyle::with_template("{bar:30} {pos}/{len} {msg} [{elapsed}]").expect("template"));
+    let mut rows = Vec::new();
+    for scene in &args.scenes {
+        bar.set_message(scene.clone());
+        let network = NetworkSetup {
+            net: args.e2p.e2p()?,
+            every_us,
+            arbiter: args.arbiter.config(),
+        };
+        let r = truth::run(scene, args.seconds, args.seed, &filter, every_us, Some(network))?;
+        let n = r.network.as_ref().expect("a network was given");
+        for (method, errors) in [
+            ("frames", n.frames),
+            ("cf", n.cf),
+            ("e2p", n.e2p),
+            ("arbiter", n.arbiter),
+        ] {
+            rows.push(Row {
+                scene: scene.clone(),
+                method: method.into(),
+                errors,
+                compute_ms_per_s: r.compute_ms_per_s.get(method).copied().unwrap_or(f64::NAN),
+            });
+        }
+        bar.inc(1);
+    }
+    bar.finish_and_clear();
+    if args.json {
+        println!("{}", serde_json::to_string_pretty(&rows)?);
+        return Ok(());
+    }
+    println!(
+        "{} s per scene, seed {}, readouts every {} ms (E2P steps at each)",
+        args.seconds, args.seed, args.every_ms
+    );
+    println!(
+        "{:<18} {:<8} {:>16} {:>14} {:>10} {:>16}",
+        "scene", "method", "intensity |Δln|", "AoLP (w) deg", "DoLP MAE", "compute ms / s"
+    );
+    for r in &rows {
+        println!(
+            "{:<18} {:<8} {:>16.4} {:>14.2} {:>10.4} {:>16.1}",
+            r.scene,
+            r.method,
+            r.errors.intensity_log_mae,
+            r.errors.aolp_weighted_mae_deg,
+            r.errors.dolp_mae,
+            r.compute_ms_per_s
+        );
+    }
+    Ok(())
+}
