@@ -4,13 +4,15 @@
 //! - `cf`: the complementary filter on the raw mosaic;
 //! - `e2p`: E2P on the events since the previous readout (one recurrent step per readout);
 //! - `arbiter`: E2P blended with the filter by the [`Arbiter`] (static, well-exposed regions fall back
-//!   to the filter, moving or badly exposed ones follow E2P).
+//!   to the filter, moving or badly exposed ones follow E2P);
+//! - `firenet`: the Polarization FireNet baseline on the same windows as E2P (needs its weights).
 //!
 //! Work a method does not need is skipped: without `cf` or `arbiter` no filter runs, without `e2p` or
 //! `arbiter` no network.
 
 use crate::reconstruct::Reconstructor;
 use polfuse_e2p::nets::e2p::E2p;
+use polfuse_e2p::nets::firenet::PolarizationFireNet;
 use polfuse_fusion::polarization_readout::{filter_polarization, frame_polarization};
 use polfuse_fusion::{Arbiter, ArbiterConfig, CfConfig, ComplementaryFilter};
 use polfuse_io::{EventBatch, Frame, Item, PolarizationImage, RecordingReader, SensorGeometry, StokesConvention};
@@ -25,10 +27,20 @@ pub enum Method {
     Cf,
     E2p,
     Arbiter,
+    FireNet,
 }
 
 impl Method {
-    pub const ALL: [Method; 4] = [Method::Frames, Method::Cf, Method::E2p, Method::Arbiter];
+    pub const ALL: [Method; 5] = [
+        Method::Frames,
+        Method::Cf,
+        Method::E2p,
+        Method::Arbiter,
+        Method::FireNet,
+    ];
+
+    /// What runs without extra weights: everything but Polarization FireNet.
+    pub const DEFAULT: [Method; 4] = [Method::Frames, Method::Cf, Method::E2p, Method::Arbiter];
 
     pub fn name(self) -> &'static str {
         match self {
@@ -36,12 +48,13 @@ impl Method {
             Method::Cf => "cf",
             Method::E2p => "e2p",
             Method::Arbiter => "arbiter",
+            Method::FireNet => "firenet",
         }
     }
 
     /// Whether the method needs APS frames.
     pub fn needs_frames(self) -> bool {
-        self != Method::E2p
+        !matches!(self, Method::E2p | Method::FireNet)
     }
 }
 
@@ -57,7 +70,7 @@ impl FromStr for Method {
         Method::ALL
             .into_iter()
             .find(|m| m.name() == s.trim())
-            .ok_or_else(|| format!("unknown method '{s}' (frames, cf, e2p, arbiter)"))
+            .ok_or_else(|| format!("unknown method '{s}' (frames, cf, e2p, arbiter, firenet)"))
     }
 }
 
@@ -70,6 +83,8 @@ pub struct Costs {
     pub filter: Duration,
     /// E2P: voxel grids and steps.
     pub network: Duration,
+    /// Polarization FireNet: its four channel sequences.
+    pub firenet: Duration,
     /// The arbiter's own work: activity traces, frame quality, blending.
     pub arbiter: Duration,
 }
@@ -82,6 +97,7 @@ impl Costs {
             Method::Cf => self.filter,
             Method::E2p => self.network,
             Method::Arbiter => self.filter + self.network + self.arbiter,
+            Method::FireNet => self.firenet,
         }
     }
 }
@@ -93,6 +109,8 @@ pub struct Fuser {
     methods: Vec<Method>,
     cf: Option<ComplementaryFilter>,
     net: Option<Reconstructor>,
+    firenet: Option<Reconstructor>,
+    firenet_out: Option<PolarizationImage>,
     arbiter: Option<Arbiter>,
     latest: Option<Frame>,
     /// Events since the previous readout (the network's next window).
@@ -116,13 +134,14 @@ pub struct Readout {
 }
 
 impl Fuser {
-    /// `net` is needed for `e2p` and `arbiter`.
+    /// `net` is needed for `e2p` and `arbiter`, `firenet` for `firenet`.
     pub fn new(
         geometry: SensorGeometry,
         mosaic: polfuse_io::MosaicLayout,
         methods: &[Method],
         cf: CfConfig,
         net: Option<E2p>,
+        firenet: Option<PolarizationFireNet>,
         arbiter: ArbiterConfig,
     ) -> anyhow::Result<Self> {
         anyhow::ensure!(!methods.is_empty(), "no method asked for");
@@ -133,6 +152,11 @@ impl Fuser {
         let wants = |m: &[Method]| methods.iter().any(|x| m.contains(x));
         let needs_net = wants(&[Method::E2p, Method::Arbiter]);
         anyhow::ensure!(!needs_net || net.is_some(), "e2p and arbiter need E2P weights");
+        let needs_firenet = wants(&[Method::FireNet]);
+        anyhow::ensure!(
+            !needs_firenet || firenet.is_some(),
+            "firenet needs the FireNet weights (firenet_1000.pth.tar)"
+        );
         Ok(Self {
             geometry,
             mosaic,
@@ -143,6 +167,12 @@ impl Fuser {
                 None
             },
             net: if needs_net { net.map(Reconstructor::e2p) } else { None },
+            firenet: if needs_firenet {
+                firenet.map(|f| Reconstructor::FireNet(Box::new(f)))
+            } else {
+                None
+            },
+            firenet_out: None,
             arbiter: if wants(&[Method::Arbiter]) {
                 Some(Arbiter::new(geometry, arbiter)?)
             } else {
@@ -186,7 +216,7 @@ impl Fuser {
             a.events(b)?;
             self.costs.arbiter += t.elapsed();
         }
-        if self.net.is_some() {
+        if self.net.is_some() || self.firenet.is_some() {
             let t = Instant::now();
             self.window.extend_from(b);
             self.costs.network += t.elapsed();
@@ -215,14 +245,22 @@ impl Fuser {
     /// otherwise its last output is reused.
     pub fn readout(&mut self, t: i64, step_network: bool) -> anyhow::Result<Readout> {
         let (mut events, mut tiles) = (0, (0, 0));
-        if let (Some(net), true) = (&mut self.net, step_network) {
+        if step_network {
             events = self.window.len();
-            let started = Instant::now();
-            let r = net.step(&self.window, self.geometry)?;
-            self.costs.network += started.elapsed();
+            if let Some(net) = &mut self.net {
+                let started = Instant::now();
+                let r = net.step(&self.window, self.geometry)?;
+                self.costs.network += started.elapsed();
+                tiles = r.tiles;
+                self.e2p_out = Some(r.image);
+            }
+            if let Some(net) = &mut self.firenet {
+                let started = Instant::now();
+                let r = net.step(&self.window, self.geometry)?;
+                self.costs.firenet += started.elapsed();
+                self.firenet_out = Some(r.image);
+            }
             self.window.clear();
-            tiles = r.tiles;
-            self.e2p_out = Some(r.image);
         }
         if self.needs_frames() && !self.has_frame() {
             // Nothing to show before the first frame; the network still took its step.
@@ -257,6 +295,10 @@ impl Fuser {
                     .clone()
                     .ok_or_else(|| anyhow::anyhow!("cf: no frame before {t} µs"))?,
                 Method::E2p => self.e2p_out.clone().unwrap_or_else(|| PolarizationImage::zeros(mw, mh)),
+                Method::FireNet => self
+                    .firenet_out
+                    .clone()
+                    .unwrap_or_else(|| PolarizationImage::zeros(mw, mh)),
                 Method::Arbiter => {
                     let frame_side = cf_image
                         .as_ref()

@@ -142,6 +142,7 @@ fn bad_settings_and_unusable_recordings_are_clear_errors() {
     fail(&["fuse", "--every", "100ev"], "--every must be a duration");
     fail(&["fuse", "--method", "cf,bogus"], "unknown method 'bogus'");
     fail(&["fuse", "--mosaic", "none"], "polarized mosaic");
+    fail(&["fuse", "--method", "firenet"], "FireNet weights");
     // Events only (RPG text without images): the frame-based methods have nothing to anchor on.
     let seq = dir.path().join("seq");
     std::fs::create_dir_all(&seq).unwrap();
@@ -160,4 +161,33 @@ fn bad_settings_and_unusable_recordings_are_clear_errors() {
         shape[0], 6,
         "0.3 s of events at 50 ms: five full readouts and the last partial one"
     );
+}
+
+#[test]
+fn polarization_firenet_beside_e2p_on_the_same_windows() {
+    let Some(fx) = polfuse::io::testing::shared_fixtures(env!("CARGO_MANIFEST_DIR")) else {
+        return;
+    };
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("nets");
+    let w = fx.join("weights/firenet_1000.pth.tar");
+    run_ok(
+        &[
+            "fuse",
+            "--seconds",
+            "0.3",
+            "--method",
+            "e2p,firenet",
+            "--firenet-weights",
+            w.to_str().unwrap(),
+        ],
+        &out,
+    );
+    let (e, ..) = method(&out.join("e2p"));
+    let (f, i, _, d) = method(&out.join("firenet"));
+    assert_eq!(e[0], f[0], "one image per window for both networks");
+    // FireNet's outputs are uint8 codes decoded to [0, 1]: multiples of 1/255.
+    for v in i.iter().chain(&d) {
+        assert!((v * 255.0 - (v * 255.0).round()).abs() < 1e-3, "{v}");
+    }
 }

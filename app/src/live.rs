@@ -1,7 +1,7 @@
 //! Live fusion for the viewer: a worker thread runs every method over a recording (`run_grid`) and
 //! sends each readout to the interface as it is made.
 
-use polfuse::cli::e2p_args::E2pArgs;
+use polfuse::cli::e2p_args::{E2pArgs, FireNetArgs};
 use polfuse::cli::reader_args::ReaderArgs;
 use polfuse::fuse::{run_grid, Fuser, Method, Readout};
 use polfuse_fusion::{ArbiterConfig, CfConfig};
@@ -22,6 +22,7 @@ pub fn start(
     file: Option<PathBuf>,
     reader: ReaderArgs,
     e2p: E2pArgs,
+    firenet: FireNetArgs,
     every_us: i64,
     wake: impl Fn() + Send + 'static,
 ) -> Receiver<Message> {
@@ -34,12 +35,18 @@ pub fn start(
                 mosaic: info.mosaic,
                 ..CfConfig::default()
             };
+            let firenet = firenet.load(info.mosaic)?;
+            let mut methods = Method::DEFAULT.to_vec();
+            if firenet.is_some() {
+                methods.push(Method::FireNet);
+            }
             let mut fuser = Fuser::new(
                 info.geometry,
                 info.mosaic,
-                &Method::ALL,
+                &methods,
                 cf,
                 Some(e2p.e2p()?),
+                firenet,
                 ArbiterConfig::default(),
             )?;
             run_grid(r.as_mut(), &mut fuser, every_us, None, |readout| {

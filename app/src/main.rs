@@ -8,7 +8,7 @@ mod timeline;
 mod viewer;
 
 use clap::Parser;
-use polfuse::cli::e2p_args::E2pArgs;
+use polfuse::cli::e2p_args::{E2pArgs, FireNetArgs};
 use polfuse::cli::reader_args::ReaderArgs;
 use polfuse_io::window::WindowSpec;
 use std::path::PathBuf;
@@ -27,6 +27,8 @@ struct Args {
     keep: usize,
     #[command(flatten)]
     e2p: E2pArgs,
+    #[command(flatten)]
+    firenet: FireNetArgs,
     #[command(flatten)]
     reader: ReaderArgs,
 }
@@ -63,7 +65,7 @@ fn main() -> anyhow::Result<()> {
                 Some(t) => (t, None),
                 None => {
                     let ctx = cc.egui_ctx.clone();
-                    let rx = live::start(args.source, args.reader, args.e2p, every_us, move || {
+                    let rx = live::start(args.source, args.reader, args.e2p, args.firenet, every_us, move || {
                         ctx.request_repaint()
                     });
                     (timeline::Timeline::new(args.keep), Some(rx))

@@ -3,7 +3,7 @@
 //! comparable; compute is per second of recording.
 
 use super::arbiter_args::ArbiterArgs;
-use super::e2p_args::E2pArgs;
+use super::e2p_args::{E2pArgs, FireNetArgs};
 use super::filter_args::FilterArgs;
 use crate::eval::truth::{self, Errors, NetworkSetup};
 use clap::Args;
@@ -33,6 +33,8 @@ pub struct BenchArgs {
     #[command(flatten)]
     pub e2p: E2pArgs,
     #[command(flatten)]
+    pub firenet: FireNetArgs,
+    #[command(flatten)]
     pub arbiter: ArbiterArgs,
     #[command(flatten)]
     pub filter: FilterArgs,
@@ -61,17 +63,20 @@ pub fn run(args: &BenchArgs) -> anyhow::Result<()> {
         bar.set_message(scene.clone());
         let network = NetworkSetup {
             net: args.e2p.e2p()?,
+            firenet: args.firenet.load(polfuse_io::MosaicLayout::E2P)?,
             every_us,
             arbiter: args.arbiter.config(),
         };
         let r = truth::run(scene, args.seconds, args.seed, &filter, every_us, Some(network))?;
         let n = r.network.as_ref().expect("a network was given");
-        for (method, errors) in [
+        let mut scored = vec![
             ("frames", n.frames),
             ("cf", n.cf),
             ("e2p", n.e2p),
             ("arbiter", n.arbiter),
-        ] {
+        ];
+        scored.extend(n.firenet.map(|e| ("firenet", e)));
+        for (method, errors) in scored {
             rows.push(Row {
                 scene: scene.clone(),
                 method: method.into(),

@@ -1,10 +1,12 @@
-//! Flags of the E2P network shared by `reconstruct` and `fuse`.
+//! Flags of the networks: E2P (shared by `reconstruct`, `fuse`, `eval` and `bench`) and the Polarization
+//! FireNet weights for the commands that run it beside E2P.
 
 use crate::reconstruct::SHIPPED_E2P;
 use anyhow::Context;
 use clap::Args;
 use polfuse_e2p::checkpoint::{load, load_bytes, StateDict};
 use polfuse_e2p::nets::e2p::{E2p, Sparsity};
+use polfuse_e2p::nets::firenet::PolarizationFireNet;
 use std::path::{Path, PathBuf};
 
 /// Network weights and sparse execution.
@@ -46,5 +48,24 @@ impl E2pArgs {
             halo: self.halo,
         };
         Ok(e)
+    }
+}
+
+/// The Polarization FireNet baseline's weights, for the commands that run it beside E2P.
+#[derive(Debug, Clone, Args)]
+pub struct FireNetArgs {
+    /// FireNet weights (the upstream firenet_1000.pth.tar); enables the `firenet` method.
+    #[arg(long)]
+    pub firenet_weights: Option<PathBuf>,
+}
+
+impl FireNetArgs {
+    /// Polarization FireNet for `mosaic`, when weights were given.
+    pub fn load(&self, mosaic: polfuse_io::MosaicLayout) -> anyhow::Result<Option<PolarizationFireNet>> {
+        let Some(p) = &self.firenet_weights else {
+            return Ok(None);
+        };
+        let sd = load(p).with_context(|| format!("cannot load FireNet weights {}", p.display()))?;
+        Ok(Some(PolarizationFireNet::new(&sd, mosaic)?))
     }
 }

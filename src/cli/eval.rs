@@ -1,7 +1,7 @@
 //! `polfuse eval`: score a method on a recording with a protocol.
 
 use super::arbiter_args::ArbiterArgs;
-use super::e2p_args::E2pArgs;
+use super::e2p_args::{E2pArgs, FireNetArgs};
 use super::filter_args::FilterArgs;
 use super::reader_args::ReaderArgs;
 use crate::eval::holdout::{self, HoldoutSettings};
@@ -53,6 +53,8 @@ pub struct EvalArgs {
     #[command(flatten)]
     pub e2p: E2pArgs,
     #[command(flatten)]
+    pub firenet: FireNetArgs,
+    #[command(flatten)]
     pub arbiter: ArbiterArgs,
     #[command(flatten)]
     pub filter: FilterArgs,
@@ -74,6 +76,7 @@ pub fn run(args: &EvalArgs) -> anyhow::Result<()> {
             anyhow::ensure!(every_us > 0, "--e2p-every-ms must be positive");
             Some(NetworkSetup {
                 net: args.e2p.e2p()?,
+                firenet: args.firenet.load(polfuse_io::MosaicLayout::E2P)?,
                 every_us,
                 arbiter: args.arbiter.config(),
             })
@@ -133,6 +136,9 @@ pub fn run(args: &EvalArgs) -> anyhow::Result<()> {
                     ("frames", n.frames),
                 ] {
                     row(name, e);
+                }
+                if let Some(e) = n.firenet {
+                    row("firenet", e);
                 }
             }
         }

@@ -4,7 +4,7 @@
 
 use super::arbiter_args::ArbiterArgs;
 use super::calibrate::calibrate_pass;
-use super::e2p_args::E2pArgs;
+use super::e2p_args::{E2pArgs, FireNetArgs};
 use super::filter_args::FilterArgs;
 use super::reader_args::ReaderArgs;
 use crate::fuse::{run_grid, Fuser, Method};
@@ -26,7 +26,7 @@ pub struct FuseArgs {
     /// float32) for each method, and readouts.csv; each file written atomically.
     #[arg(long, short)]
     pub out: PathBuf,
-    /// Methods, comma-separated: frames, cf, e2p, arbiter.
+    /// Methods, comma-separated: frames, cf, e2p, arbiter, firenet (with --firenet-weights).
     #[arg(long, value_delimiter = ',', default_value = "frames,cf,e2p,arbiter")]
     pub method: Vec<Method>,
     /// Readout interval (<N>ms or <N>us); E2P takes one step per readout on the events since the last.
@@ -41,6 +41,8 @@ pub struct FuseArgs {
     pub filter: FilterArgs,
     #[command(flatten)]
     pub e2p: E2pArgs,
+    #[command(flatten)]
+    pub firenet: FireNetArgs,
     #[command(flatten)]
     pub reader: ReaderArgs,
 }
@@ -63,7 +65,12 @@ pub fn run(args: &FuseArgs) -> anyhow::Result<()> {
     }
     let needs_net = methods.iter().any(|m| matches!(m, Method::E2p | Method::Arbiter));
     let net = if needs_net { Some(args.e2p.e2p()?) } else { None };
-    let mut fuser = Fuser::new(g, info.mosaic, &methods, cf, net, args.arbiter.config())
+    let firenet = if methods.contains(&Method::FireNet) {
+        args.firenet.load(info.mosaic)?
+    } else {
+        None
+    };
+    let mut fuser = Fuser::new(g, info.mosaic, &methods, cf, net, firenet, args.arbiter.config())
         .with_context(|| info.path.display().to_string())?;
     let (mw, mh) = (g.width as usize / 2, g.height as usize / 2);
     let mut stacks = Vec::new();

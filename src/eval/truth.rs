@@ -46,15 +46,19 @@ pub struct NetworkResult {
     pub samples: usize,
     pub every_us: i64,
     pub e2p: Errors,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub firenet: Option<Errors>,
     pub arbiter: Errors,
     pub cf: Errors,
     pub frames: Errors,
 }
 
 /// A network to score beside the filter: E2P steps every `every_us` (on the events since its last
-/// step), and the arbiter blends it with the filter.
+/// step), and the arbiter blends it with the filter; Polarization FireNet runs on the same windows
+/// when given.
 pub struct NetworkSetup {
     pub net: polfuse_e2p::nets::e2p::E2p,
+    pub firenet: Option<polfuse_e2p::nets::firenet::PolarizationFireNet>,
     pub every_us: i64,
     pub arbiter: polfuse_fusion::ArbiterConfig,
 }
@@ -139,16 +143,19 @@ pub fn run_preset(
     let mut sim = Simulator::new(p.scene.as_ref(), cfg)?;
     let every = network.as_ref().map(|n| n.every_us);
     let mut methods = vec![Method::Frames, Method::Cf];
-    if network.is_some() {
+    if let Some(n) = &network {
         methods.extend([Method::E2p, Method::Arbiter]);
+        if n.firenet.is_some() {
+            methods.push(Method::FireNet);
+        }
     }
-    let (net, arbiter) = match network {
-        Some(n) => (Some(n.net), n.arbiter),
-        None => (None, Default::default()),
+    let (net, firenet, arbiter) = match network {
+        Some(n) => (Some(n.net), n.firenet, n.arbiter),
+        None => (None, None, Default::default()),
     };
-    let mut fuser = Fuser::new(g, filter.mosaic, &methods, filter.clone(), net, arbiter)?;
-    // All samples: [frames, cf]; network samples: [frames, cf, e2p, arbiter].
-    let (mut all, mut at_net) = ([Sums::default(), Sums::default()], [(); 4].map(|_| Sums::default()));
+    let mut fuser = Fuser::new(g, filter.mosaic, &methods, filter.clone(), net, firenet, arbiter)?;
+    // All samples: [frames, cf]; network samples: [frames, cf, e2p, arbiter, (firenet)].
+    let (mut all, mut at_net) = ([Sums::default(), Sums::default()], [(); 5].map(|_| Sums::default()));
     let (mut events, mut next_step) = (0u64, None::<i64>);
     let mut failure: Option<anyhow::Error> = None;
     let run = sim.run((seconds * 1e6).round() as i64, &mut |item| {
@@ -218,6 +225,7 @@ pub fn run_preset(
             frames: at_net[0].mean(),
             cf: at_net[1].mean(),
             e2p: at_net[2].mean(),
+            firenet: (at_net[4].n > 0).then(|| at_net[4].mean()),
             arbiter: at_net[3].mean(),
         }),
     })
