@@ -397,3 +397,124 @@ pub fn run_grid(
     }
     Ok(written)
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use polfuse_io::Event;
+    use std::path::Path;
+
+    const G: SensorGeometry = SensorGeometry { width: 64, height: 48 };
+
+    fn frame(t: i64, dn: impl Fn(usize) -> u16) -> Frame {
+        Frame::new(64, 48, 8, t - 500, t + 500, (0..64 * 48).map(dn).collect()).unwrap()
+    }
+
+    fn fuser(methods: &[Method]) -> Fuser {
+        let net = methods
+            .iter()
+            .any(|m| matches!(m, Method::E2p | Method::Arbiter))
+            .then(|| {
+                let sd =
+                    polfuse_e2p::checkpoint::load_bytes(Path::new("shipped"), crate::reconstruct::SHIPPED_E2P).unwrap();
+                E2p::new(&sd).unwrap()
+            });
+        Fuser::new(
+            G,
+            polfuse_io::MosaicLayout::E2P,
+            methods,
+            CfConfig::default(),
+            net,
+            None,
+            ArbiterConfig::default(),
+        )
+        .unwrap()
+    }
+
+    fn burst(t0: i64, x: u16, y: u16, n: usize) -> EventBatch {
+        let mut b = EventBatch::new();
+        for k in 0..n {
+            b.push(Event {
+                t: t0 + k as i64,
+                x,
+                y,
+                polarity: k % 2 == 0,
+            });
+        }
+        b
+    }
+
+    #[test]
+    fn each_method_is_what_it_runs_on_its_own() {
+        let f = frame(1000, |i| (40 + i % 200) as u16);
+        let mut all = fuser(&[Method::Frames, Method::Cf, Method::Arbiter]);
+        assert!(
+            all.readout(500, true).unwrap().images.is_empty(),
+            "nothing before the first frame"
+        );
+        all.frame(f.clone()).unwrap();
+        let r = all.readout(2000, true).unwrap();
+        let want_frames = frame_polarization(&f, polfuse_io::MosaicLayout::E2P, StokesConvention::E2p).unwrap();
+        assert_eq!(r.images[0].1, want_frames);
+        let mut cf = ComplementaryFilter::new(G, CfConfig::default()).unwrap();
+        cf.frame(&f).unwrap();
+        let want_cf = filter_polarization(&cf, 2000, StokesConvention::E2p, &mut Vec::new()).unwrap();
+        assert_eq!(r.images[1].1, want_cf);
+        // No event anywhere on a well-exposed frame: the arbiter keeps the filter's estimate exactly.
+        let (a, c) = (&r.images[2].1, &r.images[1].1);
+        for k in 0..a.intensity.len() {
+            assert!(
+                (a.intensity[k] - c.intensity[k]).abs() < 1e-5 && (a.dolp[k] - c.dolp[k]).abs() < 1e-5,
+                "{k}"
+            );
+        }
+    }
+
+    #[test]
+    fn events_move_the_arbiter_toward_e2p_only_where_they_fall() {
+        let mut fz = fuser(&[Method::Cf, Method::E2p, Method::Arbiter]);
+        fz.frame(frame(1000, |_| 120)).unwrap();
+        fz.events(&burst(2000, 10, 10, 200)).unwrap();
+        let r = fz.readout(3000, true).unwrap();
+        assert_eq!(r.events, 200);
+        let (cf, e2p, arb) = (&r.images[0].1, &r.images[1].1, &r.images[2].1);
+        let hit = 5 * 32 + 5; // macro-pixel of (10, 10)
+        let far = 20 * 32 + 28;
+        assert!(
+            (arb.intensity[hit] - e2p.intensity[hit]).abs() < 1e-3,
+            "the burst's cell follows E2P"
+        );
+        assert!(
+            (arb.intensity[far] - cf.intensity[far]).abs() < 1e-6,
+            "a quiet cell keeps the filter"
+        );
+        // The window was consumed: the next step sees no events.
+        assert_eq!(fz.readout(4000, true).unwrap().events, 0);
+    }
+
+    #[test]
+    fn asking_for_a_network_without_weights_is_an_error() {
+        let e = Fuser::new(
+            G,
+            polfuse_io::MosaicLayout::E2P,
+            &[Method::Arbiter],
+            CfConfig::default(),
+            None,
+            None,
+            ArbiterConfig::default(),
+        );
+        assert!(e.err().unwrap().to_string().contains("E2P weights"));
+        let e = Fuser::new(
+            G,
+            polfuse_io::MosaicLayout::E2P,
+            &[Method::FireNet],
+            CfConfig::default(),
+            None,
+            None,
+            ArbiterConfig::default(),
+        );
+        assert!(e.err().unwrap().to_string().contains("FireNet weights"));
+        assert!("cf, bogus".split(',').map(str::parse::<Method>).any(|m| m.is_err()));
+        assert_eq!(" arbiter".parse::<Method>().unwrap(), Method::Arbiter);
+    }
+}
