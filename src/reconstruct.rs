@@ -6,6 +6,7 @@ use polfuse_e2p::engine::Tensor;
 use polfuse_e2p::nets::e2p::{E2p, E2pState};
 use polfuse_e2p::nets::firenet::PolarizationFireNet;
 use polfuse_e2p::voxel::events_to_voxel;
+use polfuse_io::format::snapshot::{SnapshotReader, SnapshotWriter};
 use polfuse_io::polarization::unit_to_aolp;
 use polfuse_io::{EventBatch, PolarizationImage, SensorGeometry};
 
@@ -31,6 +32,23 @@ impl Reconstructor {
             net: Box::new(net),
             state: Box::default(),
         }
+    }
+
+    /// Writes the recurrent state for a checkpoint.
+    pub fn save(&self, w: &mut SnapshotWriter) {
+        match self {
+            Reconstructor::E2p { state, .. } => state.save(w),
+            Reconstructor::FireNet(f) => f.save(w),
+        }
+    }
+
+    /// Restores what [`Reconstructor::save`] wrote.
+    pub fn restore(&mut self, r: &mut SnapshotReader) -> polfuse_io::Result<()> {
+        match self {
+            Reconstructor::E2p { state, .. } => **state = E2pState::restore(r)?,
+            Reconstructor::FireNet(f) => f.restore(r)?,
+        }
+        Ok(())
     }
 
     /// Forgets the recurrent state (the next window starts a new sequence).

@@ -191,3 +191,55 @@ fn polarization_firenet_beside_e2p_on_the_same_windows() {
         assert!((v * 255.0 - (v * 255.0).round()).abs() < 1e-3, "{v}");
     }
 }
+
+#[test]
+fn an_interrupted_run_resumes_to_the_same_outputs() {
+    let dir = tempfile::tempdir().unwrap();
+    let (whole, cut) = (dir.path().join("whole"), dir.path().join("cut"));
+    let base = ["fuse", "--seconds", "0.6", "--checkpoint-every", "3"];
+    run_ok(&base, &whole);
+    // Killed after 7 readouts: the checkpoint after the 6th stays, with the partial stacks.
+    let o = polfuse()
+        .args(base)
+        .args(["--abort-after", "7", "--out"])
+        .arg(&cut)
+        .output()
+        .unwrap();
+    assert!(!o.status.success());
+    assert!(cut.join(".fuse-checkpoint").is_file() && !cut.join("cf/dolp.npy").exists());
+    // Other settings may not continue it.
+    let o = polfuse()
+        .args(base)
+        .args(["--every", "20ms", "--resume", "--out"])
+        .arg(&cut)
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(!o.status.success() && err.contains("other settings"), "{err}");
+    let o = polfuse()
+        .args(base)
+        .args(["--resume", "--out"])
+        .arg(&cut)
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    assert!(String::from_utf8_lossy(&o.stderr).contains("resuming after readout 6"));
+    for m in ["frames", "cf", "e2p", "arbiter"] {
+        for q in ["intensity", "aolp", "dolp"] {
+            let f = format!("{m}/{q}.npy");
+            assert_eq!(
+                std::fs::read(whole.join(&f)).unwrap(),
+                std::fs::read(cut.join(&f)).unwrap(),
+                "{f}"
+            );
+        }
+    }
+    assert_eq!(
+        std::fs::read_to_string(whole.join("readouts.csv")).unwrap(),
+        std::fs::read_to_string(cut.join("readouts.csv")).unwrap()
+    );
+    assert!(
+        !cut.join(".fuse-checkpoint").exists(),
+        "a finished run removes its checkpoint"
+    );
+}

@@ -29,7 +29,7 @@ pub fn start(
     let (tx, rx) = channel();
     std::thread::spawn(move || {
         let run = || -> anyhow::Result<usize> {
-            let mut r = reader.open(file.as_deref())?;
+            let r = reader.open(file.as_deref())?;
             let info = r.info().clone();
             let cf = CfConfig {
                 mosaic: info.mosaic,
@@ -49,7 +49,8 @@ pub fn start(
                 firenet,
                 ArbiterConfig::default(),
             )?;
-            run_grid(r.as_mut(), &mut fuser, every_us, None, |readout| {
+            let mut rec = polfuse_io::format::Recording::new(r);
+            run_grid(&mut rec, &mut fuser, every_us, None, None, |readout, _, _| {
                 tx.send(Message::Readout(Box::new(readout)))
                     .map_err(|_| anyhow::anyhow!("the viewer closed"))?;
                 wake();

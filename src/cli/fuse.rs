@@ -7,12 +7,14 @@ use super::calibrate::calibrate_pass;
 use super::e2p_args::{E2pArgs, FireNetArgs};
 use super::filter_args::FilterArgs;
 use super::reader_args::ReaderArgs;
-use crate::fuse::{run_grid, Fuser, Method};
+use crate::fuse::{run_grid, Fuser, GridState, Method};
 use anyhow::Context;
 use clap::Args;
 use indicatif::{ProgressBar, ProgressStyle};
 use polfuse_io::format::atomic::write_atomic;
 use polfuse_io::format::npy::NpyWriter;
+use polfuse_io::format::snapshot::{SnapshotReader, SnapshotWriter};
+use polfuse_io::format::Recording;
 use polfuse_io::window::WindowSpec;
 use std::path::PathBuf;
 use std::time::Instant;
@@ -45,7 +47,20 @@ pub struct FuseArgs {
     pub firenet: FireNetArgs,
     #[command(flatten)]
     pub reader: ReaderArgs,
+    /// Continue an interrupted run into the same folder from its last checkpoint (with the same
+    /// settings); without a checkpoint, start afresh.
+    #[arg(long)]
+    pub resume: bool,
+    /// Save a checkpoint every this many readouts (0: never).
+    #[arg(long, default_value_t = 200)]
+    pub checkpoint_every: usize,
+    /// Testing: end the process abruptly after this many readouts, as an interruption would.
+    #[arg(long, hide = true)]
+    pub abort_after: Option<usize>,
 }
+
+/// Name of the checkpoint file in the output folder.
+const CHECKPOINT: &str = ".fuse-checkpoint";
 
 /// Runs `polfuse fuse`.
 pub fn run(args: &FuseArgs) -> anyhow::Result<()> {
@@ -54,7 +69,7 @@ pub fn run(args: &FuseArgs) -> anyhow::Result<()> {
     };
     let mut methods = args.method.clone();
     methods.dedup();
-    let mut reader = args.reader.open(args.file.as_deref())?;
+    let reader = args.reader.open(args.file.as_deref())?;
     let info = reader.info().clone();
     let g = info.geometry;
     let (mut cf, auto) = args.filter.config(info.mosaic)?;
@@ -73,19 +88,59 @@ pub fn run(args: &FuseArgs) -> anyhow::Result<()> {
     let mut fuser = Fuser::new(g, info.mosaic, &methods, cf, net, firenet, args.arbiter.config())
         .with_context(|| info.path.display().to_string())?;
     let (mw, mh) = (g.width as usize / 2, g.height as usize / 2);
+    // What must not change between a run and its resumption.
+    let fingerprint = format!(
+        "{:?}",
+        (
+            &info.path,
+            &methods,
+            every,
+            args.seconds,
+            &args.arbiter,
+            &args.filter,
+            &args.e2p,
+            &args.firenet,
+            &args.reader
+        )
+    );
+    let checkpoint = args.out.join(CHECKPOINT);
+    let mut csv = String::from("index,t_us,events,tiles_computed,tiles_total\n");
+    let mut resume = None;
+    if args.resume && checkpoint.is_file() {
+        let bytes = std::fs::read(&checkpoint).with_context(|| format!("cannot read {}", checkpoint.display()))?;
+        let mut r = SnapshotReader::new(&checkpoint, &bytes)?;
+        anyhow::ensure!(
+            r.str()? == fingerprint,
+            "{}: the checkpoint was made with other settings or another recording; run without --resume to start afresh",
+            checkpoint.display()
+        );
+        let state = GridState::restore(&mut r)?;
+        csv = r.str()?;
+        fuser
+            .restore(&mut r)
+            .with_context(|| checkpoint.display().to_string())?;
+        resume = Some(state);
+    }
     let mut stacks = Vec::new();
     for m in &methods {
         let dir = args.out.join(m.name());
         std::fs::create_dir_all(&dir).with_context(|| format!("cannot create {}", dir.display()))?;
         for q in ["intensity", "aolp", "dolp"] {
-            stacks.push(NpyWriter::create(&dir.join(format!("{q}.npy")), mh, mw)?);
+            let path = dir.join(format!("{q}.npy"));
+            stacks.push(match resume {
+                Some(g) => NpyWriter::resume(&path, mh, mw, g.written as u64)?,
+                None => NpyWriter::create_resumable(&path, mh, mw)?,
+            });
         }
     }
-    let mut csv = String::from("index,t_us,events,tiles_computed,tiles_total\n");
+    if let Some(g) = resume {
+        eprintln!("resuming after readout {} ({:.3} s)", g.written, g.at as f64 * 1e-6);
+    }
     let bar = ProgressBar::new_spinner();
     bar.set_style(ProgressStyle::with_template("{spinner} {msg} [{elapsed}]").expect("template"));
     let started = Instant::now();
-    let written = run_grid(reader.as_mut(), &mut fuser, every, args.seconds, |r| {
+    let mut rec = Recording::new(reader);
+    let run = run_grid(&mut rec, &mut fuser, every, args.seconds, resume, |r, fuser, state| {
         for ((_, img), s) in r.images.iter().zip(stacks.chunks_mut(3)) {
             s[0].push(&img.intensity)?;
             s[1].push(&img.aolp)?;
@@ -94,9 +149,39 @@ pub fn run(args: &FuseArgs) -> anyhow::Result<()> {
         csv += &format!("{},{},{},{},{}\n", r.index, r.t_us, r.events, r.tiles.0, r.tiles.1);
         bar.set_message(format!("{} readouts, up to {:.2} s", r.index + 1, r.t_us as f64 * 1e-6));
         bar.tick();
+        if args.checkpoint_every > 0 && state.written.is_multiple_of(args.checkpoint_every) {
+            for s in stacks.iter_mut() {
+                s.sync()?;
+            }
+            let mut w = SnapshotWriter::new();
+            w.str(&fingerprint);
+            state.save(&mut w);
+            w.str(&csv);
+            fuser.save(&mut w);
+            write_atomic(&checkpoint, &w.into_bytes())?;
+        }
+        if args.abort_after == Some(state.written) {
+            std::process::exit(3);
+        }
         Ok(())
-    })?;
+    });
     bar.finish_and_clear();
+    // Whatever happened, the readouts made so far are good: keep them.
+    let written = csv.lines().count() - 1;
+    if written > 0 {
+        for s in stacks {
+            s.finish()?;
+        }
+        write_atomic(&args.out.join("readouts.csv"), csv.as_bytes())?;
+        let _ = std::fs::remove_file(&checkpoint);
+    }
+    if let Err(e) = run {
+        return Err(e.context(format!(
+            "{}: stopped after {written} readouts (kept in {})",
+            info.path.display(),
+            args.out.display()
+        )));
+    }
     anyhow::ensure!(
         written > 0,
         "{}: no readout{}",
@@ -107,10 +192,6 @@ pub fn run(args: &FuseArgs) -> anyhow::Result<()> {
             ""
         }
     );
-    for s in stacks {
-        s.finish()?;
-    }
-    write_atomic(&args.out.join("readouts.csv"), csv.as_bytes())?;
     println!(
         "{}: {written} readouts every {:.1} ms -> {} ({}; {mw}x{mh}); {:.1} ms per readout",
         info.path.display(),

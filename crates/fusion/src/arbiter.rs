@@ -20,6 +20,7 @@
 //! vectors is physical, so DoLP stays in [0, 1]; AoLP and DoLP are never averaged directly.
 
 use crate::error::{Error, Result};
+use polfuse_io::format::snapshot::{SnapshotReader, SnapshotWriter};
 use polfuse_io::{EventBatch, Frame, PolarizationImage, SensorGeometry, Stokes};
 
 /// Settings of the [`Arbiter`].
@@ -173,6 +174,25 @@ impl Arbiter {
             }
         }
         self.t_latest = frame.timestamp_us;
+        Ok(())
+    }
+
+    /// Writes the activity traces and frame quality for a checkpoint.
+    pub fn save(&self, w: &mut SnapshotWriter) {
+        w.f32s(&self.activity);
+        w.i64s(&self.t_last);
+        w.f32s(&self.quality);
+        w.i64(self.t_latest);
+    }
+
+    /// Restores what [`Arbiter::save`] wrote into an arbiter of the same geometry.
+    pub fn restore(&mut self, r: &mut SnapshotReader) -> Result<()> {
+        let (a, t, q) = (r.f32s()?, r.i64s()?, r.f32s()?);
+        for len in [a.len(), t.len(), q.len()] {
+            r.expect_len("arbiter cells", len, self.activity.len())?;
+        }
+        (self.activity, self.t_last, self.quality) = (a, t, q);
+        self.t_latest = r.i64()?;
         Ok(())
     }
 

@@ -15,6 +15,7 @@ use crate::error::{Error, Result};
 #[cfg(test)]
 use crate::log_domain::LogDomain;
 use crate::thresholds::Thresholds;
+use polfuse_io::format::snapshot::{SnapshotReader, SnapshotWriter};
 use polfuse_io::{EventBatch, Frame, MosaicLayout, SensorGeometry};
 use std::f64::consts::PI;
 
@@ -303,6 +304,55 @@ impl ComplementaryFilter {
         self.is_active.iter_mut().for_each(|a| *a = true);
         self.touched.clear();
         self.all_dirty = false;
+        Ok(())
+    }
+
+    /// Writes the filter's state for a checkpoint (the settings are the caller's to restore).
+    pub fn save(&self, w: &mut SnapshotWriter) {
+        w.u64(self.px.len() as u64);
+        w.f64s(&self.px.iter().map(|p| p.l).collect::<Vec<_>>());
+        w.i64s(&self.px.iter().map(|p| p.t_last).collect::<Vec<_>>());
+        for f in [
+            |p: &Pixel| p.lf,
+            |p: &Pixel| p.alpha,
+            |p: &Pixel| p.c_on,
+            |p: &Pixel| p.c_off,
+        ] {
+            w.f32s(&self.px.iter().map(f).collect::<Vec<_>>());
+        }
+        w.i64(self.t_latest);
+        w.f64(self.exposure_term);
+        w.bool(self.has_frame);
+        w.u64(self.events_seen);
+    }
+
+    /// Restores what [`ComplementaryFilter::save`] wrote into a filter made with the same geometry
+    /// and settings. The next incremental readout reads every pixel.
+    pub fn restore(&mut self, r: &mut SnapshotReader) -> Result<()> {
+        let n = r.u64()? as usize;
+        r.expect_len("filter pixels", n, self.px.len())?;
+        let l = r.f64s()?;
+        let t = r.i64s()?;
+        let f32s: Vec<Vec<f32>> = (0..4).map(|_| r.f32s()).collect::<polfuse_io::Result<_>>()?;
+        for v in [l.len(), t.len()].into_iter().chain(f32s.iter().map(|v| v.len())) {
+            r.expect_len("filter pixels", v, n)?;
+        }
+        for (k, p) in self.px.iter_mut().enumerate() {
+            *p = Pixel {
+                l: l[k],
+                t_last: t[k],
+                lf: f32s[0][k],
+                alpha: f32s[1][k],
+                c_on: f32s[2][k],
+                c_off: f32s[3][k],
+            };
+        }
+        self.t_latest = r.i64()?;
+        self.exposure_term = r.f64()?;
+        self.has_frame = r.bool()?;
+        self.events_seen = r.u64()?;
+        self.touched.clear();
+        self.all_dirty = true;
         Ok(())
     }
 

@@ -59,6 +59,25 @@ impl Tensor {
     }
 }
 
+impl Tensor {
+    /// Writes shape and values for a checkpoint.
+    pub fn save(&self, w: &mut polfuse_io::format::snapshot::SnapshotWriter) {
+        for d in [self.c, self.h, self.w] {
+            w.u64(d as u64);
+        }
+        w.f32s(&self.data);
+    }
+
+    /// Reads what [`Tensor::save`] wrote.
+    pub fn load(r: &mut polfuse_io::format::snapshot::SnapshotReader) -> polfuse_io::Result<Tensor> {
+        let (c, h, w) = (r.u64()? as usize, r.u64()? as usize, r.u64()? as usize);
+        let data = r.f32s()?;
+        let n = c.checked_mul(h).and_then(|v| v.checked_mul(w)).unwrap_or(usize::MAX);
+        r.expect_len("tensor values", data.len(), n)?;
+        Ok(Tensor { c, h, w, data })
+    }
+}
+
 /// Channels c0..c0 + c of a tensor, as a convolution input.
 #[derive(Debug, Clone, Copy)]
 pub struct View<'a> {

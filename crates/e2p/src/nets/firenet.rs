@@ -109,6 +109,26 @@ impl PolarizationFireNet {
         })
     }
 
+    /// Writes the four sequences' recurrent states for a checkpoint.
+    pub fn save(&self, w: &mut polfuse_io::format::snapshot::SnapshotWriter) {
+        for s in &self.states {
+            s.head.save(w);
+            s.res0.save(w);
+        }
+    }
+
+    /// Restores what [`PolarizationFireNet::save`] wrote.
+    pub fn restore(&mut self, r: &mut polfuse_io::format::snapshot::SnapshotReader) -> polfuse_io::Result<()> {
+        for s in &mut self.states {
+            *s = FireNetState {
+                head: Tensor::load(r)?,
+                res0: Tensor::load(r)?,
+                ..Default::default()
+            };
+        }
+        Ok(())
+    }
+
     /// Forgets the four recurrent states.
     pub fn reset(&mut self) {
         self.states = Default::default();

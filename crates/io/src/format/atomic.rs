@@ -12,6 +12,8 @@ pub struct AtomicFile {
     tmp: PathBuf,
     out: Option<BufWriter<File>>,
     pos: u64,
+    /// Resumable files keep their partial file when dropped unfinished (a later run continues it).
+    keep_partial: bool,
 }
 
 impl AtomicFile {
@@ -29,7 +31,65 @@ impl AtomicFile {
             tmp,
             out: Some(BufWriter::with_capacity(1 << 20, f)),
             pos: 0,
+            keep_partial: false,
         })
+    }
+
+    /// The partial file of a resumable target: `<name>.partial`, one per target.
+    pub fn partial_path(target: &Path) -> PathBuf {
+        let mut name = target.file_name().unwrap_or_default().to_os_string();
+        name.push(".partial");
+        target.with_file_name(name)
+    }
+
+    /// Like [`AtomicFile::create`], but the partial file has a fixed name and survives an unfinished
+    /// run, so that [`AtomicFile::reopen`] can continue it.
+    pub fn create_resumable(target: &Path) -> Result<Self> {
+        let tmp = Self::partial_path(target);
+        let f = File::create(&tmp).map_err(|e| Error::io(&tmp, "create", e))?;
+        Ok(Self {
+            target: target.to_path_buf(),
+            tmp,
+            out: Some(BufWriter::with_capacity(1 << 20, f)),
+            pos: 0,
+            keep_partial: true,
+        })
+    }
+
+    /// Continues the partial file of `target` from its first `keep` bytes (what a checkpoint recorded).
+    pub fn reopen(target: &Path, keep: u64) -> Result<Self> {
+        let tmp = Self::partial_path(target);
+        let f = std::fs::OpenOptions::new()
+            .read(true)
+            .write(true)
+            .open(&tmp)
+            .map_err(|e| Error::io(&tmp, "open to resume", e))?;
+        let len = f.metadata().map_err(|e| Error::io(&tmp, "stat", e))?.len();
+        if len < keep {
+            return Err(Error::truncated(
+                &tmp,
+                crate::error::Position::Byte(len),
+                format!("{keep} bytes written before the checkpoint"),
+            ));
+        }
+        f.set_len(keep).map_err(|e| Error::io(&tmp, "truncate", e))?;
+        let mut out = BufWriter::with_capacity(1 << 20, f);
+        out.seek(SeekFrom::End(0)).map_err(|e| Error::io(&tmp, "seek", e))?;
+        Ok(Self {
+            target: target.to_path_buf(),
+            tmp,
+            out: Some(out),
+            pos: keep,
+            keep_partial: true,
+        })
+    }
+
+    /// Makes everything written so far durable (for a checkpoint); returns the bytes written.
+    pub fn sync(&mut self) -> Result<u64> {
+        let out = self.out.as_mut().expect("not finished");
+        out.flush().map_err(|e| Error::io(&self.tmp, "flush", e))?;
+        out.get_ref().sync_data().map_err(|e| Error::io(&self.tmp, "sync", e))?;
+        Ok(self.pos)
     }
 
     /// The final path.
@@ -75,7 +135,7 @@ impl AtomicFile {
 
 impl Drop for AtomicFile {
     fn drop(&mut self) {
-        if self.out.take().is_some() {
+        if self.out.take().is_some() && !self.keep_partial {
             let _ = std::fs::remove_file(&self.tmp);
         }
     }

@@ -19,6 +19,7 @@ mod hdf5_util;
 pub mod npy;
 pub mod order;
 pub mod rpg_text;
+pub mod snapshot;
 pub mod source;
 
 use crate::error::{Error, Result};

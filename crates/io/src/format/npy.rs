@@ -26,6 +26,30 @@ impl NpyWriter {
         Ok(Self { file, h, w, frames: 0 })
     }
 
+    /// Like [`NpyWriter::create`], resumable: see [`AtomicFile::create_resumable`].
+    pub fn create_resumable(path: &Path, h: usize, w: usize) -> Result<Self> {
+        let mut file = AtomicFile::create_resumable(path)?;
+        file.write_all(&header(0, h, w))?;
+        Ok(Self { file, h, w, frames: 0 })
+    }
+
+    /// Continues the partial stack of `path` after its first `frames` images (a checkpoint's count).
+    pub fn resume(path: &Path, h: usize, w: usize, frames: u64) -> Result<Self> {
+        let keep = HEADER as u64 + frames * (h * w * 4) as u64;
+        Ok(Self {
+            file: AtomicFile::reopen(path, keep)?,
+            h,
+            w,
+            frames,
+        })
+    }
+
+    /// Makes the images pushed so far durable; returns how many there are.
+    pub fn sync(&mut self) -> Result<u64> {
+        self.file.sync()?;
+        Ok(self.frames)
+    }
+
     /// Appends one image (h·w values, row-major).
     pub fn push(&mut self, image: &[f32]) -> Result<()> {
         if image.len() != self.h * self.w {
@@ -190,6 +214,26 @@ mod tests {
         let s = read_stack(&p).unwrap();
         assert_eq!((s.frames, s.h, s.w), (2, 2, 3));
         assert_eq!(s.frame(1), &[-1.0; 6]);
+    }
+
+    #[test]
+    fn a_resumed_stack_continues_after_the_checkpoint() {
+        let dir = tempfile::tempdir().unwrap();
+        let p = dir.path().join("r.npy");
+        let mut w = NpyWriter::create_resumable(&p, 1, 2).unwrap();
+        w.push(&[1.0, 2.0]).unwrap();
+        assert_eq!(w.sync().unwrap(), 1);
+        w.push(&[9.0, 9.0]).unwrap(); // after the checkpoint: dropped on resume
+        drop(w); // an interrupted run
+        assert!(!p.exists() && AtomicFile::partial_path(&p).exists());
+        let mut w = NpyWriter::resume(&p, 1, 2, 1).unwrap();
+        w.push(&[3.0, 4.0]).unwrap();
+        w.finish().unwrap();
+        let s = read_stack(&p).unwrap();
+        assert_eq!((s.frames, s.data), (2, vec![1.0, 2.0, 3.0, 4.0]));
+        assert!(!AtomicFile::partial_path(&p).exists());
+        let e = NpyWriter::resume(&p, 1, 2, 1).err().unwrap().to_string();
+        assert!(e.contains("r.npy.partial"), "{e}");
     }
 
     #[test]
