@@ -67,8 +67,12 @@ pub fn run(args: &FuseArgs) -> anyhow::Result<()> {
     let WindowSpec::Duration(every) = args.every else {
         anyhow::bail!("--every must be a duration such as 50ms or 20000us");
     };
-    let mut methods = args.method.clone();
-    methods.dedup();
+    let mut methods: Vec<Method> = Vec::new();
+    for m in &args.method {
+        if !methods.contains(m) {
+            methods.push(*m);
+        }
+    }
     let reader = args.reader.open(args.file.as_deref())?;
     let info = reader.info().clone();
     let g = info.geometry;
@@ -88,11 +92,14 @@ pub fn run(args: &FuseArgs) -> anyhow::Result<()> {
     let mut fuser = Fuser::new(g, info.mosaic, &methods, cf, net, firenet, args.arbiter.config())
         .with_context(|| info.path.display().to_string())?;
     let (mw, mh) = (g.width as usize / 2, g.height as usize / 2);
-    // What must not change between a run and its resumption.
+    // What must not change between a run and its resumption: the recording (path, size, modification
+    // time) and every setting.
+    let file = std::fs::metadata(&info.path).ok().map(|m| (m.len(), m.modified().ok()));
     let fingerprint = format!(
         "{:?}",
         (
             &info.path,
+            file,
             &methods,
             every,
             args.seconds,
