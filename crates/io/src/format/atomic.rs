@@ -24,14 +24,17 @@ impl AtomicFile {
             .ok_or_else(|| Error::InvalidSetting(format!("output path {} has no file name", target.display())))?;
         let mut tmp_name = file_name.to_os_string();
         tmp_name.push(format!(".partial-{}", std::process::id()));
-        let tmp = target.with_file_name(tmp_name);
+        Self::start(target, target.with_file_name(tmp_name), false)
+    }
+
+    fn start(target: &Path, tmp: PathBuf, keep_partial: bool) -> Result<Self> {
         let f = File::create(&tmp).map_err(|e| Error::io(&tmp, "create", e))?;
         Ok(Self {
             target: target.to_path_buf(),
             tmp,
             out: Some(BufWriter::with_capacity(1 << 20, f)),
             pos: 0,
-            keep_partial: false,
+            keep_partial,
         })
     }
 
@@ -45,15 +48,7 @@ impl AtomicFile {
     /// Like [`AtomicFile::create`], but the partial file has a fixed name and survives an unfinished
     /// run, so that [`AtomicFile::reopen`] can continue it.
     pub fn create_resumable(target: &Path) -> Result<Self> {
-        let tmp = Self::partial_path(target);
-        let f = File::create(&tmp).map_err(|e| Error::io(&tmp, "create", e))?;
-        Ok(Self {
-            target: target.to_path_buf(),
-            tmp,
-            out: Some(BufWriter::with_capacity(1 << 20, f)),
-            pos: 0,
-            keep_partial: true,
-        })
+        Self::start(target, Self::partial_path(target), true)
     }
 
     /// Continues the partial file of `target` from its first `keep` bytes (what a checkpoint recorded).

@@ -155,40 +155,27 @@ impl<'a> SnapshotReader<'a> {
         Ok(String::from_utf8_lossy(self.bytes()?).into_owned())
     }
 
+    /// A length-prefixed array of `N`-byte little-endian values.
+    fn array<T, const N: usize>(&mut self, what: &str, f: fn([u8; N]) -> T) -> Result<Vec<T>> {
+        let n = self.len(N, what)?;
+        let b = self.take(n * N, what)?;
+        Ok(b.chunks_exact(N).map(|c| f(c.try_into().expect("N bytes"))).collect())
+    }
+
     pub fn f32s(&mut self) -> Result<Vec<f32>> {
-        let n = self.len(4, "f32 values")?;
-        Ok(self
-            .take(n * 4, "f32 values")?
-            .chunks_exact(4)
-            .map(|c| f32::from_le_bytes(c.try_into().expect("4")))
-            .collect())
+        self.array("f32 values", f32::from_le_bytes)
     }
 
     pub fn f64s(&mut self) -> Result<Vec<f64>> {
-        let n = self.len(8, "f64 values")?;
-        Ok(self
-            .take(n * 8, "f64 values")?
-            .chunks_exact(8)
-            .map(|c| f64::from_le_bytes(c.try_into().expect("8")))
-            .collect())
+        self.array("f64 values", f64::from_le_bytes)
     }
 
     pub fn i64s(&mut self) -> Result<Vec<i64>> {
-        let n = self.len(8, "i64 values")?;
-        Ok(self
-            .take(n * 8, "i64 values")?
-            .chunks_exact(8)
-            .map(|c| i64::from_le_bytes(c.try_into().expect("8")))
-            .collect())
+        self.array("i64 values", i64::from_le_bytes)
     }
 
     pub fn u16s(&mut self) -> Result<Vec<u16>> {
-        let n = self.len(2, "u16 values")?;
-        Ok(self
-            .take(n * 2, "u16 values")?
-            .chunks_exact(2)
-            .map(|c| u16::from_le_bytes(c.try_into().expect("2")))
-            .collect())
+        self.array("u16 values", u16::from_le_bytes)
     }
 
     /// A length that must equal `want` (sizes of restored state).
