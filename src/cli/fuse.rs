@@ -205,7 +205,7 @@ pub fn run(args: &FuseArgs) -> anyhow::Result<()> {
         every as f64 / 1e3,
         args.out.display(),
         methods.iter().map(|m| m.name()).collect::<Vec<_>>().join(", "),
-        started.elapsed().as_secs_f64() * 1e3 / written as f64
+        started.elapsed().as_secs_f64() * 1e3 / (written - resume.map_or(0, |g| g.written)).max(1) as f64
     );
     Ok(())
 }
