@@ -133,6 +133,8 @@ pub struct Readout {
     /// Events in the network's window, and its tiles computed / in all (0, 0 without a network).
     pub events: usize,
     pub tiles: (usize, usize),
+    /// With the arbiter: E2P's weight per macro-pixel (0 = the filter's estimate, 1 = E2P's).
+    pub arbiter_weights: Option<Vec<f32>>,
 }
 
 impl Fuser {
@@ -341,6 +343,7 @@ impl Fuser {
                 images: Vec::new(),
                 events,
                 tiles,
+                arbiter_weights: None,
             });
         }
         let started = Instant::now();
@@ -351,6 +354,7 @@ impl Fuser {
         self.costs.filter += started.elapsed();
         let (mw, mh) = self.geometry.macro_size();
         let mut images = Vec::with_capacity(self.methods.len());
+        let mut arbiter_weights = None;
         for &m in &self.methods {
             let img = match m {
                 Method::Frames => match &self.latest {
@@ -380,9 +384,13 @@ impl Fuser {
                             let mut out = PolarizationImage::zeros(mw, mh);
                             a.blend(t, e, frame_side, &mut self.weights, &mut out)?;
                             self.costs.arbiter += started.elapsed();
+                            arbiter_weights = Some(self.weights.clone());
                             out
                         }
-                        _ => frame_side.clone(),
+                        _ => {
+                            arbiter_weights = Some(vec![0.0; mw * mh]);
+                            frame_side.clone()
+                        }
                     }
                 }
             };
@@ -394,6 +402,7 @@ impl Fuser {
             images,
             events,
             tiles,
+            arbiter_weights,
         })
     }
 }

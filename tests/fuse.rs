@@ -67,6 +67,10 @@ fn all_methods_on_the_embedded_sample() {
         assert_eq!(shape[0], times.len(), "{m}: one image per readout");
         stacks.push((i, d));
     }
+    // The arbiter's E2P weights: one map per readout, in [0, 1], and not all 0 (the sample moves).
+    let (ws, w) = read_npy(&out.join("arbiter/weight.npy"));
+    assert_eq!(ws, vec![times.len(), 130, 173]);
+    assert!(w.iter().all(|v| (0.0..=1.0).contains(v)) && w.iter().any(|&v| v > 0.5));
     // The frame baseline only changes with a new frame (25 fps: at most every third 10 ms readout has
     // one); the filter moves with the events in between.
     let changed = |v: &Vec<f64>, k: usize| v[k * plane..(k + 1) * plane] != v[(k + 1) * plane..(k + 2) * plane];
@@ -225,7 +229,10 @@ fn an_interrupted_run_resumes_to_the_same_outputs() {
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     assert!(String::from_utf8_lossy(&o.stderr).contains("resuming after readout 6"));
     for m in ["frames", "cf", "e2p", "arbiter"] {
-        for q in ["intensity", "aolp", "dolp"] {
+        for q in ["intensity", "aolp", "dolp", "weight"]
+            .into_iter()
+            .filter(|q| *q != "weight" || m == "arbiter")
+        {
             let f = format!("{m}/{q}.npy");
             assert_eq!(
                 std::fs::read(whole.join(&f)).unwrap(),

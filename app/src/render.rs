@@ -35,6 +35,14 @@ pub fn render(img: &PolarizationImage, s: &Settings) -> [Vec<u8>; 3] {
     ]
 }
 
+/// The arbiter's E2P weight (0 to 1) through HOT: black where the filter decides, white where E2P does.
+pub fn render_weights(w: &[f32]) -> Vec<u8> {
+    let lut = polfuse_io::display::hot();
+    w.iter()
+        .flat_map(|&v| lut[polfuse_io::polarization::unit_to_u8(v as f64) as usize])
+        .collect()
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -52,5 +60,6 @@ mod tests {
         assert_eq!(&out[1][..3], &[0, 0, 0], "DoLP 0 masks the AoLP");
         assert_ne!(&out[1][3..6], &[0, 0, 0], "DoLP 1 shows it");
         assert_eq!(&out[2][3..6], &[255, 255, 255], "DoLP 1 is white in HOT");
+        assert_eq!(render_weights(&[0.0, 1.0]), vec![0, 0, 0, 255, 255, 255]);
     }
 }

@@ -56,7 +56,13 @@ impl Timeline {
                 .nth(1)
                 .and_then(|t| t.trim().parse::<i64>().ok())
                 .with_context(|| format!("{}: line {}: expected index,t_us,...", csv_path.display(), n + 1))?;
-            times.push(t);
+            // The events column is optional (0 when absent).
+            let events = line
+                .split(',')
+                .nth(2)
+                .and_then(|e| e.trim().parse::<usize>().ok())
+                .unwrap_or(0);
+            times.push((t, events));
         }
         let mut methods = Vec::new();
         for m in Method::ALL {
@@ -87,8 +93,22 @@ impl Timeline {
             "{}: no method folder (frames, cf, e2p, arbiter)",
             dir.display()
         );
+        let weight_path = dir.join("arbiter/weight.npy");
+        let weights = if weight_path.is_file() {
+            let s = read_stack(&weight_path)?;
+            anyhow::ensure!(
+                s.frames == times.len(),
+                "{}: {} frames, expected {} (readouts.csv)",
+                weight_path.display(),
+                s.frames,
+                times.len()
+            );
+            Some(s)
+        } else {
+            None
+        };
         let mut t = Timeline::new(times.len());
-        for (k, &t_us) in times.iter().enumerate() {
+        for (k, &(t_us, events)) in times.iter().enumerate() {
             let images = methods
                 .iter()
                 .map(|(m, i, a, d)| {
@@ -104,8 +124,9 @@ impl Timeline {
                 index: k,
                 t_us,
                 images,
-                events: 0,
+                events,
                 tiles: (0, 0),
+                arbiter_weights: weights.as_ref().map(|s| s.frame(k).to_vec()),
             });
         }
         Ok(t)
@@ -123,6 +144,7 @@ mod tests {
             images: vec![(Method::Cf, PolarizationImage::zeros(2, 2))],
             events: 0,
             tiles: (0, 0),
+            arbiter_weights: None,
         }
     }
 

@@ -1,9 +1,9 @@
 //! The window: a control bar (source, progress, time slider, follow-live, intensity gain, AoLP mask) over
 //! a grid with one row per method (frames, complementary filter, E2P, arbiter) and one column per
-//! quantity (intensity, AoLP, DoLP). Textures are redrawn only when the readout or a setting changes.
+//! quantity (intensity, AoLP, DoLP), plus the arbiter's E2P weight map beside its row. Textures are redrawn only when the readout or a setting changes.
 
 use crate::live::Message;
-use crate::render::{render, Settings, QUANTITIES};
+use crate::render::{render, render_weights, Settings, QUANTITIES};
 use crate::timeline::Timeline;
 use eframe::egui;
 use std::sync::mpsc::Receiver;
@@ -17,8 +17,9 @@ pub struct Viewer {
     shown: usize,
     follow: bool,
     settings: Settings,
-    /// Textures per (method row, quantity), and what they show.
+    /// Textures per (method row, quantity), the arbiter's weight map, and what they show.
     textures: Vec<[Option<egui::TextureHandle>; 3]>,
+    weights: Option<egui::TextureHandle>,
     drawn: Option<(usize, Settings)>,
 }
 
@@ -38,6 +39,7 @@ impl Viewer {
             follow: true,
             settings: Settings::default(),
             textures: Vec::new(),
+            weights: None,
             drawn: None,
         }
     }
@@ -79,6 +81,14 @@ impl Viewer {
                     Some(t) => t.set(image, options),
                     slot => *slot = Some(ctx.load_texture(format!("{m}-{}", QUANTITIES[q]), image, options)),
                 }
+            }
+        }
+        if let (Some(w), Some((_, img))) = (&r.arbiter_weights, r.images.first()) {
+            let image = egui::ColorImage::from_rgb([img.width, img.height], &render_weights(w));
+            let options = egui::TextureOptions::NEAREST;
+            match &mut self.weights {
+                Some(t) => t.set(image, options),
+                slot => *slot = Some(ctx.load_texture("arbiter-weight", image, options)),
             }
         }
         self.drawn = Some((self.shown, self.settings));
@@ -123,7 +133,8 @@ impl eframe::App for Viewer {
             let names: Vec<String> = r.images.iter().map(|(m, _)| m.to_string()).collect();
             let (w, h) = r.images.first().map_or((1, 1), |(_, i)| (i.width, i.height));
             let label_w = 70.0;
-            let cell_w = ((ui.available_width() - label_w) / 3.0 - 8.0).max(32.0);
+            let columns = if r.arbiter_weights.is_some() { 4.0 } else { 3.0 };
+            let cell_w = ((ui.available_width() - label_w) / columns - 8.0).max(32.0);
             let rows = names.len().max(1) as f32;
             let cell_h = ((ui.available_height() - 24.0) / rows - 8.0).max(24.0);
             let scale = (cell_w / w as f32).min(cell_h / h as f32);
@@ -133,10 +144,19 @@ impl eframe::App for Viewer {
                 for q in QUANTITIES {
                     ui.strong(q);
                 }
+                if r.arbiter_weights.is_some() {
+                    ui.strong("E2P weight");
+                }
                 ui.end_row();
                 for (row, name) in names.iter().enumerate() {
                     ui.strong(name);
                     for tex in self.textures.get(row).into_iter().flatten().flatten() {
+                        ui.add(
+                            egui::Image::from_texture(egui::load::SizedTexture::from_handle(tex))
+                                .fit_to_exact_size(size),
+                        );
+                    }
+                    if let (true, Some(tex)) = (name == "arbiter", &self.weights) {
                         ui.add(
                             egui::Image::from_texture(egui::load::SizedTexture::from_handle(tex))
                                 .fit_to_exact_size(size),

@@ -25,7 +25,8 @@ pub struct FuseArgs {
     /// Recording (default: the embedded sample).
     pub file: Option<PathBuf>,
     /// Output folder: METHOD/intensity.npy, METHOD/aolp.npy (radians), METHOD/dolp.npy (F x H/2 x W/2
-    /// float32) for each method, and readouts.csv; each file written atomically.
+    /// float32) for each method, arbiter/weight.npy (E2P's weight) with the arbiter, and readouts.csv;
+    /// each file written atomically.
     #[arg(long, short)]
     pub out: PathBuf,
     /// Methods, comma-separated: frames, cf, e2p, arbiter, firenet (with --firenet-weights).
@@ -143,6 +144,21 @@ pub fn run(args: &FuseArgs) -> anyhow::Result<()> {
     if let Some(g) = resume {
         eprintln!("resuming after readout {} ({:.3} s)", g.written, g.at as f64 * 1e-6);
     }
+    // The arbiter's weights, beside its estimate.
+    let mut weight_stack = match (methods.contains(&Method::Arbiter), resume) {
+        (false, _) => None,
+        (true, Some(g)) => Some(NpyWriter::resume(
+            &args.out.join("arbiter/weight.npy"),
+            mh,
+            mw,
+            g.written as u64,
+        )?),
+        (true, None) => Some(NpyWriter::create_resumable(
+            &args.out.join("arbiter/weight.npy"),
+            mh,
+            mw,
+        )?),
+    };
     let bar = ProgressBar::new_spinner();
     bar.set_style(ProgressStyle::with_template("{spinner} {msg} [{elapsed}]").expect("template"));
     let started = Instant::now();
@@ -153,11 +169,14 @@ pub fn run(args: &FuseArgs) -> anyhow::Result<()> {
             s[1].push(&img.aolp)?;
             s[2].push(&img.dolp)?;
         }
+        if let (Some(s), Some(w)) = (&mut weight_stack, &r.arbiter_weights) {
+            s.push(w)?;
+        }
         csv += &format!("{},{},{},{},{}\n", r.index, r.t_us, r.events, r.tiles.0, r.tiles.1);
         bar.set_message(format!("{} readouts, up to {:.2} s", r.index + 1, r.t_us as f64 * 1e-6));
         bar.tick();
         if args.checkpoint_every > 0 && state.written.is_multiple_of(args.checkpoint_every) {
-            for s in stacks.iter_mut() {
+            for s in stacks.iter_mut().chain(weight_stack.as_mut()) {
                 s.sync()?;
             }
             let mut w = SnapshotWriter::new();
@@ -176,7 +195,7 @@ pub fn run(args: &FuseArgs) -> anyhow::Result<()> {
     // Whatever happened, the readouts made so far are good: keep them.
     let written = csv.lines().count() - 1;
     if written > 0 {
-        for s in stacks {
+        for s in stacks.into_iter().chain(weight_stack) {
             s.finish()?;
         }
         write_atomic(&args.out.join("readouts.csv"), csv.as_bytes())?;
