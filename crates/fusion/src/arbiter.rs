@@ -6,15 +6,15 @@
 //! scene moved since their exposure, and blind where they are saturated or dark. So the arbiter gives the
 //! event side the weight
 //!
-//! w = 1 − q·e^(−a/a₀),
+//! w = 1 − e^(−a / (a₀·max(q, 0.05))),
 //!
 //! where a is the macro-pixel's recent event activity (events in its 2×2 pixels, each decaying with the
 //! time constant `memory_us`: O(1) per event, nothing per idle pixel), a₀ is `events_scale`, and q ∈ [0,1]
 //! is the frame quality: 1 for well-exposed pixels, falling linearly to 0 within `exposure_margin` of
 //! saturation (of the brightest of the four channels) or of black (of their mean: a single dark channel
-//! is what a strongly polarized region looks like, not a bad exposure). Static,
-//! well-exposed regions therefore fall back to the frame side, moving or badly exposed ones follow the
-//! events.
+//! is what a strongly polarized region looks like, not a bad exposure). Static regions (a = 0) always
+//! fall back to the frame side, where the network would forget; moving ones follow the events, and
+//! where the frame is saturated or dark a twentieth of the activity suffices.
 //!
 //! Blending is in Stokes space (S = w·S_event + (1 − w)·S_frame): a convex combination of physical Stokes
 //! vectors is physical, so DoLP stays in [0, 1]; AoLP and DoLP are never averaged directly.
@@ -79,8 +79,12 @@ pub struct Arbiter {
     t_last: Vec<i64>,
     /// Frame quality per macro-pixel; 0 until a frame arrives (everything follows the events).
     quality: Vec<f32>,
+    has_frame: bool,
     t_latest: i64,
 }
+
+/// Frame quality below which activity counts no more (a badly exposed cell needs 1/20 of the events).
+const MIN_QUALITY: f32 = 0.05;
 
 impl Arbiter {
     pub fn new(geometry: SensorGeometry, config: ArbiterConfig) -> Result<Self> {
@@ -92,6 +96,7 @@ impl Arbiter {
             activity: vec![0.0; mw * mh],
             t_last: vec![i64::MIN; mw * mh],
             quality: vec![0.0; mw * mh],
+            has_frame: false,
             t_latest: i64::MIN,
         })
     }
@@ -174,6 +179,7 @@ impl Arbiter {
             }
         }
         self.t_latest = frame.timestamp_us;
+        self.has_frame = true;
         Ok(())
     }
 
@@ -182,6 +188,7 @@ impl Arbiter {
         w.f32s(&self.activity);
         w.i64s(&self.t_last);
         w.f32s(&self.quality);
+        w.bool(self.has_frame);
         w.i64(self.t_latest);
     }
 
@@ -192,6 +199,7 @@ impl Arbiter {
             r.expect_len("arbiter cells", len, self.activity.len())?;
         }
         (self.activity, self.t_last, self.quality) = (a, t, q);
+        self.has_frame = r.bool()?;
         self.t_latest = r.i64()?;
         Ok(())
     }
@@ -207,7 +215,10 @@ impl Arbiter {
             } else {
                 self.activity[k] * self.decay(t - self.t_last[k])
             };
-            1.0 - self.quality[k] * (-a / a0).exp()
+            if !self.has_frame {
+                return 1.0;
+            }
+            1.0 - (-a / (a0 * self.quality[k].max(MIN_QUALITY))).exp()
         }));
         Ok(())
     }
@@ -306,22 +317,27 @@ mod tests {
         let mut w = Vec::new();
         a.weights(0, &mut w).unwrap();
         assert!(w.iter().all(|&v| v == 1.0), "before any frame the events decide");
+        // One event in macro-pixels 0 and 1.
+        a.events(&burst(0, 0, 1, 1)).unwrap();
+        a.events(&burst(2, 0, 1, 2)).unwrap();
+        let well = 1.0 - (-0.25f32).exp(); // one event on a good frame
         for dn in [0, 255] {
             a.frame(&frame(dn, 10)).unwrap();
             a.weights(10, &mut w).unwrap();
-            assert!(w.iter().all(|&v| v == 1.0), "DN {dn}: {w:?}");
+            assert!(w[0] > 0.99 && w[1] > 0.99, "DN {dn}: one event suffices on a bad frame: {w:?}");
+            assert_eq!(w[2], 0.0, "DN {dn}: a static cell keeps the frame side even on a bad frame");
         }
         let mut f = frame(128, 20);
         f.pixels[1] = 250; // within 5 % of saturation: macro-pixel 0 is half trusted
         a.frame(&f).unwrap();
         a.weights(20, &mut w).unwrap();
-        assert!(w[0] > 0.2 && w[0] < 0.9 && w[1] == 0.0, "{w:?}");
+        assert!(w[0] > 1.5 * well && w[0] < 0.9 && (w[1] - well).abs() < 1e-3, "{w:?}");
         // A crossed polarizer darkens one channel of a well-exposed macro-pixel: still a good frame.
         let mut f = frame(128, 30);
         f.pixels[2] = 0;
         a.frame(&f).unwrap();
         a.weights(30, &mut w).unwrap();
-        assert_eq!(w[1], 0.0, "{w:?}");
+        assert!((w[1] - well).abs() < 1e-3, "{w:?}");
     }
 
     #[test]
