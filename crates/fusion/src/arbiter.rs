@@ -324,8 +324,14 @@ mod tests {
         for dn in [0, 255] {
             a.frame(&frame(dn, 10)).unwrap();
             a.weights(10, &mut w).unwrap();
-            assert!(w[0] > 0.99 && w[1] > 0.99, "DN {dn}: one event suffices on a bad frame: {w:?}");
-            assert_eq!(w[2], 0.0, "DN {dn}: a static cell keeps the frame side even on a bad frame");
+            assert!(
+                w[0] > 0.99 && w[1] > 0.99,
+                "DN {dn}: one event suffices on a bad frame: {w:?}"
+            );
+            assert_eq!(
+                w[2], 0.0,
+                "DN {dn}: a static cell keeps the frame side even on a bad frame"
+            );
         }
         let mut f = frame(128, 20);
         f.pixels[1] = 250; // within 5 % of saturation: macro-pixel 0 is half trusted

@@ -8,19 +8,23 @@
 //! - `firenet`: the Polarization FireNet baseline on the same windows as E2P (needs its weights).
 //!
 //! Work a method does not need is skipped: without `cf` or `arbiter` no filter runs, without `e2p` or
-//! `arbiter` no network.
+//! `arbiter` no network. [`grid`] runs a whole recording on a regular readout grid, resumable from
+//! checkpoints (`checkpoint` saves and restores a fuser).
 
 use crate::reconstruct::Reconstructor;
 use polfuse_e2p::nets::e2p::E2p;
 use polfuse_e2p::nets::firenet::PolarizationFireNet;
 use polfuse_fusion::polarization_readout::{filter_polarization, frame_polarization};
 use polfuse_fusion::{Arbiter, ArbiterConfig, CfConfig, ComplementaryFilter};
-use polfuse_io::format::snapshot::{SnapshotReader, SnapshotWriter};
-use polfuse_io::format::Recording;
-use polfuse_io::{EventBatch, Frame, Item, PolarizationImage, SensorGeometry, StokesConvention};
+use polfuse_io::{EventBatch, Frame, PolarizationImage, SensorGeometry, StokesConvention};
 use std::fmt;
 use std::str::FromStr;
 use std::time::{Duration, Instant};
+
+mod checkpoint;
+pub mod grid;
+
+pub use grid::{run_grid, GridState};
 
 /// A fusion method.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
@@ -201,75 +205,6 @@ impl Fuser {
         self.costs
     }
 
-    /// Writes every method's state for a checkpoint.
-    pub fn save(&self, w: &mut SnapshotWriter) {
-        if let Some(cf) = &self.cf {
-            cf.save(w);
-        }
-        if let Some(a) = &self.arbiter {
-            a.save(w);
-        }
-        for net in [&self.net, &self.firenet].into_iter().flatten() {
-            net.save(w);
-        }
-        w.bool(self.latest.is_some());
-        if let Some(f) = &self.latest {
-            save_frame(f, w);
-        }
-        w.i64s(&self.window.t);
-        w.u16s(&self.window.x);
-        w.u16s(&self.window.y);
-        w.bytes(&self.window.polarity.iter().map(|&p| p as u8).collect::<Vec<_>>());
-        for out in [&self.e2p_out, &self.firenet_out] {
-            w.bool(out.is_some());
-            if let Some(img) = out {
-                w.u64(img.width as u64);
-                w.u64(img.height as u64);
-                for v in [&img.intensity, &img.aolp, &img.dolp] {
-                    w.f32s(v);
-                }
-            }
-        }
-    }
-
-    /// Restores what [`Fuser::save`] wrote into a fuser made with the same settings.
-    pub fn restore(&mut self, r: &mut SnapshotReader) -> anyhow::Result<()> {
-        if let Some(cf) = &mut self.cf {
-            cf.restore(r)?;
-        }
-        if let Some(a) = &mut self.arbiter {
-            a.restore(r)?;
-        }
-        for net in [&mut self.net, &mut self.firenet].into_iter().flatten() {
-            net.restore(r)?;
-        }
-        self.latest = if r.bool()? { Some(load_frame(r)?) } else { None };
-        let (t, x, y, p) = (r.i64s()?, r.u16s()?, r.u16s()?, r.bytes()?);
-        for n in [x.len(), y.len(), p.len()] {
-            r.expect_len("window events", n, t.len())?;
-        }
-        self.window = EventBatch {
-            t,
-            x,
-            y,
-            polarity: p.iter().map(|&b| b != 0).collect(),
-        };
-        for out in [&mut self.e2p_out, &mut self.firenet_out] {
-            *out = if r.bool()? {
-                let (w, h) = (r.u64()? as usize, r.u64()? as usize);
-                let mut img = PolarizationImage::zeros(w, h);
-                for v in [&mut img.intensity, &mut img.aolp, &mut img.dolp] {
-                    *v = r.f32s()?;
-                    r.expect_len("estimate values", v.len(), w * h)?;
-                }
-                Some(img)
-            } else {
-                None
-            };
-        }
-        Ok(())
-    }
-
     /// Whether any requested method needs frames.
     pub fn needs_frames(&self) -> bool {
         self.methods.iter().any(|m| m.needs_frames())
@@ -405,145 +340,6 @@ impl Fuser {
             arbiter_weights,
         })
     }
-}
-
-fn save_frame(f: &Frame, w: &mut SnapshotWriter) {
-    w.u64(f.width as u64);
-    w.u64(f.height as u64);
-    w.u64(f.bit_depth as u64);
-    for v in [f.exposure_start_us, f.exposure_end_us, f.timestamp_us] {
-        w.i64(v);
-    }
-    w.u16s(&f.pixels);
-}
-
-fn load_frame(r: &mut SnapshotReader) -> anyhow::Result<Frame> {
-    let (width, height, bit_depth) = (r.u64()? as u16, r.u64()? as u16, r.u64()? as u8);
-    let (exposure_start_us, exposure_end_us, timestamp_us) = (r.i64()?, r.i64()?, r.i64()?);
-    let f = Frame {
-        width,
-        height,
-        bit_depth,
-        exposure_start_us,
-        exposure_end_us,
-        timestamp_us,
-        pixels: r.u16s()?,
-    };
-    f.validate()?;
-    Ok(f)
-}
-
-/// Where a grid run stands after a readout: enough to continue it from a checkpoint.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub struct GridState {
-    /// The readout just made (everything before it has been fed, nothing at or after it).
-    pub at: i64,
-    /// The next readout time and the end of the run.
-    pub next: i64,
-    pub end: i64,
-    /// Readouts with images so far.
-    pub written: usize,
-}
-
-impl GridState {
-    pub fn save(&self, w: &mut SnapshotWriter) {
-        for v in [self.at, self.next, self.end, self.written as i64] {
-            w.i64(v);
-        }
-    }
-
-    pub fn restore(r: &mut SnapshotReader) -> polfuse_io::Result<Self> {
-        Ok(Self {
-            at: r.i64()?,
-            next: r.i64()?,
-            end: r.i64()?,
-            written: r.i64()?.max(0) as usize,
-        })
-    }
-}
-
-/// Feeds a whole recording to `fuser` in time order and reads it out every `every_us` from the first
-/// item on, plus once at the last item when anything came after the last grid time; stops after
-/// `seconds` of recording when given. Readouts with images (after the first frame where a method needs
-/// frames) go to `on`, numbered from 0, with the fuser and the grid state (for checkpoints). With
-/// `resume` (a state saved by an earlier run, the fuser restored to it) the recording is sought to
-/// that readout and the run goes on from there. Returns how many readouts there were in all.
-pub fn run_grid(
-    rec: &mut Recording,
-    fuser: &mut Fuser,
-    every_us: i64,
-    seconds: Option<f64>,
-    resume: Option<GridState>,
-    mut on: impl FnMut(Readout, &Fuser, &GridState) -> anyhow::Result<()>,
-) -> anyhow::Result<usize> {
-    anyhow::ensure!(every_us > 0, "the readout interval must be positive, not {every_us} µs");
-    let mut written = resume.map_or(0, |g| g.written);
-    let (mut next, mut end) = (resume.map(|g| g.next), resume.map(|g| g.end));
-    if let Some(g) = resume {
-        rec.seek(g.at)?;
-    }
-    let mut emit = |fuser: &mut Fuser, t: i64, end: i64| -> anyhow::Result<()> {
-        let mut r = fuser.readout(t, true)?;
-        if r.images.is_empty() {
-            return Ok(());
-        }
-        r.index = written;
-        written += 1;
-        let state = GridState {
-            at: t,
-            next: t + every_us,
-            end,
-            written,
-        };
-        on(r, fuser, &state)
-    };
-    let mut pending = false;
-    let mut last_t = i64::MIN;
-    let stop_after = |t0: i64| seconds.map_or(i64::MAX, |s| t0.saturating_add((s * 1e6) as i64));
-    'items: while let Some(item) = rec.next_item()? {
-        match item {
-            Item::Events(mut b) => {
-                let Some(t0) = b.first_t() else { continue };
-                let stop = *end.get_or_insert_with(|| stop_after(t0));
-                while !b.is_empty() {
-                    let nt = *next.get_or_insert(t0 + every_us);
-                    let head = b.split_before(nt.min(stop));
-                    if let Some(t) = head.last_t() {
-                        (last_t, pending) = (t, true);
-                    }
-                    fuser.events(&head)?;
-                    if b.is_empty() {
-                        break;
-                    }
-                    if b.first_t().is_some_and(|t| t >= stop) {
-                        break 'items;
-                    }
-                    emit(fuser, nt, stop)?;
-                    (next, pending) = (Some(nt + every_us), false);
-                }
-            }
-            Item::Frame(f) => {
-                let t = f.timestamp_us;
-                let stop = *end.get_or_insert_with(|| stop_after(t));
-                if t >= stop {
-                    break;
-                }
-                let mut nt = *next.get_or_insert(t + every_us);
-                while t >= nt {
-                    emit(fuser, nt, stop)?;
-                    nt += every_us;
-                }
-                next = Some(nt);
-                fuser.frame(f)?;
-                (last_t, pending) = (t, true);
-            }
-            _ => {}
-        }
-    }
-    if pending {
-        emit(fuser, last_t, end.unwrap_or(i64::MAX))?;
-    }
-    Ok(written)
 }
 
 #[cfg(test)]

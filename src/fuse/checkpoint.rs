@@ -1,0 +1,103 @@
+//! Checkpoints of a [`Fuser`]: every method's state, the latest frame, the pending window and the
+//! networks' last outputs, written to and read from a snapshot (`polfuse_io::format::snapshot`).
+
+use super::Fuser;
+use polfuse_io::format::snapshot::{SnapshotReader, SnapshotWriter};
+use polfuse_io::{EventBatch, Frame, PolarizationImage};
+
+impl Fuser {
+    /// Writes every method's state for a checkpoint.
+    pub fn save(&self, w: &mut SnapshotWriter) {
+        if let Some(cf) = &self.cf {
+            cf.save(w);
+        }
+        if let Some(a) = &self.arbiter {
+            a.save(w);
+        }
+        for net in [&self.net, &self.firenet].into_iter().flatten() {
+            net.save(w);
+        }
+        w.bool(self.latest.is_some());
+        if let Some(f) = &self.latest {
+            save_frame(f, w);
+        }
+        w.i64s(&self.window.t);
+        w.u16s(&self.window.x);
+        w.u16s(&self.window.y);
+        w.bytes(&self.window.polarity.iter().map(|&p| p as u8).collect::<Vec<_>>());
+        for out in [&self.e2p_out, &self.firenet_out] {
+            w.bool(out.is_some());
+            if let Some(img) = out {
+                w.u64(img.width as u64);
+                w.u64(img.height as u64);
+                for v in [&img.intensity, &img.aolp, &img.dolp] {
+                    w.f32s(v);
+                }
+            }
+        }
+    }
+
+    /// Restores what [`Fuser::save`] wrote into a fuser made with the same settings.
+    pub fn restore(&mut self, r: &mut SnapshotReader) -> anyhow::Result<()> {
+        if let Some(cf) = &mut self.cf {
+            cf.restore(r)?;
+        }
+        if let Some(a) = &mut self.arbiter {
+            a.restore(r)?;
+        }
+        for net in [&mut self.net, &mut self.firenet].into_iter().flatten() {
+            net.restore(r)?;
+        }
+        self.latest = if r.bool()? { Some(load_frame(r)?) } else { None };
+        let (t, x, y, p) = (r.i64s()?, r.u16s()?, r.u16s()?, r.bytes()?);
+        for n in [x.len(), y.len(), p.len()] {
+            r.expect_len("window events", n, t.len())?;
+        }
+        self.window = EventBatch {
+            t,
+            x,
+            y,
+            polarity: p.iter().map(|&b| b != 0).collect(),
+        };
+        for out in [&mut self.e2p_out, &mut self.firenet_out] {
+            *out = if r.bool()? {
+                let (w, h) = (r.u64()? as usize, r.u64()? as usize);
+                let mut img = PolarizationImage::zeros(w, h);
+                for v in [&mut img.intensity, &mut img.aolp, &mut img.dolp] {
+                    *v = r.f32s()?;
+                    r.expect_len("estimate values", v.len(), w * h)?;
+                }
+                Some(img)
+            } else {
+                None
+            };
+        }
+        Ok(())
+    }
+}
+
+fn save_frame(f: &Frame, w: &mut SnapshotWriter) {
+    w.u64(f.width as u64);
+    w.u64(f.height as u64);
+    w.u64(f.bit_depth as u64);
+    for v in [f.exposure_start_us, f.exposure_end_us, f.timestamp_us] {
+        w.i64(v);
+    }
+    w.u16s(&f.pixels);
+}
+
+fn load_frame(r: &mut SnapshotReader) -> anyhow::Result<Frame> {
+    let (width, height, bit_depth) = (r.u64()? as u16, r.u64()? as u16, r.u64()? as u8);
+    let (exposure_start_us, exposure_end_us, timestamp_us) = (r.i64()?, r.i64()?, r.i64()?);
+    let f = Frame {
+        width,
+        height,
+        bit_depth,
+        exposure_start_us,
+        exposure_end_us,
+        timestamp_us,
+        pixels: r.u16s()?,
+    };
+    f.validate()?;
+    Ok(f)
+}

@@ -1,0 +1,119 @@
+//! A whole recording through a [`Fuser`] on a regular readout grid, resumable from a checkpoint.
+
+use super::{Fuser, Readout};
+use polfuse_io::format::snapshot::{SnapshotReader, SnapshotWriter};
+use polfuse_io::format::Recording;
+use polfuse_io::Item;
+
+/// Where a grid run stands after a readout: enough to continue it from a checkpoint.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct GridState {
+    /// The readout just made (everything before it has been fed, nothing at or after it).
+    pub at: i64,
+    /// The next readout time and the end of the run.
+    pub next: i64,
+    pub end: i64,
+    /// Readouts with images so far.
+    pub written: usize,
+}
+
+impl GridState {
+    pub fn save(&self, w: &mut SnapshotWriter) {
+        for v in [self.at, self.next, self.end, self.written as i64] {
+            w.i64(v);
+        }
+    }
+
+    pub fn restore(r: &mut SnapshotReader) -> polfuse_io::Result<Self> {
+        Ok(Self {
+            at: r.i64()?,
+            next: r.i64()?,
+            end: r.i64()?,
+            written: r.i64()?.max(0) as usize,
+        })
+    }
+}
+
+/// Feeds a whole recording to `fuser` in time order and reads it out every `every_us` from the first
+/// item on, plus once at the last item when anything came after the last grid time; stops after
+/// `seconds` of recording when given. Readouts with images (after the first frame where a method needs
+/// frames) go to `on`, numbered from 0, with the fuser and the grid state (for checkpoints). With
+/// `resume` (a state saved by an earlier run, the fuser restored to it) the recording is sought to
+/// that readout and the run goes on from there. Returns how many readouts there were in all.
+pub fn run_grid(
+    rec: &mut Recording,
+    fuser: &mut Fuser,
+    every_us: i64,
+    seconds: Option<f64>,
+    resume: Option<GridState>,
+    mut on: impl FnMut(Readout, &Fuser, &GridState) -> anyhow::Result<()>,
+) -> anyhow::Result<usize> {
+    anyhow::ensure!(every_us > 0, "the readout interval must be positive, not {every_us} µs");
+    let mut written = resume.map_or(0, |g| g.written);
+    let (mut next, mut end) = (resume.map(|g| g.next), resume.map(|g| g.end));
+    if let Some(g) = resume {
+        rec.seek(g.at)?;
+    }
+    let mut emit = |fuser: &mut Fuser, t: i64, end: i64| -> anyhow::Result<()> {
+        let mut r = fuser.readout(t, true)?;
+        if r.images.is_empty() {
+            return Ok(());
+        }
+        r.index = written;
+        written += 1;
+        let state = GridState {
+            at: t,
+            next: t + every_us,
+            end,
+            written,
+        };
+        on(r, fuser, &state)
+    };
+    let mut pending = false;
+    let mut last_t = i64::MIN;
+    let stop_after = |t0: i64| seconds.map_or(i64::MAX, |s| t0.saturating_add((s * 1e6) as i64));
+    'items: while let Some(item) = rec.next_item()? {
+        match item {
+            Item::Events(mut b) => {
+                let Some(t0) = b.first_t() else { continue };
+                let stop = *end.get_or_insert_with(|| stop_after(t0));
+                while !b.is_empty() {
+                    let nt = *next.get_or_insert(t0 + every_us);
+                    let head = b.split_before(nt.min(stop));
+                    if let Some(t) = head.last_t() {
+                        (last_t, pending) = (t, true);
+                    }
+                    fuser.events(&head)?;
+                    if b.is_empty() {
+                        break;
+                    }
+                    if b.first_t().is_some_and(|t| t >= stop) {
+                        break 'items;
+                    }
+                    emit(fuser, nt, stop)?;
+                    (next, pending) = (Some(nt + every_us), false);
+                }
+            }
+            Item::Frame(f) => {
+                let t = f.timestamp_us;
+                let stop = *end.get_or_insert_with(|| stop_after(t));
+                if t >= stop {
+                    break;
+                }
+                let mut nt = *next.get_or_insert(t + every_us);
+                while t >= nt {
+                    emit(fuser, nt, stop)?;
+                    nt += every_us;
+                }
+                next = Some(nt);
+                fuser.frame(f)?;
+                (last_t, pending) = (t, true);
+            }
+            _ => {}
+        }
+    }
+    if pending {
+        emit(fuser, last_t, end.unwrap_or(i64::MAX))?;
+    }
+    Ok(written)
+}
