@@ -77,11 +77,11 @@ fn main() {
     for most in [0usize, 5, 20] {
         let (mut all, mut quiet, mut moved) = (0usize, 0usize, 0.0f64);
         for (count, change) in settled {
-            for t in 0..ty * tx {
+            for (t, c) in change.iter().enumerate() {
                 all += 1;
                 if around(count, t) <= most {
                     quiet += 1;
-                    moved += change[t];
+                    moved += c;
                 }
             }
         }
