@@ -250,3 +250,27 @@ fn an_interrupted_run_resumes_to_the_same_outputs() {
         "a finished run removes its checkpoint"
     );
 }
+
+#[test]
+fn a_recording_that_turns_bad_midway_keeps_the_readouts_before_it() {
+    let dir = tempfile::tempdir().unwrap();
+    let sample = std::fs::read(Path::new(env!("CARGO_MANIFEST_DIR")).join("data/sample.aedat4")).unwrap();
+    let cut = dir.path().join("cut.aedat4");
+    std::fs::write(&cut, &sample[..sample.len() * 6 / 10]).unwrap();
+    let out = dir.path().join("out");
+    let o = polfuse()
+        .args(["fuse", cut.to_str().unwrap(), "--method", "frames,cf", "--out"])
+        .arg(&out)
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(!o.status.success(), "a truncated file is an error");
+    assert!(err.contains("cut.aedat4") && err.contains("stopped after"), "{err}");
+    let (shape, ..) = method(&out.join("cf"));
+    let csv = std::fs::read_to_string(out.join("readouts.csv")).unwrap();
+    assert!(
+        shape[0] > 5 && csv.lines().count() == shape[0] + 1,
+        "{} readouts kept",
+        shape[0]
+    );
+}
