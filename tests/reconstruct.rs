@@ -100,3 +100,68 @@ fn bad_settings_are_clear_errors() {
     assert!(!out.status.success());
     assert!(String::from_utf8_lossy(&out.stderr).contains("/nonexistent.pth"));
 }
+
+#[test]
+fn an_interrupted_reconstruction_resumes_to_the_same_outputs() {
+    let dir = tempfile::tempdir().unwrap();
+    let (whole, cut) = (dir.path().join("whole"), dir.path().join("cut"));
+    let base = ["reconstruct", "--seconds", "0.5", "--checkpoint-every", "4"];
+    let ok = |extra: &[&str], out: &std::path::Path| {
+        let o = polfuse().args(base).args(extra).arg("--out").arg(out).output().unwrap();
+        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+        String::from_utf8_lossy(&o.stderr).into_owned()
+    };
+    ok(&[], &whole);
+    let o = polfuse()
+        .args(base)
+        .args(["--abort-after", "6", "--out"])
+        .arg(&cut)
+        .output()
+        .unwrap();
+    assert!(!o.status.success() && cut.join(".reconstruct-checkpoint").is_file());
+    assert!(ok(&["--resume"], &cut).contains("resuming after window 4"));
+    for f in ["intensity.npy", "aolp.npy", "dolp.npy", "windows.csv"] {
+        assert_eq!(
+            std::fs::read(whole.join(f)).unwrap(),
+            std::fs::read(cut.join(f)).unwrap(),
+            "{f}"
+        );
+    }
+    // Windows of an event count cannot be resumed exactly: they are never checkpointed.
+    let ev = dir.path().join("ev");
+    let o = polfuse()
+        .args([
+            "reconstruct",
+            "--seconds",
+            "0.3",
+            "--window",
+            "20000ev",
+            "--checkpoint-every",
+            "1",
+            "--out",
+        ])
+        .arg(&ev)
+        .output()
+        .unwrap();
+    assert!(o.status.success() && !ev.join(".reconstruct-checkpoint").exists());
+}
+
+#[test]
+fn a_recording_that_turns_bad_midway_keeps_the_windows_before_it() {
+    let dir = tempfile::tempdir().unwrap();
+    let sample = std::fs::read(std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("data/sample.aedat4")).unwrap();
+    let cut = dir.path().join("cut.aedat4");
+    std::fs::write(&cut, &sample[..sample.len() / 4]).unwrap();
+    let out = dir.path().join("out");
+    let o = polfuse()
+        .arg("reconstruct")
+        .arg(&cut)
+        .arg("--out")
+        .arg(&out)
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(!o.status.success() && err.contains("stopped after"), "{err}");
+    let (n, _) = check(&out);
+    assert!(n > 0, "the windows before the damage are kept");
+}

@@ -10,6 +10,7 @@ use indicatif::{ProgressBar, ProgressStyle};
 use polfuse_e2p::nets::firenet::PolarizationFireNet;
 use polfuse_io::format::atomic::write_atomic;
 use polfuse_io::format::npy::NpyWriter;
+use polfuse_io::format::snapshot::{SnapshotReader, SnapshotWriter};
 use polfuse_io::format::Recording;
 use polfuse_io::window::{WindowSpec, Windows};
 use std::path::PathBuf;
@@ -47,7 +48,20 @@ pub struct ReconstructArgs {
     pub seconds: Option<f64>,
     #[command(flatten)]
     pub reader: ReaderArgs,
+    /// Continue an interrupted run into the same folder from its last checkpoint (same settings,
+    /// duration windows); without a checkpoint, start afresh.
+    #[arg(long)]
+    pub resume: bool,
+    /// Save a checkpoint every this many windows (0: never).
+    #[arg(long, default_value_t = 200)]
+    pub checkpoint_every: usize,
+    /// Testing: end the process abruptly after this many windows, as an interruption would.
+    #[arg(long, hide = true)]
+    pub abort_after: Option<usize>,
 }
+
+/// Name of the checkpoint file in the output folder.
+const CHECKPOINT: &str = ".reconstruct-checkpoint";
 
 /// Runs `polfuse reconstruct`.
 pub fn run(args: &ReconstructArgs) -> anyhow::Result<()> {
@@ -74,17 +88,67 @@ pub fn run(args: &ReconstructArgs) -> anyhow::Result<()> {
     };
     std::fs::create_dir_all(&args.out).with_context(|| format!("cannot create {}", args.out.display()))?;
     let (mw, mh) = (g.width as usize / 2, g.height as usize / 2);
-    let mut stacks = Vec::with_capacity(3);
-    for name in ["intensity", "aolp", "dolp"] {
-        stacks.push(NpyWriter::create(&args.out.join(format!("{name}.npy")), mh, mw)?);
-    }
+    // What must not change between a run and its resumption.
+    let file = std::fs::metadata(&info.path).ok().map(|m| (m.len(), m.modified().ok()));
+    let fingerprint = format!(
+        "{:?}",
+        (
+            &info.path,
+            file,
+            args.method,
+            args.window,
+            &args.e2p,
+            args.reset_every,
+            args.seconds,
+            &args.reader
+        )
+    );
+    let checkpoint = args.out.join(CHECKPOINT);
     let mut csv = String::from("index,t_start_us,t_end_us,events,tiles_computed,tiles_total\n");
     let mut t_end = None;
+    let (mut n, mut computed, mut total, started) = (0usize, 0usize, 0usize, Instant::now());
+    let mut resume_at = None;
+    if args.resume && checkpoint.is_file() {
+        let bytes = std::fs::read(&checkpoint).with_context(|| format!("cannot read {}", checkpoint.display()))?;
+        let mut r = SnapshotReader::new(&checkpoint, &bytes)?;
+        anyhow::ensure!(
+            r.str()? == fingerprint,
+            "{}: the checkpoint was made with other settings or another recording; run without --resume to start afresh",
+            checkpoint.display()
+        );
+        n = r.u64()? as usize;
+        let next = r.i64()?;
+        t_end = Some(r.i64()?);
+        (computed, total) = (r.u64()? as usize, r.u64()? as usize);
+        csv = r.str()?;
+        net.restore(&mut r).with_context(|| checkpoint.display().to_string())?;
+        resume_at = Some(next);
+        eprintln!("resuming after window {n} ({:.3} s)", next as f64 * 1e-6);
+    }
+    let mut stacks = Vec::with_capacity(3);
+    for name in ["intensity", "aolp", "dolp"] {
+        let path = args.out.join(format!("{name}.npy"));
+        stacks.push(match resume_at {
+            Some(_) => NpyWriter::resume(&path, mh, mw, n as u64)?,
+            None => NpyWriter::create_resumable(&path, mh, mw)?,
+        });
+    }
     let bar = ProgressBar::new_spinner();
     bar.set_style(ProgressStyle::with_template("{spinner} {msg} [{elapsed}]").expect("template"));
-    let (mut n, mut computed, mut total, started) = (0usize, 0usize, 0usize, Instant::now());
-    for w in Windows::new(&mut rec, args.window)? {
-        let w = w?;
+    let made_before = n;
+    let windows = match resume_at {
+        Some(start) => Windows::resume(&mut rec, args.window, n, start)?,
+        None => Windows::new(&mut rec, args.window)?,
+    };
+    let mut failure = None;
+    for w in windows {
+        let w = match w {
+            Ok(w) => w,
+            Err(e) => {
+                failure = Some(e);
+                break;
+            }
+        };
         let end = *t_end.get_or_insert_with(|| args.seconds.map_or(i64::MAX, |s| w.t_start + (s * 1e6) as i64));
         if w.t_start >= end {
             break;
@@ -111,18 +175,49 @@ pub fn run(args: &ReconstructArgs) -> anyhow::Result<()> {
         (n, computed, total) = (n + 1, computed + r.tiles.0, total + r.tiles.1);
         bar.set_message(format!("{n} windows, up to {:.2} s", w.t_end as f64 * 1e-6));
         bar.tick();
+        let resumable = matches!(args.window, WindowSpec::Duration(_));
+        if resumable && args.checkpoint_every > 0 && n.is_multiple_of(args.checkpoint_every) {
+            for s in stacks.iter_mut() {
+                s.sync()?;
+            }
+            let mut snap = SnapshotWriter::new();
+            snap.str(&fingerprint);
+            snap.u64(n as u64);
+            snap.i64(w.t_end);
+            snap.i64(end);
+            snap.u64(computed as u64);
+            snap.u64(total as u64);
+            snap.str(&csv);
+            net.save(&mut snap);
+            write_atomic(&checkpoint, &snap.into_bytes())?;
+        }
+        if args.abort_after == Some(n) {
+            std::process::exit(3);
+        }
     }
     bar.finish_and_clear();
-    for s in stacks {
-        s.finish()?;
+    // The windows made before bad input are good: keep them, then report where it stopped.
+    if n > 0 {
+        for s in stacks {
+            s.finish()?;
+        }
+        write_atomic(&args.out.join("windows.csv"), csv.as_bytes())?;
+        let _ = std::fs::remove_file(&checkpoint);
     }
-    write_atomic(&args.out.join("windows.csv"), csv.as_bytes())?;
+    if let Some(e) = failure {
+        return Err(anyhow::Error::new(e).context(format!(
+            "{}: stopped after {n} windows (kept in {})",
+            info.path.display(),
+            args.out.display()
+        )));
+    }
+    let n_new = n - made_before;
     let secs = started.elapsed().as_secs_f64();
     println!(
         "{}: {n} windows -> {} ({mw}x{mh}); {:.1} ms per window; {:.1} % of tiles computed",
         info.path.display(),
         args.out.display(),
-        secs * 1e3 / n.max(1) as f64,
+        secs * 1e3 / n_new.max(1) as f64,
         100.0 * computed as f64 / total.max(1) as f64
     );
     Ok(())

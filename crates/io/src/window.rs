@@ -93,6 +93,21 @@ impl<'a> Windows<'a> {
         })
     }
 
+    /// Continues duration windows after a checkpoint: the next window is number `index` and starts at
+    /// `start` (the recording is sought there), exactly as an uninterrupted run would cut it. Windows
+    /// of an event count or between frames cannot be resumed this way.
+    pub fn resume(rec: &'a mut Recording, spec: WindowSpec, index: usize, start: i64) -> Result<Self> {
+        if !matches!(spec, WindowSpec::Duration(_)) {
+            return Err(Error::InvalidSetting(
+                "only windows of a fixed duration can be resumed".into(),
+            ));
+        }
+        let mut w = Self::new(rec, spec)?;
+        w.rec.seek(start)?;
+        (w.index, w.next_start) = (index, Some(start));
+        Ok(w)
+    }
+
     fn next_window(&mut self) -> Result<Option<Window>> {
         if self.done {
             return Ok(None);
