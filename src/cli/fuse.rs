@@ -124,9 +124,7 @@ pub fn run(args: &FuseArgs) -> anyhow::Result<()> {
         );
         let state = GridState::restore(&mut r)?;
         csv = r.str()?;
-        fuser
-            .restore(&mut r)
-            .with_context(|| checkpoint.display().to_string())?;
+        fuser.restore(&mut r)?; // snapshot errors name the file and the offset
         resume = Some(state);
     }
     let mut stacks = Vec::new();

@@ -121,7 +121,7 @@ pub fn run(args: &ReconstructArgs) -> anyhow::Result<()> {
         t_end = Some(r.i64()?);
         (computed, total) = (r.u64()? as usize, r.u64()? as usize);
         csv = r.str()?;
-        net.restore(&mut r).with_context(|| checkpoint.display().to_string())?;
+        net.restore(&mut r)?; // snapshot errors name the file and the offset
         resume_at = Some(next);
         eprintln!("resuming after window {n} ({:.3} s)", next as f64 * 1e-6);
     }
