@@ -66,3 +66,57 @@ pub fn start(
     });
     rx
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use clap::Parser;
+
+    #[derive(Parser)]
+    struct Flags {
+        #[command(flatten)]
+        reader: ReaderArgs,
+        #[command(flatten)]
+        e2p: E2pArgs,
+        #[command(flatten)]
+        firenet: FireNetArgs,
+    }
+
+    #[test]
+    fn the_worker_fuses_the_embedded_sample_and_says_when_it_is_done() {
+        let f = Flags::parse_from(["test"]);
+        let rx = start(None, f.reader, f.e2p, f.firenet, 100_000, || {});
+        let (mut readouts, mut done) = (Vec::new(), None);
+        for m in rx.iter() {
+            match m {
+                Message::Readout(r) => readouts.push(*r),
+                Message::Done(n) => done = Some(n),
+                Message::Failed(e) => panic!("{e}"),
+            }
+        }
+        assert_eq!(done, Some(readouts.len()));
+        assert!(readouts.len() >= 19, "2 s at 100 ms: {}", readouts.len());
+        let names: Vec<String> = readouts[0].images.iter().map(|(m, _)| m.to_string()).collect();
+        assert_eq!(names, ["frames", "cf", "e2p", "arbiter"]);
+        assert!(readouts
+            .windows(2)
+            .all(|w| w[1].t_us > w[0].t_us && w[1].index == w[0].index + 1));
+    }
+
+    #[test]
+    fn a_missing_recording_is_reported_not_a_panic() {
+        let f = Flags::parse_from(["test"]);
+        let rx = start(
+            Some("/nonexistent/x.aedat4".into()),
+            f.reader,
+            f.e2p,
+            f.firenet,
+            50_000,
+            || {},
+        );
+        match rx.recv().unwrap() {
+            Message::Failed(e) => assert!(e.contains("/nonexistent/x.aedat4"), "{e}"),
+            _ => panic!("expected a failure"),
+        }
+    }
+}
