@@ -1,6 +1,7 @@
 //! The window: a control bar (source, progress, time slider, follow-live, intensity gain, AoLP mask) over
 //! a grid with one row per method (frames, complementary filter, E2P, arbiter) and one column per
-//! quantity (intensity, AoLP, DoLP), plus the arbiter's E2P weight map beside its row. Textures are redrawn only when the readout or a setting changes.
+//! quantity (intensity, AoLP, DoLP), plus the arbiter's E2P weight map beside its row. Textures are
+//! redrawn only when the readout or a setting changes.
 
 use crate::live::Message;
 use crate::render::{render, render_weights, Settings, QUANTITIES};
@@ -30,13 +31,15 @@ impl Viewer {
             (None, Some((a, b))) => format!("{} readouts", b - a + 1),
             (None, None) => "empty".to_string(),
         };
+        // Live runs follow the newest readout; a folder opens at its first.
+        let follow = live.is_some();
         Self {
             title,
             timeline,
             live,
             status,
             shown: 0,
-            follow: true,
+            follow,
             settings: Settings::default(),
             textures: Vec::new(),
             weights: None,
