@@ -425,8 +425,12 @@ mod tests {
         let hit = 5 * 32 + 5; // macro-pixel of (10, 10)
         let far = 20 * 32 + 28;
         assert!(
-            (arb.intensity[hit] - e2p.intensity[hit]).abs() < 1e-3,
-            "the burst's cell follows E2P"
+            (arb.dolp[hit] - e2p.dolp[hit]).abs() < 1e-3 && (arb.aolp[hit] - e2p.aolp[hit]).abs() < 1e-3,
+            "the burst's cell takes E2P's polarization"
+        );
+        assert!(
+            (arb.intensity[hit] - cf.intensity[hit]).abs() < 1e-6,
+            "and the filter's intensity"
         );
         assert!(
             (arb.intensity[far] - cf.intensity[far]).abs() < 1e-6,

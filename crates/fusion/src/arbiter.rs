@@ -16,8 +16,10 @@
 //! fall back to the frame side, where the network would forget; moving ones follow the events, and
 //! where the frame is saturated or dark a twentieth of the activity suffices.
 //!
-//! Blending is in Stokes space (S = w·S_event + (1 − w)·S_frame): a convex combination of physical Stokes
-//! vectors is physical, so DoLP stays in [0, 1]; AoLP and DoLP are never averaged directly.
+//! The intensity is the frame side's: events carry changes, not the absolute level, which only the
+//! frames anchor. The polarization is blended as normalized Stokes vectors, (s1, s2) = w·(S1, S2)/S0 of
+//! the event side + (1 − w)·(S1, S2)/S0 of the frame side: a convex combination of vectors of length at
+//! most 1, so DoLP stays in [0, 1]; AoLP and DoLP are never averaged directly.
 
 use crate::error::{Error, Result};
 use polfuse_io::format::snapshot::{SnapshotReader, SnapshotWriter};
@@ -248,10 +250,19 @@ impl Arbiter {
         for (k, &w) in weights.iter().enumerate() {
             let (e, f) = (event_side.stokes(k), frame_side.stokes(k));
             let w = w as f64;
+            // Intensity from the frame side; the polarization ratios blended.
+            let norm = |s: &Stokes| {
+                if s.s0 > 0.0 {
+                    (s.s1 / s.s0, s.s2 / s.s0)
+                } else {
+                    (0.0, 0.0)
+                }
+            };
+            let ((e1, e2), (f1, f2)) = (norm(&e), norm(&f));
             let s = Stokes {
-                s0: w * e.s0 + (1.0 - w) * f.s0,
-                s1: w * e.s1 + (1.0 - w) * f.s1,
-                s2: w * e.s2 + (1.0 - w) * f.s2,
+                s0: f.s0,
+                s1: f.s0 * (w * e1 + (1.0 - w) * f1),
+                s2: f.s0 * (w * e2 + (1.0 - w) * f2),
             };
             out.set(k % mw, k / mw, &s);
         }
@@ -305,7 +316,9 @@ mod tests {
         let mut out = PolarizationImage::zeros(0, 0);
         a.blend(2000, &e, &f, &mut w, &mut out).unwrap();
         assert!((out.intensity[0] - 0.2).abs() < 1e-6 && (out.dolp[0] - 0.1).abs() < 1e-6);
-        assert!((out.intensity[5] - 0.8).abs() < 0.01 && (out.aolp[5] - 0.5).abs() < 0.01);
+        // The intensity stays the frame side's; the polarization follows the events.
+        assert!((out.intensity[5] - 0.2).abs() < 1e-6);
+        assert!((out.aolp[5] - 0.5).abs() < 0.01 && (out.dolp[5] - 0.6).abs() < 0.01);
         // Ten memory constants later the region is static again.
         a.weights(2000 + 10 * a.config().memory_us, &mut w).unwrap();
         assert!(w[5] < 1e-3, "{}", w[5]);
