@@ -182,7 +182,14 @@ pub fn run(args: &FuseArgs) -> anyhow::Result<()> {
             state.save(&mut w);
             w.str(&csv);
             fuser.save(&mut w);
-            write_atomic(&checkpoint, &w.into_bytes())?;
+            let bytes = w.into_bytes();
+            write_atomic(&checkpoint, &bytes)?;
+            tracing::info!(
+                readouts = state.written,
+                bytes = bytes.len(),
+                "checkpoint {}",
+                checkpoint.display()
+            );
         }
         if args.abort_after == Some(state.written) {
             std::process::exit(3);

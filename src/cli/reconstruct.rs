@@ -189,7 +189,9 @@ pub fn run(args: &ReconstructArgs) -> anyhow::Result<()> {
             snap.u64(total as u64);
             snap.str(&csv);
             net.save(&mut snap);
-            write_atomic(&checkpoint, &snap.into_bytes())?;
+            let bytes = snap.into_bytes();
+            write_atomic(&checkpoint, &bytes)?;
+            tracing::info!(windows = n, bytes = bytes.len(), "checkpoint {}", checkpoint.display());
         }
         if args.abort_after == Some(n) {
             std::process::exit(3);
