@@ -4,6 +4,7 @@
 
 use super::arbiter_args::ArbiterArgs;
 use super::calibrate::calibrate_pass;
+use super::checkpoint_args::{Checkpoint, CheckpointArgs};
 use super::e2p_args::{E2pArgs, FireNetArgs};
 use super::filter_args::FilterArgs;
 use super::reader_args::ReaderArgs;
@@ -13,7 +14,6 @@ use clap::Args;
 use indicatif::{ProgressBar, ProgressStyle};
 use polfuse_io::format::atomic::write_atomic;
 use polfuse_io::format::npy::NpyWriter;
-use polfuse_io::format::snapshot::{SnapshotReader, SnapshotWriter};
 use polfuse_io::format::Recording;
 use polfuse_io::window::WindowSpec;
 use std::path::PathBuf;
@@ -48,20 +48,9 @@ pub struct FuseArgs {
     pub firenet: FireNetArgs,
     #[command(flatten)]
     pub reader: ReaderArgs,
-    /// Continue an interrupted run into the same folder from its last checkpoint (with the same
-    /// settings); without a checkpoint, start afresh.
-    #[arg(long)]
-    pub resume: bool,
-    /// Save a checkpoint every this many readouts (0: never).
-    #[arg(long, default_value_t = 200)]
-    pub checkpoint_every: usize,
-    /// Testing: end the process abruptly after this many readouts, as an interruption would.
-    #[arg(long, hide = true)]
-    pub abort_after: Option<usize>,
+    #[command(flatten)]
+    pub checkpoint: CheckpointArgs,
 }
-
-/// Name of the checkpoint file in the output folder.
-const CHECKPOINT: &str = ".fuse-checkpoint";
 
 /// Runs `polfuse fuse`.
 pub fn run(args: &FuseArgs) -> anyhow::Result<()> {
@@ -93,14 +82,12 @@ pub fn run(args: &FuseArgs) -> anyhow::Result<()> {
     let mut fuser = Fuser::new(g, info.mosaic, &methods, cf, net, firenet, args.arbiter.config())
         .with_context(|| info.path.display().to_string())?;
     let (mw, mh) = (g.width as usize / 2, g.height as usize / 2);
-    // What must not change between a run and its resumption: the recording (path, size, modification
-    // time) and every setting.
-    let file = std::fs::metadata(&info.path).ok().map(|m| (m.len(), m.modified().ok()));
-    let fingerprint = format!(
-        "{:?}",
+    let checkpoint = Checkpoint::new(
+        &args.checkpoint,
+        &args.out,
+        ".fuse-checkpoint",
+        &info.path,
         (
-            &info.path,
-            file,
             &methods,
             every,
             args.seconds,
@@ -108,20 +95,13 @@ pub fn run(args: &FuseArgs) -> anyhow::Result<()> {
             &args.filter,
             &args.e2p,
             &args.firenet,
-            &args.reader
-        )
+            &args.reader,
+        ),
     );
-    let checkpoint = args.out.join(CHECKPOINT);
     let mut csv = String::from("index,t_us,events,tiles_computed,tiles_total\n");
     let mut resume = None;
-    if args.resume && checkpoint.is_file() {
-        let bytes = std::fs::read(&checkpoint).with_context(|| format!("cannot read {}", checkpoint.display()))?;
-        let mut r = SnapshotReader::new(&checkpoint, &bytes)?;
-        anyhow::ensure!(
-            r.str()? == fingerprint,
-            "{}: the checkpoint was made with other settings or another recording; run without --resume to start afresh",
-            checkpoint.display()
-        );
+    if let Some(bytes) = checkpoint.saved()? {
+        let mut r = checkpoint.reader(&bytes)?;
         let state = GridState::restore(&mut r)?;
         csv = r.str()?;
         fuser.restore(&mut r)?; // snapshot errors name the file and the offset
@@ -173,27 +153,17 @@ pub fn run(args: &FuseArgs) -> anyhow::Result<()> {
         csv += &format!("{},{},{},{},{}\n", r.index, r.t_us, r.events, r.tiles.0, r.tiles.1);
         bar.set_message(format!("{} readouts, up to {:.2} s", r.index + 1, r.t_us as f64 * 1e-6));
         bar.tick();
-        if args.checkpoint_every > 0 && state.written.is_multiple_of(args.checkpoint_every) {
+        if checkpoint.due(state.written) {
             for s in stacks.iter_mut().chain(weight_stack.as_mut()) {
                 s.sync()?;
             }
-            let mut w = SnapshotWriter::new();
-            w.str(&fingerprint);
+            let mut w = checkpoint.writer();
             state.save(&mut w);
             w.str(&csv);
             fuser.save(&mut w);
-            let bytes = w.into_bytes();
-            write_atomic(&checkpoint, &bytes)?;
-            tracing::info!(
-                readouts = state.written,
-                bytes = bytes.len(),
-                "checkpoint {}",
-                checkpoint.display()
-            );
+            checkpoint.save(w, state.written)?;
         }
-        if args.abort_after == Some(state.written) {
-            std::process::exit(3);
-        }
+        checkpoint.abort_if_asked(state.written);
         Ok(())
     });
     bar.finish_and_clear();
@@ -204,7 +174,7 @@ pub fn run(args: &FuseArgs) -> anyhow::Result<()> {
             s.finish()?;
         }
         write_atomic(&args.out.join("readouts.csv"), csv.as_bytes())?;
-        let _ = std::fs::remove_file(&checkpoint);
+        checkpoint.remove();
     }
     if let Err(e) = run {
         return Err(e.context(format!(

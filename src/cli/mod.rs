@@ -4,6 +4,7 @@
 pub mod arbiter_args;
 pub mod bench;
 pub mod calibrate;
+pub mod checkpoint_args;
 pub mod convert_weights;
 pub mod e2p_args;
 pub mod eval;

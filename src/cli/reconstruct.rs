@@ -1,6 +1,7 @@
 //! `polfuse reconstruct`: polarization from the events of a recording with E2P (dense or sparse) or the
 //! Polarization FireNet baseline, streamed to .npy stacks.
 
+use super::checkpoint_args::{Checkpoint, CheckpointArgs};
 use super::e2p_args::E2pArgs;
 use super::reader_args::ReaderArgs;
 use crate::reconstruct::Reconstructor;
@@ -10,7 +11,6 @@ use indicatif::{ProgressBar, ProgressStyle};
 use polfuse_e2p::nets::firenet::PolarizationFireNet;
 use polfuse_io::format::atomic::write_atomic;
 use polfuse_io::format::npy::NpyWriter;
-use polfuse_io::format::snapshot::{SnapshotReader, SnapshotWriter};
 use polfuse_io::format::Recording;
 use polfuse_io::window::{WindowSpec, Windows};
 use std::path::PathBuf;
@@ -48,20 +48,10 @@ pub struct ReconstructArgs {
     pub seconds: Option<f64>,
     #[command(flatten)]
     pub reader: ReaderArgs,
-    /// Continue an interrupted run into the same folder from its last checkpoint (same settings,
-    /// duration windows); without a checkpoint, start afresh.
-    #[arg(long)]
-    pub resume: bool,
-    /// Save a checkpoint every this many windows (0: never).
-    #[arg(long, default_value_t = 200)]
-    pub checkpoint_every: usize,
-    /// Testing: end the process abruptly after this many windows, as an interruption would.
-    #[arg(long, hide = true)]
-    pub abort_after: Option<usize>,
+    /// Checkpoints (windows of a fixed duration only; others cannot be resumed exactly).
+    #[command(flatten)]
+    pub checkpoint: CheckpointArgs,
 }
-
-/// Name of the checkpoint file in the output folder.
-const CHECKPOINT: &str = ".reconstruct-checkpoint";
 
 /// Runs `polfuse reconstruct`.
 pub fn run(args: &ReconstructArgs) -> anyhow::Result<()> {
@@ -88,34 +78,26 @@ pub fn run(args: &ReconstructArgs) -> anyhow::Result<()> {
     };
     std::fs::create_dir_all(&args.out).with_context(|| format!("cannot create {}", args.out.display()))?;
     let (mw, mh) = (g.width as usize / 2, g.height as usize / 2);
-    // What must not change between a run and its resumption.
-    let file = std::fs::metadata(&info.path).ok().map(|m| (m.len(), m.modified().ok()));
-    let fingerprint = format!(
-        "{:?}",
+    let checkpoint = Checkpoint::new(
+        &args.checkpoint,
+        &args.out,
+        ".reconstruct-checkpoint",
+        &info.path,
         (
-            &info.path,
-            file,
             args.method,
             args.window,
             &args.e2p,
             args.reset_every,
             args.seconds,
-            &args.reader
-        )
+            &args.reader,
+        ),
     );
-    let checkpoint = args.out.join(CHECKPOINT);
     let mut csv = String::from("index,t_start_us,t_end_us,events,tiles_computed,tiles_total\n");
     let mut t_end = None;
     let (mut n, mut computed, mut total, started) = (0usize, 0usize, 0usize, Instant::now());
     let mut resume_at = None;
-    if args.resume && checkpoint.is_file() {
-        let bytes = std::fs::read(&checkpoint).with_context(|| format!("cannot read {}", checkpoint.display()))?;
-        let mut r = SnapshotReader::new(&checkpoint, &bytes)?;
-        anyhow::ensure!(
-            r.str()? == fingerprint,
-            "{}: the checkpoint was made with other settings or another recording; run without --resume to start afresh",
-            checkpoint.display()
-        );
+    if let Some(bytes) = checkpoint.saved()? {
+        let mut r = checkpoint.reader(&bytes)?;
         n = r.u64()? as usize;
         let next = r.i64()?;
         t_end = Some(r.i64()?);
@@ -176,12 +158,11 @@ pub fn run(args: &ReconstructArgs) -> anyhow::Result<()> {
         bar.set_message(format!("{n} windows, up to {:.2} s", w.t_end as f64 * 1e-6));
         bar.tick();
         let resumable = matches!(args.window, WindowSpec::Duration(_));
-        if resumable && args.checkpoint_every > 0 && n.is_multiple_of(args.checkpoint_every) {
+        if resumable && checkpoint.due(n) {
             for s in stacks.iter_mut() {
                 s.sync()?;
             }
-            let mut snap = SnapshotWriter::new();
-            snap.str(&fingerprint);
+            let mut snap = checkpoint.writer();
             snap.u64(n as u64);
             snap.i64(w.t_end);
             snap.i64(end);
@@ -189,13 +170,9 @@ pub fn run(args: &ReconstructArgs) -> anyhow::Result<()> {
             snap.u64(total as u64);
             snap.str(&csv);
             net.save(&mut snap);
-            let bytes = snap.into_bytes();
-            write_atomic(&checkpoint, &bytes)?;
-            tracing::info!(windows = n, bytes = bytes.len(), "checkpoint {}", checkpoint.display());
+            checkpoint.save(snap, n)?;
         }
-        if args.abort_after == Some(n) {
-            std::process::exit(3);
-        }
+        checkpoint.abort_if_asked(n);
     }
     bar.finish_and_clear();
     // The windows made before bad input are good: keep them, then report where it stopped.
@@ -204,7 +181,7 @@ pub fn run(args: &ReconstructArgs) -> anyhow::Result<()> {
             s.finish()?;
         }
         write_atomic(&args.out.join("windows.csv"), csv.as_bytes())?;
-        let _ = std::fs::remove_file(&checkpoint);
+        checkpoint.remove();
     }
     if let Some(e) = failure {
         return Err(anyhow::Error::new(e).context(format!(
