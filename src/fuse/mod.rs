@@ -117,6 +117,8 @@ pub struct Fuser {
     net: Option<Reconstructor>,
     firenet: Option<Reconstructor>,
     firenet_out: Option<PolarizationImage>,
+    /// The frame baseline of the latest frame (by its timestamp).
+    frames_out: Option<(i64, PolarizationImage)>,
     arbiter: Option<Arbiter>,
     latest: Option<Frame>,
     /// Events since the previous readout (the network's next window).
@@ -181,6 +183,7 @@ impl Fuser {
                 None
             },
             firenet_out: None,
+            frames_out: None,
             arbiter: if wants(&[Method::Arbiter]) {
                 Some(Arbiter::new(geometry, arbiter)?)
             } else {
@@ -292,15 +295,19 @@ impl Fuser {
         let mut arbiter_weights = None;
         for &m in &self.methods {
             let img = match m {
-                Method::Frames => match &self.latest {
-                    Some(f) => {
+                Method::Frames => {
+                    let Some(f) = &self.latest else {
+                        anyhow::bail!("frames: no frame before {t} µs")
+                    };
+                    // Computed once per frame, however many readouts fall before the next one.
+                    if self.frames_out.as_ref().is_none_or(|(ts, _)| *ts != f.timestamp_us) {
                         let started = Instant::now();
                         let img = frame_polarization(f, self.mosaic, StokesConvention::E2p)?;
                         self.costs.frames += started.elapsed();
-                        img
+                        self.frames_out = Some((f.timestamp_us, img));
                     }
-                    None => anyhow::bail!("frames: no frame before {t} µs"),
-                },
+                    self.frames_out.as_ref().expect("just set").1.clone()
+                }
                 Method::Cf => cf_image
                     .clone()
                     .ok_or_else(|| anyhow::anyhow!("cf: no frame before {t} µs"))?,
