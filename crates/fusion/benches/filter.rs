@@ -3,6 +3,10 @@
 //! in the same run (separate f64 arrays and `f64::exp` per event) for a ratio.
 //!
 //! `cargo bench -p polfuse-fusion --bench filter`
+//!
+//! More recordings, for example a dense simulated scene, are added as cases with
+//! `POLFUSE_BENCH_RECORDINGS=a.aedat4:b.aedat4` (any format polfuse reads):
+//! `polfuse simulate --scene fast-motion --seconds 1 --out fm.aedat4`.
 
 use criterion::{Criterion, Throughput};
 use polfuse_fusion::{CfConfig, ComplementaryFilter};
@@ -49,14 +53,19 @@ fn street() -> Option<(EventBatch, Vec<Frame>)> {
         eprintln!("NOTE: shared fixtures absent: the real-recording benchmark is skipped");
         return None;
     }
+    Some(read(&p))
+}
+
+/// Every event and frame of a recording (on a plain mosaic: the layout does not change the cost).
+fn read(p: &std::path::Path) -> (EventBatch, Vec<Frame>) {
     let mut r = polfuse_io::open(
-        &p,
+        p,
         &ReaderOptions {
             mosaic: Some(MosaicLayout::None),
             ..Default::default()
         },
     )
-    .unwrap();
+    .unwrap_or_else(|e| panic!("{}: {e}", p.display()));
     let (mut ev, mut fr) = (EventBatch::new(), Vec::new());
     while let Some(i) = r.next_item().unwrap() {
         match i {
@@ -65,7 +74,7 @@ fn street() -> Option<(EventBatch, Vec<Frame>)> {
             _ => {}
         }
     }
-    Some((ev, fr))
+    (ev, fr)
 }
 
 /// `reps` copies of `ev`, shifted in time so that the stream stays ordered.
@@ -115,7 +124,7 @@ fn main() {
     let g = SensorGeometry::DAVIS346;
     let mut c = Criterion::default().configure_from_args();
     let (dense, _) = polfuse_io::testing::pattern(g, 0, 10_000_000, 4_000_000, 0, 8, 0, 5);
-    let mut cases = vec![("dense-4M", dense)];
+    let mut cases = vec![("dense-4M".to_string(), dense)];
     let mut frame = Frame::new(
         g.width,
         g.height,
@@ -126,8 +135,17 @@ fn main() {
     )
     .unwrap();
     if let Some((ev, fr)) = street() {
-        cases.insert(0, ("street-x40", repeat(&ev, 40)));
+        cases.insert(0, ("street-x40".to_string(), repeat(&ev, 40)));
         frame = fr[0].clone();
+    }
+    for p in std::env::var("POLFUSE_BENCH_RECORDINGS").unwrap_or_default().split(':') {
+        if !p.is_empty() {
+            let p = std::path::Path::new(p);
+            let (ev, _) = read(p);
+            assert!(!ev.is_empty(), "{}: no events", p.display());
+            let name = p.file_stem().unwrap_or_default().to_string_lossy().into_owned();
+            cases.push((name, ev));
+        }
     }
     for (name, ev) in &cases {
         let mut grp = c.benchmark_group(format!("cf-events-{name}"));

@@ -82,16 +82,54 @@ impl Default for CfConfig {
     }
 }
 
-/// One pixel's state, 32 bytes (two per cache line).
+/// What an event reads before its decay is known: when the pixel last changed, how fast it forgets,
+/// and what it forgets toward (16 bytes, four per cache line).
 #[derive(Debug, Clone, Copy, Default)]
 #[repr(C)]
-struct Pixel {
-    l: f64,
+struct Clock {
     t_last: i64,
-    lf: f32,
     alpha: f32,
-    c_on: f32,
-    c_off: f32,
+    lf: f32,
+}
+
+/// What an event changes: the estimate, and the steps it adds (16 bytes). Split from [`Clock`] so that
+/// each pass over a batch touches one 16-byte record per event (1.4 MB for a DAVIS346, within L2).
+#[derive(Debug, Clone, Copy, Default)]
+#[repr(C)]
+struct Level {
+    l: f64,
+    /// The step of an OFF and of an ON event, −c_off and c_on, indexed by the polarity: a branch on a
+    /// polarity that is ON half the time would be mispredicted half the time.
+    step: [f32; 2],
+}
+
+/// Events are applied in chunks of this many, through scratch that stays in L1.
+const CHUNK: usize = 1024;
+
+/// How many events ahead the pixel records are prefetched: random pixels miss L2 once the event
+/// stream itself has passed through it, and the loads of one event do not depend on the previous one.
+const PREFETCH: usize = 32;
+
+/// Asks for `records[idx]` to be brought into cache (a hint only: no effect on results).
+#[inline(always)]
+fn prefetch<T>(records: &[T], idx: Option<&u32>) {
+    #[cfg(target_arch = "x86_64")]
+    if let Some(p) = idx.and_then(|&i| records.get(i as usize)) {
+        // SAFETY: a prefetch never faults, and the pointer is in bounds anyway.
+        unsafe { std::arch::x86_64::_mm_prefetch::<{ std::arch::x86_64::_MM_HINT_T0 }>(p as *const T as *const i8) };
+    }
+    #[cfg(not(target_arch = "x86_64"))]
+    let _ = (records, idx);
+}
+
+/// Per-chunk scratch of the event path: pixel index, then α·Δt turned into the decay β, and the frame
+/// term (1 − β)·L^F.
+#[derive(Default)]
+struct EventScratch {
+    idx: Vec<u32>,
+    beta: Vec<f64>,
+    lf: Vec<f32>,
+    pull: Vec<f64>,
 }
 
 /// exp(−x) for x ≥ 0, branch-free and without libm (real per-pixel Δt makes any branch unpredictable,
@@ -114,12 +152,52 @@ pub fn decay(x: f64) -> f64 {
     p * f64::from_bits(((k + 1023) as u64) << 52)
 }
 
+/// β = exp(−x) in place, and the frame term (1 − β)·L^F, for a chunk of events: no dependency between
+/// events, so it runs in vector registers (AVX-512 or AVX2 when the CPU has them; the arithmetic, and so
+/// every bit of the result, is the same on each path).
+fn decay_chunk(beta: &mut [f64], lf: &[f32], pull: &mut [f64]) {
+    #[cfg(target_arch = "x86_64")]
+    {
+        if std::is_x86_feature_detected!("avx512f") {
+            // SAFETY: the CPU has AVX-512F, checked just above.
+            return unsafe { decay_chunk_avx512(beta, lf, pull) };
+        }
+        if std::is_x86_feature_detected!("avx2") {
+            // SAFETY: the CPU has AVX2, checked just above.
+            return unsafe { decay_chunk_avx2(beta, lf, pull) };
+        }
+    }
+    decay_chunk_generic(beta, lf, pull)
+}
+
+#[inline(always)]
+fn decay_chunk_generic(beta: &mut [f64], lf: &[f32], pull: &mut [f64]) {
+    for ((b, &f), p) in beta.iter_mut().zip(lf).zip(pull.iter_mut()) {
+        *b = decay(*b);
+        *p = (1.0 - *b) * f as f64;
+    }
+}
+
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx512f")]
+unsafe fn decay_chunk_avx512(beta: &mut [f64], lf: &[f32], pull: &mut [f64]) {
+    decay_chunk_generic(beta, lf, pull)
+}
+
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+unsafe fn decay_chunk_avx2(beta: &mut [f64], lf: &[f32], pull: &mut [f64]) {
+    decay_chunk_generic(beta, lf, pull)
+}
+
 /// The filter over a whole sensor.
 pub struct ComplementaryFilter {
     geometry: SensorGeometry,
     config: CfConfig,
-    px: Vec<Pixel>,
-    /// α·1e-6 per pixel, so that the event path multiplies by dt in µs directly.
+    /// Per pixel; α is stored ·1e-6, so that the event path multiplies by Δt in µs directly.
+    clock: Vec<Clock>,
+    level: Vec<Level>,
+    scratch: EventScratch,
     t_latest: i64,
     exposure_term: f64,
     has_frame: bool,
@@ -145,19 +223,26 @@ impl ComplementaryFilter {
             )));
         }
         config.thresholds.validate(geometry)?;
-        let mut px = vec![Pixel::default(); geometry.pixels()];
+        let clock = vec![
+            Clock {
+                alpha: (config.alpha_rad_s * 1e-6) as f32,
+                ..Default::default()
+            };
+            geometry.pixels()
+        ];
+        let mut level = vec![Level::default(); geometry.pixels()];
         for y in 0..geometry.height {
             for x in 0..geometry.width {
                 let c = config.thresholds.at(x, y, geometry.width, config.mosaic);
-                let p = &mut px[y as usize * geometry.width as usize + x as usize];
-                p.c_on = c.on as f32;
-                p.c_off = c.off as f32;
-                p.alpha = (config.alpha_rad_s * 1e-6) as f32;
+                let p = &mut level[y as usize * geometry.width as usize + x as usize];
+                p.step = [-c.off as f32, c.on as f32];
             }
         }
         Ok(Self {
             geometry,
-            px,
+            clock,
+            level,
+            scratch: EventScratch::default(),
             t_latest: i64::MIN,
             exposure_term: 0.0,
             has_frame: false,
@@ -237,33 +322,70 @@ impl ComplementaryFilter {
                 batch.x[i], batch.y[i]
             )));
         }
-        let w = w as usize;
-        let track = !self.all_dirty && self.touched.len() + batch.len() <= self.px.len();
+        let track = !self.all_dirty && self.touched.len() + batch.len() <= self.clock.len();
         if !track {
             self.all_dirty = true;
             self.touched.clear();
         }
-        for i in 0..batch.len() {
-            let idx = batch.y[i] as usize * w + batch.x[i] as usize;
-            let t = batch.t[i];
-            let p = &mut self.px[idx];
-            let beta = decay(p.alpha as f64 * t.saturating_sub(p.t_last).max(0) as f64);
-            let step = if batch.polarity[i] { p.c_on } else { -p.c_off };
-            p.l = beta * p.l + (1.0 - beta) * p.lf as f64 + step as f64;
-            p.t_last = t;
-        }
-        if track {
-            self.touched.extend(
-                batch
-                    .x
-                    .iter()
-                    .zip(&batch.y)
-                    .map(|(&x, &y)| (y as usize * w + x as usize) as u32),
-            );
+        let mut start = 0;
+        while start < n {
+            let end = n.min(start + CHUNK);
+            self.apply_chunk(batch, start, end);
+            if track {
+                self.touched.extend_from_slice(&self.scratch.idx);
+            }
+            start = end;
         }
         self.events_seen += batch.len() as u64;
         self.t_latest = batch.t[batch.len() - 1];
         Ok(())
+    }
+
+    /// Events `start..end` of a validated batch, in three passes over the chunk. The first reads each
+    /// event's pixel clock (sequentially, so repeats of a pixel see the time of the one before), the
+    /// second turns α·Δt into decays for the whole chunk at once, and the third updates the estimates
+    /// (sequentially again). Each estimate is computed exactly as one fused pass would compute it,
+    /// β·L̂ + (1 − β)·L^F + σ·c; the passes only let the exponentials run side by side.
+    fn apply_chunk(&mut self, batch: &EventBatch, start: usize, end: usize) {
+        let w = self.geometry.width as usize;
+        let sc = &mut self.scratch;
+        sc.idx.clear();
+        sc.idx.extend(
+            batch.x[start..end]
+                .iter()
+                .zip(&batch.y[start..end])
+                .map(|(&x, &y)| (y as usize * w + x as usize) as u32),
+        );
+        let m = end - start;
+        sc.beta.resize(m, 0.0);
+        sc.lf.resize(m, 0.0);
+        sc.pull.resize(m, 0.0);
+        for (k, ((&idx, &t), (beta, lf))) in sc
+            .idx
+            .iter()
+            .zip(&batch.t[start..end])
+            .zip(sc.beta.iter_mut().zip(sc.lf.iter_mut()))
+            .enumerate()
+        {
+            prefetch(&self.clock, sc.idx.get(k + PREFETCH));
+            let c = &mut self.clock[idx as usize];
+            *beta = c.alpha as f64 * t.saturating_sub(c.t_last).max(0) as f64;
+            *lf = c.lf;
+            c.t_last = t;
+        }
+        decay_chunk(&mut sc.beta, &sc.lf, &mut sc.pull);
+        for (k, (((&idx, &beta), &pull), &on)) in sc
+            .idx
+            .iter()
+            .zip(&sc.beta)
+            .zip(&sc.pull)
+            .zip(&batch.polarity[start..end])
+            .enumerate()
+        {
+            prefetch(&self.level, sc.idx.get(k + PREFETCH));
+            let p = &mut self.level[idx as usize];
+            p.l = beta * p.l + pull + p.step[on as usize] as f64;
+        }
     }
 
     /// Enters a frame at its exposure midpoint (call after all events before it). O(pixels).
@@ -284,23 +406,23 @@ impl ComplementaryFilter {
         let alpha = self.config.alpha_rad_s;
         let gain = self.config.adaptive;
         let first = !self.has_frame;
-        for (p, &new) in self.px.iter_mut().zip(&lf) {
+        for ((c, p), &new) in self.clock.iter_mut().zip(&mut self.level).zip(&lf) {
             if first {
                 p.l = new as f64;
             } else {
-                let beta = decay(p.alpha as f64 * (t - p.t_last) as f64);
-                p.l = beta * p.l + (1.0 - beta) * p.lf as f64;
+                let beta = decay(c.alpha as f64 * (t - c.t_last) as f64);
+                p.l = beta * p.l + (1.0 - beta) * c.lf as f64;
             }
-            p.t_last = t;
-            p.lf = new;
+            c.t_last = t;
+            c.lf = new;
             let a = gain.map_or(alpha, |g| g.alpha(alpha, new as f64, lmin, lmax));
-            p.alpha = (a * 1e-6) as f32;
+            c.alpha = (a * 1e-6) as f32;
         }
         self.log_scratch = lf;
         self.has_frame = true;
         self.t_latest = t;
         self.active.clear();
-        self.active.extend(0..self.px.len() as u32);
+        self.active.extend(0..self.clock.len() as u32);
         self.is_active.iter_mut().for_each(|a| *a = true);
         self.touched.clear();
         self.all_dirty = false;
@@ -309,17 +431,13 @@ impl ComplementaryFilter {
 
     /// Writes the filter's state for a checkpoint (the settings are the caller's to restore).
     pub fn save(&self, w: &mut SnapshotWriter) {
-        w.u64(self.px.len() as u64);
-        w.f64s(&self.px.iter().map(|p| p.l).collect::<Vec<_>>());
-        w.i64s(&self.px.iter().map(|p| p.t_last).collect::<Vec<_>>());
-        for f in [
-            |p: &Pixel| p.lf,
-            |p: &Pixel| p.alpha,
-            |p: &Pixel| p.c_on,
-            |p: &Pixel| p.c_off,
-        ] {
-            w.f32s(&self.px.iter().map(f).collect::<Vec<_>>());
-        }
+        w.u64(self.clock.len() as u64);
+        w.f64s(&self.level.iter().map(|p| p.l).collect::<Vec<_>>());
+        w.i64s(&self.clock.iter().map(|c| c.t_last).collect::<Vec<_>>());
+        w.f32s(&self.clock.iter().map(|c| c.lf).collect::<Vec<_>>());
+        w.f32s(&self.clock.iter().map(|c| c.alpha).collect::<Vec<_>>());
+        w.f32s(&self.level.iter().map(|p| p.step[1]).collect::<Vec<_>>());
+        w.f32s(&self.level.iter().map(|p| -p.step[0]).collect::<Vec<_>>());
         w.i64(self.t_latest);
         w.f64(self.exposure_term);
         w.bool(self.has_frame);
@@ -330,21 +448,22 @@ impl ComplementaryFilter {
     /// and settings. The next incremental readout reads every pixel.
     pub fn restore(&mut self, r: &mut SnapshotReader) -> Result<()> {
         let n = r.u64()? as usize;
-        r.expect_len("filter pixels", n, self.px.len())?;
+        r.expect_len("filter pixels", n, self.clock.len())?;
         let l = r.f64s()?;
         let t = r.i64s()?;
         let f32s: Vec<Vec<f32>> = (0..4).map(|_| r.f32s()).collect::<polfuse_io::Result<_>>()?;
         for v in [l.len(), t.len()].into_iter().chain(f32s.iter().map(|v| v.len())) {
             r.expect_len("filter pixels", v, n)?;
         }
-        for (k, p) in self.px.iter_mut().enumerate() {
-            *p = Pixel {
-                l: l[k],
+        for (k, (c, p)) in self.clock.iter_mut().zip(&mut self.level).enumerate() {
+            *c = Clock {
                 t_last: t[k],
                 lf: f32s[0][k],
                 alpha: f32s[1][k],
-                c_on: f32s[2][k],
-                c_off: f32s[3][k],
+            };
+            *p = Level {
+                l: l[k],
+                step: [-f32s[3][k], f32s[2][k]],
             };
         }
         self.t_latest = r.i64()?;
@@ -364,16 +483,16 @@ impl ComplementaryFilter {
     /// L̂ of pixel `idx` at time `t` (≥ its last update), without changing the state.
     #[inline]
     pub fn log_at(&self, idx: usize, t: i64) -> f64 {
-        let p = &self.px[idx];
-        let beta = decay(p.alpha as f64 * (t - p.t_last).max(0) as f64);
-        beta * p.l + (1.0 - beta) * p.lf as f64
+        let c = &self.clock[idx];
+        let beta = decay(c.alpha as f64 * (t - c.t_last).max(0) as f64);
+        beta * self.level[idx].l + (1.0 - beta) * c.lf as f64
     }
 
     /// The log estimate of every pixel at `t` into `out` (resized).
     pub fn readout_log(&self, t: i64, out: &mut Vec<f32>) -> Result<()> {
         self.check_time(t, "readout")?;
         out.clear();
-        out.extend((0..self.px.len()).map(|i| self.log_at(i, t) as f32));
+        out.extend((0..self.clock.len()).map(|i| self.log_at(i, t) as f32));
         Ok(())
     }
 
@@ -382,14 +501,14 @@ impl ComplementaryFilter {
     /// readout (or be empty: then every pixel is written). Returns the number of pixels written.
     pub fn readout_log_incremental(&mut self, t: i64, out: &mut Vec<f32>) -> Result<usize> {
         self.check_time(t, "readout")?;
-        if out.len() != self.px.len() {
+        if out.len() != self.clock.len() {
             out.clear();
-            out.extend((0..self.px.len()).map(|i| self.log_at(i, t) as f32));
-            return Ok(self.px.len());
+            out.extend((0..self.clock.len()).map(|i| self.log_at(i, t) as f32));
+            return Ok(self.clock.len());
         }
         if std::mem::take(&mut self.all_dirty) {
             self.active.clear();
-            self.active.extend(0..self.px.len() as u32);
+            self.active.extend(0..self.clock.len() as u32);
             self.is_active.iter_mut().for_each(|a| *a = true);
         }
         for &idx in &self.touched {
@@ -406,7 +525,7 @@ impl ComplementaryFilter {
             let idx = self.active[k] as usize;
             let v = self.log_at(idx, t);
             out[idx] = v as f32;
-            if (v - self.px[idx].lf as f64).abs() > tol {
+            if (v - self.clock[idx].lf as f64).abs() > tol {
                 self.active[keep] = idx as u32;
                 keep += 1;
             } else {
@@ -420,7 +539,7 @@ impl ComplementaryFilter {
     /// Pixels that an incremental readout would touch now (an upper bound while events are pending).
     pub fn active_pixels(&self) -> usize {
         if self.all_dirty {
-            self.px.len()
+            self.clock.len()
         } else {
             self.active.len() + self.touched.len()
         }
@@ -479,6 +598,70 @@ mod tests {
         for k in 0..200_000 {
             let x = k as f64 * 1e-4;
             assert!((decay(x) / (-x).exp() - 1.0).abs() < 1e-8, "{x}");
+        }
+    }
+
+    /// The chunked event path against the definition, one event at a time in f64, bit for bit: long
+    /// batches over a few pixels put many repeats of a pixel in one chunk, and per-pixel ON/OFF
+    /// thresholds and α catch a step or decay taken from the wrong pixel.
+    #[test]
+    fn batched_events_equal_the_per_event_definition() {
+        let g = SensorGeometry { width: 5, height: 3 };
+        let n = g.pixels();
+        let per_pixel: Vec<(f32, f32)> = (0..n)
+            .map(|i| (0.1 + 0.01 * i as f32, 0.3 - 0.005 * i as f32))
+            .collect();
+        let cfg = CfConfig {
+            thresholds: Thresholds {
+                per_pixel: per_pixel.clone(),
+                ..Thresholds::default()
+            },
+            mosaic: MosaicLayout::None,
+            ..Default::default()
+        };
+        let mut f = ComplementaryFilter::new(g, cfg).unwrap();
+        let fr = Frame::new(5, 3, 8, 0, 1000, (0..n as u16).map(|i| i * 17).collect()).unwrap();
+        f.frame(&fr).unwrap();
+        let mut l: Vec<f64> = (0..n).map(|i| f.log_at(i, 500)).collect();
+        let lf: Vec<f32> = f.clock.iter().map(|c| c.lf).collect();
+        let alpha: Vec<f32> = f.clock.iter().map(|c| c.alpha).collect();
+        assert!(
+            alpha.iter().any(|&a| a != alpha[0]),
+            "the adaptive gain gives per-pixel α"
+        );
+        let mut t_last = vec![500i64; n];
+        let mut rng = polfuse_io::testing::XorShift::new(7);
+        let mut t = 500;
+        for len in [1, 7, CHUNK - 1, CHUNK, CHUNK + 1, 3 * CHUNK + 5] {
+            let batch: EventBatch = (0..len)
+                .map(|_| {
+                    t += rng.below(300) as i64;
+                    Event {
+                        t,
+                        x: rng.below(5) as u16,
+                        y: rng.below(3) as u16,
+                        polarity: rng.below(2) == 1,
+                    }
+                })
+                .collect();
+            f.events(&batch).unwrap();
+            for e in batch.iter() {
+                let k = e.y as usize * 5 + e.x as usize;
+                let beta = decay(alpha[k] as f64 * (e.t - t_last[k]) as f64);
+                let (on, off) = per_pixel[k];
+                let step = if e.polarity { on } else { -off };
+                l[k] = beta * l[k] + (1.0 - beta) * lf[k] as f64 + step as f64;
+                t_last[k] = e.t;
+            }
+            for k in 0..n {
+                let beta = decay(alpha[k] as f64 * (t - t_last[k]) as f64);
+                let want = beta * l[k] + (1.0 - beta) * lf[k] as f64;
+                assert_eq!(
+                    f.log_at(k, t).to_bits(),
+                    want.to_bits(),
+                    "pixel {k} after a batch of {len}"
+                );
+            }
         }
     }
 
