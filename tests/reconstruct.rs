@@ -104,46 +104,49 @@ fn bad_settings_are_clear_errors() {
 #[test]
 fn an_interrupted_reconstruction_resumes_to_the_same_outputs() {
     let dir = tempfile::tempdir().unwrap();
-    let (whole, cut) = (dir.path().join("whole"), dir.path().join("cut"));
-    let base = ["reconstruct", "--seconds", "0.5", "--checkpoint-every", "4"];
-    let ok = |extra: &[&str], out: &std::path::Path| {
-        let o = polfuse().args(base).args(extra).arg("--out").arg(out).output().unwrap();
-        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
-        String::from_utf8_lossy(&o.stderr).into_owned()
-    };
-    ok(&[], &whole);
-    let o = polfuse()
-        .args(base)
-        .args(["--abort-after", "6", "--out"])
-        .arg(&cut)
-        .output()
-        .unwrap();
-    assert!(!o.status.success() && cut.join(".reconstruct-checkpoint").is_file());
-    assert!(ok(&["--resume"], &cut).contains("resuming after window 4"));
-    for f in ["intensity.npy", "aolp.npy", "dolp.npy", "windows.csv"] {
-        assert_eq!(
-            std::fs::read(whole.join(f)).unwrap(),
-            std::fs::read(cut.join(f)).unwrap(),
-            "{f}"
+    // Every kind of window: event-count windows end mid-microsecond, between-frame windows at a frame.
+    for window in ["50ms", "4000ev", "between-frames"] {
+        let name = window.replace('-', "_");
+        let (whole, cut) = (
+            dir.path().join(format!("whole_{name}")),
+            dir.path().join(format!("cut_{name}")),
         );
-    }
-    // Windows of an event count cannot be resumed exactly: they are never checkpointed.
-    let ev = dir.path().join("ev");
-    let o = polfuse()
-        .args([
+        let base = [
             "reconstruct",
             "--seconds",
-            "0.3",
-            "--window",
-            "20000ev",
+            "0.5",
             "--checkpoint-every",
-            "1",
-            "--out",
-        ])
-        .arg(&ev)
-        .output()
-        .unwrap();
-    assert!(o.status.success() && !ev.join(".reconstruct-checkpoint").exists());
+            "4",
+            "--window",
+            window,
+        ];
+        let ok = |extra: &[&str], out: &std::path::Path| {
+            let o = polfuse().args(base).args(extra).arg("--out").arg(out).output().unwrap();
+            assert!(o.status.success(), "{window}: {}", String::from_utf8_lossy(&o.stderr));
+            String::from_utf8_lossy(&o.stderr).into_owned()
+        };
+        ok(&[], &whole);
+        let o = polfuse()
+            .args(base)
+            .args(["--abort-after", "6", "--out"])
+            .arg(&cut)
+            .output()
+            .unwrap();
+        assert!(
+            !o.status.success() && cut.join(".reconstruct-checkpoint").is_file(),
+            "{window}"
+        );
+        assert!(ok(&["--resume"], &cut).contains("resuming after window 4"), "{window}");
+        let (n, _) = check(&whole);
+        assert!(n > 6, "{window}: {n} windows, the cut must fall inside");
+        for f in ["intensity.npy", "aolp.npy", "dolp.npy", "windows.csv"] {
+            assert_eq!(
+                std::fs::read(whole.join(f)).unwrap(),
+                std::fs::read(cut.join(f)).unwrap(),
+                "{window}: {f}"
+            );
+        }
+    }
 }
 
 #[test]

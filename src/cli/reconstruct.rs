@@ -12,7 +12,7 @@ use polfuse_e2p::nets::firenet::PolarizationFireNet;
 use polfuse_io::format::atomic::write_atomic;
 use polfuse_io::format::npy::NpyWriter;
 use polfuse_io::format::Recording;
-use polfuse_io::window::{WindowSpec, Windows};
+use polfuse_io::window::{Position, WindowSpec, Windows};
 use std::path::PathBuf;
 use std::time::Instant;
 
@@ -48,7 +48,7 @@ pub struct ReconstructArgs {
     pub seconds: Option<f64>,
     #[command(flatten)]
     pub reader: ReaderArgs,
-    /// Checkpoints (windows of a fixed duration only; others cannot be resumed exactly).
+    /// Checkpoints (windows of every kind resume exactly where they stopped).
     #[command(flatten)]
     pub checkpoint: CheckpointArgs,
 }
@@ -90,6 +90,8 @@ pub fn run(args: &ReconstructArgs) -> anyhow::Result<()> {
             args.reset_every,
             args.seconds,
             &args.reader,
+            // What the checkpoint holds; a checkpoint of another layout is refused, not misread.
+            "window-position-v2",
         ),
     );
     let mut csv = String::from("index,t_start_us,t_end_us,events,tiles_computed,tiles_total\n");
@@ -99,13 +101,13 @@ pub fn run(args: &ReconstructArgs) -> anyhow::Result<()> {
     if let Some(bytes) = checkpoint.saved()? {
         let mut r = checkpoint.reader(&bytes)?;
         n = r.u64()? as usize;
-        let next = r.i64()?;
+        let at = Position::load(&mut r)?;
         t_end = Some(r.i64()?);
         (computed, total) = (r.u64()? as usize, r.u64()? as usize);
         csv = r.str()?;
         net.restore(&mut r)?; // snapshot errors name the file and the offset
-        resume_at = Some(next);
-        eprintln!("resuming after window {n} ({:.3} s)", next as f64 * 1e-6);
+        eprintln!("resuming after window {n} ({:.3} s)", at.t as f64 * 1e-6);
+        resume_at = Some(at);
     }
     let mut stacks = Vec::with_capacity(3);
     for name in ["intensity", "aolp", "dolp"] {
@@ -118,12 +120,12 @@ pub fn run(args: &ReconstructArgs) -> anyhow::Result<()> {
     let bar = ProgressBar::new_spinner();
     bar.set_style(ProgressStyle::with_template("{spinner} {msg} [{elapsed}]").expect("template"));
     let made_before = n;
-    let windows = match resume_at {
-        Some(start) => Windows::resume(&mut rec, args.window, n, start)?,
+    let mut windows = match resume_at {
+        Some(at) => Windows::resume(&mut rec, args.window, &at)?,
         None => Windows::new(&mut rec, args.window)?,
     };
     let mut failure = None;
-    for w in windows {
+    while let Some(w) = windows.next() {
         let w = match w {
             Ok(w) => w,
             Err(e) => {
@@ -157,14 +159,13 @@ pub fn run(args: &ReconstructArgs) -> anyhow::Result<()> {
         (n, computed, total) = (n + 1, computed + r.tiles.0, total + r.tiles.1);
         bar.set_message(format!("{n} windows, up to {:.2} s", w.t_end as f64 * 1e-6));
         bar.tick();
-        let resumable = matches!(args.window, WindowSpec::Duration(_));
-        if resumable && checkpoint.due(n) {
+        if checkpoint.due(n) {
             for s in stacks.iter_mut() {
                 s.sync()?;
             }
             let mut snap = checkpoint.writer();
             snap.u64(n as u64);
-            snap.i64(w.t_end);
+            windows.position().save(&mut snap);
             snap.i64(end);
             snap.u64(computed as u64);
             snap.u64(total as u64);

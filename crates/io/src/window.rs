@@ -8,6 +8,7 @@
 
 use crate::error::{Error, Result};
 use crate::event::EventBatch;
+use crate::format::snapshot::{SnapshotReader, SnapshotWriter};
 use crate::format::Recording;
 use crate::frame::Frame;
 use crate::recording::{Item, Truth};
@@ -61,6 +62,73 @@ pub struct Window {
     pub truth: Vec<Truth>,
 }
 
+/// Where a run of windows stands after the window it returned last, to continue it exactly later (a
+/// checkpoint): the next window's number and start, and the newest item time consumed, with how many
+/// events, frames and truth samples of that very time were consumed. Items of one timestamp can fall
+/// in two windows (an event count reached mid-microsecond, events stamped with the closing frame's
+/// time), so a time alone would not say where to go on.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Position {
+    pub index: usize,
+    pub next_start: Option<i64>,
+    /// `i64::MIN` before anything was consumed.
+    pub t: i64,
+    pub events: u64,
+    pub frames: u64,
+    pub truth: u64,
+}
+
+impl Default for Position {
+    fn default() -> Self {
+        Self {
+            index: 0,
+            next_start: None,
+            t: i64::MIN,
+            events: 0,
+            frames: 0,
+            truth: 0,
+        }
+    }
+}
+
+impl Position {
+    /// Notes `count` items of `kind` (0 events, 1 frames, 2 truth) consumed at time `t`.
+    fn consume(&mut self, t: i64, kind: usize, count: u64) {
+        if t > self.t {
+            (self.t, self.events, self.frames, self.truth) = (t, 0, 0, 0);
+        }
+        if t == self.t {
+            *[&mut self.events, &mut self.frames, &mut self.truth][kind] += count;
+        }
+    }
+
+    /// Writes the position into a checkpoint.
+    pub fn save(&self, w: &mut SnapshotWriter) {
+        w.u64(self.index as u64);
+        w.bool(self.next_start.is_some());
+        w.i64(self.next_start.unwrap_or(0));
+        w.i64(self.t);
+        w.u64(self.events);
+        w.u64(self.frames);
+        w.u64(self.truth);
+    }
+
+    /// Reads what [`Position::save`] wrote.
+    pub fn load(r: &mut SnapshotReader) -> Result<Self> {
+        let index = r.u64()? as usize;
+        let has_start = r.bool()?;
+        let start = r.i64()?;
+        Ok(Self {
+            index,
+            next_start: has_start.then_some(start),
+            t: r.i64()?,
+            events: r.u64()?,
+            frames: r.u64()?,
+            truth: r.u64()?,
+        })
+    }
+}
+
 /// Iterator of [`Window`]s; see the module documentation.
 pub struct Windows<'a> {
     rec: &'a mut Recording,
@@ -68,6 +136,10 @@ pub struct Windows<'a> {
     index: usize,
     next_start: Option<i64>,
     done: bool,
+    /// What has been consumed, at the newest time.
+    consumed: Position,
+    /// After a resume: the items of `skip.t` a previous run consumed, still to pass over.
+    skip: Option<Position>,
 }
 
 impl<'a> Windows<'a> {
@@ -90,22 +162,72 @@ impl<'a> Windows<'a> {
             index: 0,
             next_start: None,
             done: false,
+            consumed: Position::default(),
+            skip: None,
         })
     }
 
-    /// Continues duration windows after a checkpoint: the next window is number `index` and starts at
-    /// `start` (the recording is sought there), exactly as an uninterrupted run would cut it. Windows
-    /// of an event count or between frames cannot be resumed this way.
-    pub fn resume(rec: &'a mut Recording, spec: WindowSpec, index: usize, start: i64) -> Result<Self> {
-        if !matches!(spec, WindowSpec::Duration(_)) {
-            return Err(Error::InvalidSetting(
-                "only windows of a fixed duration can be resumed".into(),
-            ));
+    /// Where the run stands after the window returned last (see [`Position`]).
+    pub fn position(&self) -> Position {
+        Position {
+            index: self.index,
+            next_start: self.next_start,
+            ..self.consumed
         }
+    }
+
+    /// Continues windows of any kind after a checkpoint: the recording is sought to the position's
+    /// time, the items a previous run consumed there are passed over, and the windows that follow are
+    /// numbered and cut exactly as an uninterrupted run would cut them.
+    pub fn resume(rec: &'a mut Recording, spec: WindowSpec, at: &Position) -> Result<Self> {
         let mut w = Self::new(rec, spec)?;
-        w.rec.seek(start)?;
-        (w.index, w.next_start) = (index, Some(start));
+        if at.t > i64::MIN {
+            w.rec.seek(at.t)?;
+            w.skip = Some(*at);
+        }
+        (w.index, w.next_start, w.consumed) = (at.index, at.next_start, *at);
         Ok(w)
+    }
+
+    /// The next item of the recording, less what a resumed run must pass over.
+    fn pull(&mut self) -> Result<Option<Item>> {
+        loop {
+            let Some(item) = self.rec.next_item()? else {
+                return Ok(None);
+            };
+            let Some(skip) = self.skip.as_mut() else {
+                return Ok(Some(item));
+            };
+            let item = match item {
+                Item::Events(mut b) => {
+                    let _ = b.split_before(skip.t);
+                    let same = b.t.iter().take_while(|&&t| t == skip.t).count() as u64;
+                    let drop = same.min(skip.events);
+                    let _ = b.split_first(drop as usize);
+                    skip.events -= drop;
+                    if b.is_empty() {
+                        continue;
+                    }
+                    Item::Events(b)
+                }
+                other => {
+                    let t = other.first_t().unwrap_or(i64::MIN);
+                    let left = match other {
+                        Item::Frame(_) => &mut skip.frames,
+                        _ => &mut skip.truth,
+                    };
+                    if t < skip.t || (t == skip.t && *left > 0) {
+                        *left = left.saturating_sub((t == skip.t) as u64);
+                        continue;
+                    }
+                    other
+                }
+            };
+            if item.first_t().is_some_and(|t| t > skip.t) {
+                self.skip = None;
+            }
+            return Ok(Some(item));
+        }
     }
 
     fn next_window(&mut self) -> Result<Option<Window>> {
@@ -122,7 +244,7 @@ impl<'a> Windows<'a> {
         };
         if let WindowSpec::Duration(d) = self.spec {
             if self.next_start.is_none() {
-                let Some(item) = self.rec.next_item()? else {
+                let Some(item) = self.pull()? else {
                     self.done = true;
                     return Ok(None);
                 };
@@ -134,7 +256,7 @@ impl<'a> Windows<'a> {
         }
         let mut any = false;
         loop {
-            let Some(item) = self.rec.next_item()? else {
+            let Some(item) = self.pull()? else {
                 self.done = true;
                 break;
             };
@@ -143,6 +265,7 @@ impl<'a> Windows<'a> {
                 Item::Events(mut b) => match self.spec {
                     WindowSpec::Duration(_) => {
                         let head = b.split_before(w.t_end);
+                        self.note_events(&head);
                         w.events.extend_from(&head);
                         if !b.is_empty() {
                             self.rec.unread(Item::Events(b));
@@ -151,6 +274,7 @@ impl<'a> Windows<'a> {
                     }
                     WindowSpec::EventCount(n) => {
                         let head = b.split_first(n - w.events.len());
+                        self.note_events(&head);
                         w.events.extend_from(&head);
                         if w.events.len() == n {
                             if !b.is_empty() {
@@ -159,7 +283,10 @@ impl<'a> Windows<'a> {
                             break;
                         }
                     }
-                    WindowSpec::BetweenFrames => w.events.extend_from(&b),
+                    WindowSpec::BetweenFrames => {
+                        self.note_events(&b);
+                        w.events.extend_from(&b)
+                    }
                 },
                 Item::Frame(f) => {
                     if matches!(self.spec, WindowSpec::Duration(_)) && f.timestamp_us >= w.t_end {
@@ -167,6 +294,7 @@ impl<'a> Windows<'a> {
                         break;
                     }
                     let t = f.timestamp_us;
+                    self.consumed.consume(t, 1, 1);
                     w.frames.push(f);
                     if self.spec == WindowSpec::BetweenFrames {
                         w.t_end = t;
@@ -178,6 +306,7 @@ impl<'a> Windows<'a> {
                         self.rec.unread(Item::Truth(g));
                         break;
                     }
+                    self.consumed.consume(g.timestamp_us, 2, 1);
                     w.truth.push(g);
                 }
             }
@@ -210,6 +339,15 @@ impl<'a> Windows<'a> {
         }
         self.index += 1;
         Ok(Some(w))
+    }
+}
+
+impl Windows<'_> {
+    fn note_events(&mut self, b: &EventBatch) {
+        if let Some(last) = b.last_t() {
+            let at_last = b.t.iter().rev().take_while(|&&t| t == last).count();
+            self.consumed.consume(last, 0, at_last as u64);
+        }
     }
 }
 
