@@ -234,4 +234,34 @@ fn main() {
         "  frame update 346x260: {:.0} µs (incl. the frame copy)",
         per_frame * 1e6
     );
+    // A polarization readout of the whole sensor, against the same readout pixel by pixel through
+    // log_at and LogDomain::dn8_of (libm exp), each followed by the same macro-pixel Stokes step.
+    let mut head = cases[0].1.clone();
+    let head = head.split_first(200_000);
+    let mut cf = ComplementaryFilter::new(g, CfConfig::default()).unwrap();
+    cf.frame(&Frame {
+        timestamp_us: head.t[0] - 1,
+        ..frame.clone()
+    })
+    .unwrap();
+    cf.events(&head).unwrap();
+    let t = cf.time_us() + 10_000;
+    let conv = polfuse_io::StokesConvention::E2p;
+    let mut scratch = Vec::new();
+    let ours = time_best(&mut || {
+        black_box(polfuse_fusion::polarization_readout::filter_polarization(&cf, t, conv, &mut scratch).unwrap());
+    });
+    let domain = cf.config().thresholds.domain;
+    let naive = time_best(&mut || {
+        let lin: Vec<f32> = (0..g.pixels())
+            .map(|i| (domain.dn8_of(cf.log_at(i, t), cf.exposure_term()) / 255.0) as f32)
+            .collect();
+        black_box(polfuse_io::PolarizationImage::from_mosaic(&lin, g, MosaicLayout::E2P, conv).unwrap());
+    });
+    println!(
+        "  polarization readout 346x260: {:.0} µs, per pixel with libm {:.0} µs, time ratio {:.2}",
+        ours * 1e6,
+        naive * 1e6,
+        ours / naive
+    );
 }

@@ -139,8 +139,20 @@ struct EventScratch {
 /// constant rather than 0, which no state can tell apart.
 #[inline(always)]
 pub fn decay(x: f64) -> f64 {
+    exp2_clamped((-x * std::f64::consts::LOG2_E).max(-1020.0))
+}
+
+/// exp(x) for any finite x, branch-free like [`decay`] and with the same relative error (< 1e-8):
+/// below e^−707 it gives that tiny constant, above e^709 a finite value near f64::MAX.
+#[inline(always)]
+pub fn exp_fast(x: f64) -> f64 {
+    exp2_clamped((x * std::f64::consts::LOG2_E).clamp(-1020.0, 1023.0))
+}
+
+/// 2^y for y in [−1020, 1023].
+#[inline(always)]
+fn exp2_clamped(y: f64) -> f64 {
     const SHIFT: f64 = 6_755_399_441_055_744.0; // 1.5·2⁵²: adding it rounds to an integer
-    let y = (-x * std::f64::consts::LOG2_E).max(-1020.0);
     let t = y + SHIFT;
     let n = t - SHIFT;
     let g = (y - n) * std::f64::consts::LN_2;
@@ -188,6 +200,53 @@ unsafe fn decay_chunk_avx512(beta: &mut [f64], lf: &[f32], pull: &mut [f64]) {
 #[target_feature(enable = "avx2")]
 unsafe fn decay_chunk_avx2(beta: &mut [f64], lf: &[f32], pull: &mut [f64]) {
     decay_chunk_generic(beta, lf, pull)
+}
+
+/// The readout of every pixel (see [`ComplementaryFilter::readout_log`] and
+/// [`ComplementaryFilter::readout_linear_scaled`]).
+struct Readout {
+    t: i64,
+    offset: f64,
+    exposure: f64,
+    /// None: the log estimate; else the linear one times this.
+    scale: Option<f64>,
+}
+
+impl Readout {
+    #[inline(always)]
+    fn pixels<const LINEAR: bool>(&self, clock: &[Clock], level: &[Level], out: &mut [f32]) {
+        let scale = self.scale.unwrap_or(1.0);
+        for ((c, p), o) in clock.iter().zip(level).zip(out.iter_mut()) {
+            let beta = decay(c.alpha as f64 * (self.t - c.t_last).max(0) as f64);
+            let l = beta * p.l + (1.0 - beta) * c.lf as f64;
+            *o = if LINEAR {
+                // exp_fast is finite, so the DN is the clamp of dn8_of without its non-finite cases.
+                ((exp_fast(l + self.exposure) - self.offset).max(0.0) * scale) as f32
+            } else {
+                l as f32
+            };
+        }
+    }
+
+    #[inline(always)]
+    fn run(&self, clock: &[Clock], level: &[Level], out: &mut [f32]) {
+        match self.scale {
+            None => self.pixels::<false>(clock, level, out),
+            Some(_) => self.pixels::<true>(clock, level, out),
+        }
+    }
+
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx512f,avx512dq")]
+    unsafe fn run_avx512(&self, clock: &[Clock], level: &[Level], out: &mut [f32]) {
+        self.run(clock, level, out)
+    }
+
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx2")]
+    unsafe fn run_avx2(&self, clock: &[Clock], level: &[Level], out: &mut [f32]) {
+        self.run(clock, level, out)
+    }
 }
 
 /// The filter over a whole sensor.
@@ -488,12 +547,10 @@ impl ComplementaryFilter {
         beta * self.level[idx].l + (1.0 - beta) * c.lf as f64
     }
 
-    /// The log estimate of every pixel at `t` into `out` (resized).
+    /// The log estimate of every pixel at `t` into `out` (resized); each value is
+    /// [`ComplementaryFilter::log_at`]'s, in one vectorised pass.
     pub fn readout_log(&self, t: i64, out: &mut Vec<f32>) -> Result<()> {
-        self.check_time(t, "readout")?;
-        out.clear();
-        out.extend((0..self.clock.len()).map(|i| self.log_at(i, t) as f32));
-        Ok(())
+        self.readout(t, None, out)
     }
 
     /// Incremental readout at `t`: updates in `out` only the pixels that changed since the previous
@@ -547,10 +604,40 @@ impl ComplementaryFilter {
 
     /// Linear estimate (8-bit-scaled DN, ≥ 0) of every pixel at `t`.
     pub fn readout_linear(&self, t: i64, out: &mut Vec<f32>) -> Result<()> {
-        self.readout_log(t, out)?;
-        let d = self.config.thresholds.domain;
-        let e = self.exposure_term;
-        out.iter_mut().for_each(|v| *v = d.dn8_of(*v as f64, e) as f32);
+        self.readout_linear_scaled(t, 1.0, out)
+    }
+
+    /// [`ComplementaryFilter::readout_linear`] times `scale`, in one pass that runs in vector
+    /// registers: the decay to `t`, the estimate, and its exponential (the log domain's inverse,
+    /// [`crate::log_domain::LogDomain::dn8_of`], with [`exp_fast`]).
+    pub fn readout_linear_scaled(&self, t: i64, scale: f64, out: &mut Vec<f32>) -> Result<()> {
+        self.readout(t, Some(scale), out)
+    }
+
+    /// Every pixel at `t`: the log estimate, or with `scale` the scaled linear one.
+    fn readout(&self, t: i64, scale: Option<f64>, out: &mut Vec<f32>) -> Result<()> {
+        self.check_time(t, "readout")?;
+        out.resize(self.clock.len(), 0.0);
+        let k = Readout {
+            t,
+            offset: self.config.thresholds.domain.offset,
+            exposure: self.exposure_term,
+            scale,
+        };
+        #[cfg(target_arch = "x86_64")]
+        {
+            if std::is_x86_feature_detected!("avx512f") {
+                // SAFETY: the CPU has AVX-512F, checked just above.
+                unsafe { k.run_avx512(&self.clock, &self.level, out) };
+                return Ok(());
+            }
+            if std::is_x86_feature_detected!("avx2") {
+                // SAFETY: the CPU has AVX2, checked just above.
+                unsafe { k.run_avx2(&self.clock, &self.level, out) };
+                return Ok(());
+            }
+        }
+        k.run(&self.clock, &self.level, out);
         Ok(())
     }
 }
@@ -661,6 +748,54 @@ mod tests {
                     want.to_bits(),
                     "pixel {k} after a batch of {len}"
                 );
+            }
+        }
+    }
+
+    /// The vectorised linear readout against the scalar definition (log estimate, then the log
+    /// domain's inverse), from black to far above full scale, and exp_fast against libm.
+    #[test]
+    fn linear_readout_matches_the_log_domain_inverse() {
+        for x in [
+            -800.0, -700.0, -30.0, -1.0, -1e-9, 0.0, 1e-9, 0.7, 5.5, 30.0, 700.0, 709.0,
+        ] {
+            let (got, want) = (exp_fast(x), f64::exp(x));
+            assert!(
+                (got / want - 1.0).abs() < 1e-8 || (x < -700.0 && got < 1e-300),
+                "{x}: {got} vs {want}"
+            );
+        }
+        assert!(exp_fast(1e6).is_finite() && exp_fast(-1e6) >= 0.0);
+        let g = SensorGeometry { width: 16, height: 6 };
+        let mut f = ComplementaryFilter::new(g, CfConfig::default()).unwrap();
+        let fr = Frame::new(16, 6, 8, 0, 1000, (0..96).map(|i| (i * 37 % 256) as u16).collect()).unwrap();
+        f.frame(&fr).unwrap();
+        // Bursts of ON events drive some pixels far above full scale, OFF bursts others below black.
+        let batch: EventBatch = (0..4000)
+            .map(|k| Event {
+                t: 600 + k as i64,
+                x: (k % 7) as u16,
+                y: (k % 5) as u16,
+                polarity: k % 7 < 4,
+            })
+            .collect();
+        f.events(&batch).unwrap();
+        let d = f.config().thresholds.domain;
+        for t in [4600, 50_000, 3_000_000] {
+            let mut got = Vec::new();
+            f.readout_linear_scaled(t, 1.0 / 255.0, &mut got).unwrap();
+            assert_eq!(got.len(), 96);
+            for (i, &v) in got.iter().enumerate() {
+                let want = d.dn8_of(f.log_at(i, t), f.exposure_term()) / 255.0;
+                assert!(v >= 0.0 && v.is_finite(), "pixel {i} at {t}: {v}");
+                assert!(
+                    (v as f64 - want).abs() <= 1e-6 * want + 1e-9,
+                    "pixel {i} at {t}: {v} vs {want}"
+                );
+            }
+            if t == 4600 {
+                let (lo, hi) = got.iter().fold((f32::MAX, 0f32), |(a, b), &v| (a.min(v), b.max(v)));
+                assert!(hi > 1.5 && lo == 0.0, "above full scale and at black: {lo}..{hi}");
             }
         }
     }

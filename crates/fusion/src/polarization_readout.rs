@@ -13,8 +13,7 @@ pub fn filter_polarization(
     convention: StokesConvention,
     scratch: &mut Vec<f32>,
 ) -> Result<PolarizationImage> {
-    cf.readout_linear(t, scratch)?;
-    scratch.iter_mut().for_each(|v| *v /= 255.0);
+    cf.readout_linear_scaled(t, 1.0 / 255.0, scratch)?;
     mosaic_polarization(scratch, cf.geometry(), cf.config().mosaic, convention)
 }
 

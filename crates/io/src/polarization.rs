@@ -98,7 +98,15 @@ impl Stokes {
         if !self.is_defined() {
             return 0.0;
         }
-        let d = self.s1.hypot(self.s2) / self.s0;
+        // sqrt(S1² + S2²) is exact enough and several times cheaper than hypot, which only matters
+        // where the squares would overflow.
+        let m = self.s1.abs().max(self.s2.abs());
+        let norm = if m < 1e150 {
+            (self.s1 * self.s1 + self.s2 * self.s2).sqrt()
+        } else {
+            self.s1.hypot(self.s2)
+        };
+        let d = norm / self.s0;
         if d.is_finite() {
             d.clamp(0.0, 1.0)
         } else {
