@@ -353,6 +353,43 @@ mod tests {
         }
     }
 
+    /// The dense 3x3 layers with padding 1 (Winograd F(2x2, 3x3) where AVX-512 runs it, else the direct
+    /// or gemm path) against the f64 reference: odd heights, widths around the 32-column tile vector,
+    /// channel counts off the blocks of 8, concatenated inputs, a residual and each activation.
+    #[test]
+    fn padded_3x3_layers_match_the_reference() {
+        let mut r = polfuse_io::testing::XorShift::new(11);
+        let mut rnd = |n: usize| uniform(&mut r, n);
+        for (ic, oc, h, w) in [
+            (8, 1, 2, 32),
+            (8, 8, 2, 32),
+            (13, 9, 7, 33),
+            (16, 8, 3, 31),
+            (64, 32, 16, 64),
+            (40, 17, 31, 97),
+        ] {
+            let conv = Conv2d::new(oc, ic, 3, 1, (1, 1, 1, 1), rnd(oc * ic * 9), rnd(oc));
+            let x = Tensor::from_vec(ic, h, w, rnd(ic * h * w));
+            let (a, b) = (Tensor::from_vec(5, h, w, x.data[..5 * h * w].to_vec()), x.view(5..ic));
+            let reference = naive(&conv, &x);
+            let res = Tensor::from_vec(oc, h, w, rnd(oc * h * w));
+            // Products of values within ±1: the sums are at most 9·ic, their f32 rounding far less.
+            let tol = 2e-6 * ic as f32;
+            for act in [Act::None, Act::Relu, Act::Sigmoid] {
+                let mut out = Tensor::default();
+                conv.forward_into(&[View::from(&a), b], &mut out, Some(&res), None, act);
+                let mut want = reference.clone();
+                for (v, q) in want.data.iter_mut().zip(&res.data) {
+                    *v += q;
+                }
+                act.apply(&mut want.data);
+                assert_eq!((out.c, out.h, out.w), (oc, h, w));
+                let d = max_diff(&out, &want);
+                assert!(d < tol, "{ic}->{oc} at {h}x{w}, {act:?}: {d}");
+            }
+        }
+    }
+
     /// With a region, the rects get the dense values and everything else keeps what it held.
     #[test]
     fn region_computes_only_its_rects() {

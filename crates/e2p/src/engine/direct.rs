@@ -36,6 +36,8 @@ pub struct Packed {
     pub(super) w: Vec<f32>,
     /// `out_c` rounded up to OCB, zero past `out_c`.
     pub(super) bias: Vec<f32>,
+    /// The Winograd F(2x2, 3x3) weights, for the 3x3 layers with padding 1 where that kernel runs.
+    wino: Option<Vec<f32>>,
 }
 
 /// Which direct kernel this CPU runs.
@@ -99,6 +101,8 @@ impl Packed {
         }
         let mut b = bias.to_vec();
         b.resize(blocks * OCB, 0.0);
+        let wino = super::winograd::applies(k, pad, in_c, out_c)
+            .then(|| super::winograd::transform_weights(out_c, in_c, weight));
         Self {
             out_c,
             in_c,
@@ -106,6 +110,7 @@ impl Packed {
             pad,
             w,
             bias: b,
+            wino,
         }
     }
 
@@ -161,6 +166,13 @@ impl Packed {
             out.clear();
             out.extend((0..in_c * k * k).map(|t| (t / (k * k)) * plane + (t % (k * k) / k) * wp + t % k));
         };
+        if let (Some(u), true) = (
+            &self.wino,
+            region.len() == 1 && region[0] == full[0] && oh >= 2 && ow >= 2 * LANES,
+        ) {
+            super::winograd::forward(self, u, parts, out, res, act);
+            return;
+        }
         if region.len() == 1 && region[0] == full[0] {
             // Dense: one padded copy of the whole input, vectors along the rows.
             let nvx = ow.div_ceil(LANES);
@@ -294,6 +306,7 @@ pub(super) struct Geo {
 unsafe impl Sync for Geo {}
 
 impl Geo {
+    #[cfg_attr(not(target_arch = "x86_64"), allow(dead_code))]
     pub(super) fn offsets(&self) -> &[usize] {
         // SAFETY: see the field: the list outlives every use of the Geo built from it.
         unsafe { std::slice::from_raw_parts(self.offsets, self.taps) }
@@ -315,7 +328,7 @@ thread_local! {
 /// Copies the concatenation of `parts` into `buf` (C × hp × wp) with `pad` zeros before, zeros after.
 /// Copies the concatenation of `parts` into `buf` (C planes of hp × wp): buffer (y, x) holds padded
 /// input (y0 + y, x0 + x), that is input (y0 + y − top, x0 + x − left), or 0 outside the input.
-fn fill_padded(
+pub(super) fn fill_padded(
     parts: &[View],
     pad: (usize, usize, usize, usize),
     y0: usize,

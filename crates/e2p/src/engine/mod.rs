@@ -9,6 +9,7 @@ pub mod direct;
 mod direct_avx2;
 pub mod ops;
 pub mod tiles;
+mod winograd;
 
 pub use act::Act;
 pub use conv::Conv2d;

@@ -1,0 +1,317 @@
+//! Winograd F(2x2, 3x3) for the dense 3x3 stride-1 convolutions with padding 1 (Lavin & Gray, 2016),
+//! with AVX-512: 16 multiplications give a 2x2 block of outputs where the direct kernel needs 36, so
+//! the layers that dominate an E2P step (the ConvGRU gates and residual blocks) need 2.25 times fewer
+//! multiply-adds.
+//!
+//! For each 4x4 input tile d (stride 2), V = Bᵀ d B; for each output channel o and input channel i,
+//! U = G g Gᵀ of the 3x3 kernel g (done once, at load); then M = Σᵢ U ⊙ V, sixteen independent sums
+//! over the input channels, and the 2x2 output is Aᵀ M A. A vector holds 16 tiles along a row, so the
+//! sums over channels run like the direct kernel's: three tile vectors times eight output channels in
+//! 24 accumulators, one broadcast weight per multiply-add. The transforms only add and subtract, and
+//! they are shared by all output (input) channels. Each task takes one row of tiles and up to three
+//! tile vectors; its transformed inputs and sums stay in its own scratch. The sums run with ξ
+//! outermost, so that one ξ's transformed inputs stay in L1 for every block of output channels.
+//!
+//! Measured on 2 AVX-512 threads: a 64->64 gate at 130x173 takes 4.1 ms instead of 6.1 with the direct
+//! kernel, and a dense 260x346 E2P step about 110 ms instead of 146 (`POLFUSE_WINOGRAD=0|1 cargo bench
+//! -p polfuse-e2p --bench e2p_step`, same machine, one after the other).
+//!
+//! The rounding differs from the direct sum's by a few units in the last place (the transforms scale by
+//! ½ and add before the products); the parity tests hold with either. `POLFUSE_WINOGRAD=0` turns it
+//! off, to compare.
+
+use super::direct::{fill_padded, Packed, LANES, OCB};
+use super::{Act, Tensor, View};
+use rayon::prelude::*;
+#[cfg(target_arch = "x86_64")]
+use std::arch::x86_64::*;
+
+/// Tile vectors per task (as the direct kernel's vectors per block).
+const NT: usize = 3;
+/// Transformed values per tile.
+const XI: usize = 16;
+
+/// Values between V[ξ] and V[ξ + 1]: one vector more than they hold, so that the sixteen stores of a
+/// tile's transform do not all fall in one L1 set (the plain stride is a multiple of 4 KB).
+fn v_stride(in_c: usize) -> usize {
+    in_c * NT * LANES + LANES
+}
+
+/// Whether Winograd runs for a layer of this shape on this CPU.
+pub(super) fn applies(k: usize, pad: (usize, usize, usize, usize), in_c: usize, out_c: usize) -> bool {
+    static ON: std::sync::OnceLock<bool> = std::sync::OnceLock::new();
+    let on = *ON.get_or_init(|| {
+        super::direct::kernel() == super::direct::Kernel::Avx512
+            && std::env::var("POLFUSE_WINOGRAD").as_deref() != Ok("0")
+    });
+    on && k == 3 && pad == (1, 1, 1, 1) && in_c >= 8 && out_c >= 8
+}
+
+/// U = G g Gᵀ of every (output, input) kernel, packed as [block][ξ][in][OCB] (zero past out_c).
+#[allow(clippy::needless_range_loop)]
+pub(super) fn transform_weights(out_c: usize, in_c: usize, weight: &[f32]) -> Vec<f32> {
+    let blocks = out_c.div_ceil(OCB);
+    let mut u = vec![0.0f32; blocks * XI * in_c * OCB];
+    for o in 0..out_c {
+        for i in 0..in_c {
+            let g = |r: usize, c: usize| weight[(o * in_c + i) * 9 + r * 3 + c] as f64;
+            // G = [[1, 0, 0], [½, ½, ½], [½, −½, ½], [0, 0, 1]]; rows of G g, then (G g) Gᵀ.
+            let mut gg = [[0.0f64; 3]; 4];
+            for c in 0..3 {
+                let (a, b, d) = (g(0, c), g(1, c), g(2, c));
+                gg[0][c] = a;
+                gg[1][c] = 0.5 * (a + b + d);
+                gg[2][c] = 0.5 * (a - b + d);
+                gg[3][c] = d;
+            }
+            for (r, row) in gg.iter().enumerate() {
+                let (a, b, d) = (row[0], row[1], row[2]);
+                let cols = [a, 0.5 * (a + b + d), 0.5 * (a - b + d), d];
+                for (c, &v) in cols.iter().enumerate() {
+                    let xi = r * 4 + c;
+                    u[((o / OCB * XI + xi) * in_c + i) * OCB + o % OCB] = v as f32;
+                }
+            }
+        }
+    }
+    u
+}
+
+thread_local! {
+    /// The padded input (calling thread), and each worker's transformed tiles and sums.
+    static PAD: std::cell::RefCell<Vec<f32>> = const { std::cell::RefCell::new(Vec::new()) };
+    static SCRATCH: std::cell::RefCell<(Vec<f32>, Vec<f32>)> = const { std::cell::RefCell::new((Vec::new(), Vec::new())) };
+}
+
+/// The whole output of `p` (a 3x3, padding 1 layer with Winograd weights) from the concatenation of
+/// `parts`, plus `res`, then `act`. `out` has the output shape already.
+pub(super) fn forward(p: &Packed, wino: &[f32], parts: &[View], out: &mut Tensor, res: Option<&Tensor>, act: Act) {
+    let (oh, ow) = (out.h, out.w);
+    let (ty_n, tx_n) = (oh.div_ceil(2), ow.div_ceil(2));
+    let nvt = tx_n.div_ceil(LANES);
+    // Tile t reads padded columns 2t..2t+3 and rows likewise; loads of a vector reach 2·16·nvt + 1.
+    let (hp, wp) = (2 * ty_n + 2, 2 * LANES * nvt + 2 + LANES);
+    let groups = nvt.div_ceil(NT);
+    let out_ptr = SendPtr(out.data.as_mut_ptr());
+    let res_ptr = res.map(|r| SendConst(r.data.as_ptr()));
+    PAD.with(|cell| {
+        let mut buf = cell.borrow_mut();
+        let need = p.in_c * hp * wp;
+        if buf.len() < need {
+            buf.resize(need, 0.0);
+        }
+        let buf = &mut buf[..need];
+        fill_padded(parts, p.pad, 0, 0, hp, wp, buf);
+        let buf: &[f32] = buf;
+        (0..ty_n * groups).into_par_iter().for_each(|task| {
+            let (ty, g) = (task / groups, task % groups);
+            let v0 = g * NT;
+            let nv = (nvt - v0).min(NT);
+            SCRATCH.with(|s| {
+                let (v, m) = &mut *s.borrow_mut();
+                v.resize(XI * v_stride(p.in_c), 0.0);
+                m.resize(p.out_c.div_ceil(OCB) * XI * OCB * NT * LANES, 0.0);
+                let job = Job {
+                    p,
+                    wino,
+                    buf,
+                    wp,
+                    plane: hp * wp,
+                    oh,
+                    ow,
+                    ty,
+                    v0,
+                    act,
+                    res: res_ptr.map(|r| r.0),
+                };
+                // SAFETY: `applies` checked AVX-512; every load is inside the padded buffer (hp, wp
+                // above), and each task writes only its own rows 2ty, 2ty+1 and tile columns.
+                let o = out_ptr;
+                unsafe {
+                    match nv {
+                        3 => job.run::<3>(v, m, o.0),
+                        2 => job.run::<2>(v, m, o.0),
+                        _ => job.run::<1>(v, m, o.0),
+                    }
+                }
+            })
+        });
+    });
+}
+
+#[derive(Clone, Copy)]
+struct SendPtr(*mut f32);
+// SAFETY: tasks write disjoint output elements (see forward).
+unsafe impl Send for SendPtr {}
+unsafe impl Sync for SendPtr {}
+
+#[derive(Clone, Copy)]
+struct SendConst(*const f32);
+// SAFETY: the residual is only read while the convolution runs.
+unsafe impl Send for SendConst {}
+unsafe impl Sync for SendConst {}
+
+/// One task: tile row `ty`, tile vectors v0.. (up to NT).
+#[cfg_attr(not(target_arch = "x86_64"), allow(dead_code))]
+struct Job<'a> {
+    p: &'a Packed,
+    wino: &'a [f32],
+    buf: &'a [f32],
+    wp: usize,
+    plane: usize,
+    oh: usize,
+    ow: usize,
+    ty: usize,
+    v0: usize,
+    act: Act,
+    res: Option<*const f32>,
+}
+
+impl Job<'_> {
+    #[cfg(not(target_arch = "x86_64"))]
+    unsafe fn run<const N: usize>(&self, _: &mut [f32], _: &mut [f32], _: *mut f32) {
+        unreachable!("Winograd runs only with AVX-512")
+    }
+
+    #[allow(clippy::needless_range_loop)]
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx512f")]
+    unsafe fn run<const N: usize>(&self, v: &mut [f32], m: &mut [f32], out: *mut f32) {
+        let in_c = self.p.in_c;
+        // Input transform of N tile vectors for every input channel: V[ξ][i][n][16].
+        let even = _mm512_set_epi32(30, 28, 26, 24, 22, 20, 18, 16, 14, 12, 10, 8, 6, 4, 2, 0);
+        let odd = _mm512_set_epi32(31, 29, 27, 25, 23, 21, 19, 17, 15, 13, 11, 9, 7, 5, 3, 1);
+        let src = self.buf.as_ptr();
+        let stride = v_stride(in_c);
+        for i in 0..in_c {
+            for n in 0..N {
+                // SAFETY: V[ξ][i][n] for every ξ is inside v, which holds XI·in_c·NT·16 values.
+                let vb = unsafe { v.as_mut_ptr().add((i * NT + n) * LANES) };
+                let col = 2 * LANES * (self.v0 + n);
+                let mut e = [[_mm512_setzero_ps(); 4]; 4];
+                for (r, er) in e.iter_mut().enumerate() {
+                    // SAFETY: inside the padded buffer (see forward).
+                    let row = unsafe { src.add(i * self.plane + (2 * self.ty + r) * self.wp + col) };
+                    let (a0, a1, b0, b1) = unsafe {
+                        (
+                            _mm512_loadu_ps(row),
+                            _mm512_loadu_ps(row.add(LANES)),
+                            _mm512_loadu_ps(row.add(2)),
+                            _mm512_loadu_ps(row.add(2 + LANES)),
+                        )
+                    };
+                    let d0 = _mm512_permutex2var_ps(a0, even, a1);
+                    let d1 = _mm512_permutex2var_ps(a0, odd, a1);
+                    let d2 = _mm512_permutex2var_ps(b0, even, b1);
+                    let d3 = _mm512_permutex2var_ps(b0, odd, b1);
+                    // Bᵀ = [[1, 0, −1, 0], [0, 1, 1, 0], [0, −1, 1, 0], [0, 1, 0, −1]] along the row.
+                    *er = [
+                        _mm512_sub_ps(d0, d2),
+                        _mm512_add_ps(d1, d2),
+                        _mm512_sub_ps(d2, d1),
+                        _mm512_sub_ps(d1, d3),
+                    ];
+                }
+                for c in 0..4 {
+                    let t = [
+                        _mm512_sub_ps(e[0][c], e[2][c]),
+                        _mm512_add_ps(e[1][c], e[2][c]),
+                        _mm512_sub_ps(e[2][c], e[1][c]),
+                        _mm512_sub_ps(e[1][c], e[3][c]),
+                    ];
+                    for (r, &x) in t.iter().enumerate() {
+                        // SAFETY: see vb.
+                        unsafe { _mm512_storeu_ps(vb.add((r * 4 + c) * stride), x) };
+                    }
+                }
+            }
+        }
+        // M[b][ξ][j][n] = Σᵢ U[b][ξ][i][j]·V[ξ][i][n], ξ outermost so that V[ξ] stays in L1 for every
+        // block of output channels.
+        let blocks = self.p.out_c.div_ceil(OCB);
+        for xi in 0..XI {
+            let vx = unsafe { v.as_ptr().add(xi * stride) };
+            for b in 0..blocks {
+                let mut acc = [[_mm512_setzero_ps(); OCB]; N];
+                let u = &self.wino[(b * XI + xi) * in_c * OCB..(b * XI + xi + 1) * in_c * OCB];
+                for (i, w) in u.chunks_exact(OCB).enumerate() {
+                    let mut x = [_mm512_setzero_ps(); N];
+                    for (n, xn) in x.iter_mut().enumerate() {
+                        // SAFETY: inside v (see above).
+                        *xn = unsafe { _mm512_loadu_ps(vx.add((i * NT + n) * LANES)) };
+                    }
+                    for (j, &wj) in w.iter().enumerate() {
+                        let wj = _mm512_set1_ps(wj);
+                        for n in 0..N {
+                            acc[n][j] = _mm512_fmadd_ps(x[n], wj, acc[n][j]);
+                        }
+                    }
+                }
+                let mb = unsafe { m.as_mut_ptr().add((b * XI + xi) * OCB * NT * LANES) };
+                for (n, an) in acc.iter().enumerate() {
+                    for (j, &a) in an.iter().enumerate() {
+                        // SAFETY: m holds blocks·XI·OCB·NT·16 values.
+                        unsafe { _mm512_storeu_ps(mb.add((j * NT + n) * LANES), a) };
+                    }
+                }
+            }
+        }
+        for b in 0..blocks {
+            // SAFETY: as for run.
+            unsafe { self.output::<N>(&m[b * XI * OCB * NT * LANES..], b, out) };
+        }
+    }
+
+    /// Y = Aᵀ M A for block `b`, plus bias and residual, then the activation, stored (masked at the
+    /// right and bottom edges).
+    #[allow(clippy::needless_range_loop)]
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx512f")]
+    unsafe fn output<const N: usize>(&self, m: &[f32], b: usize, out: *mut f32) {
+        let lo = _mm512_set_epi32(23, 7, 22, 6, 21, 5, 20, 4, 19, 3, 18, 2, 17, 1, 16, 0);
+        let hi = _mm512_set_epi32(31, 15, 30, 14, 29, 13, 28, 12, 27, 11, 26, 10, 25, 9, 24, 8);
+        let oc_n = (self.p.out_c - b * OCB).min(OCB);
+        let at = |xi: usize, j: usize, n: usize| {
+            // SAFETY: inside m.
+            unsafe { _mm512_loadu_ps(m.as_ptr().add(((xi * OCB + j) * NT + n) * LANES)) }
+        };
+        for j in 0..oc_n {
+            let o = b * OCB + j;
+            let bias = _mm512_set1_ps(self.p.bias[o]);
+            for n in 0..N {
+                // Aᵀ = [[1, 1, 1, 0], [0, 1, −1, −1]], first down the rows of M, then along them.
+                let mut pr = [[_mm512_setzero_ps(); 4]; 2];
+                for c in 0..4 {
+                    let (m0, m1, m2, m3) = (at(c, j, n), at(4 + c, j, n), at(8 + c, j, n), at(12 + c, j, n));
+                    pr[0][c] = _mm512_add_ps(_mm512_add_ps(m0, m1), m2);
+                    pr[1][c] = _mm512_sub_ps(_mm512_sub_ps(m1, m2), m3);
+                }
+                let ox0 = 2 * LANES * (self.v0 + n);
+                for (r, row) in pr.iter().enumerate() {
+                    let oy = 2 * self.ty + r;
+                    if oy >= self.oh {
+                        break;
+                    }
+                    let y0 = _mm512_add_ps(_mm512_add_ps(_mm512_add_ps(row[0], row[1]), row[2]), bias);
+                    let y1 = _mm512_add_ps(_mm512_sub_ps(_mm512_sub_ps(row[1], row[2]), row[3]), bias);
+                    for (half, idx) in [lo, hi].into_iter().enumerate() {
+                        let ox = ox0 + half * LANES;
+                        if ox >= self.ow {
+                            break;
+                        }
+                        let cnt = (self.ow - ox).min(LANES);
+                        let mask: __mmask16 = if cnt == LANES { 0xffff } else { (1u16 << cnt) - 1 };
+                        let mut y = _mm512_permutex2var_ps(y0, idx, y1);
+                        let pos = (o * self.oh + oy) * self.ow + ox;
+                        if let Some(r) = self.res {
+                            // SAFETY: the residual has the output's shape.
+                            y = _mm512_add_ps(y, unsafe { _mm512_maskz_loadu_ps(mask, r.add(pos)) });
+                        }
+                        // SAFETY: (o, oy, ox..ox+cnt) is inside the output, and only this task writes it.
+                        unsafe { _mm512_mask_storeu_ps(out.add(pos), mask, self.act.vec(y)) };
+                    }
+                }
+            }
+        }
+    }
+}
