@@ -390,6 +390,50 @@ mod tests {
         }
     }
 
+    /// Regions of a layer Winograd runs (3x3, padding 1, 8+ channels): spans of 64 columns from even
+    /// rows run as Winograd pieces, the rest of a rect and rects from odd rows on the direct kernel;
+    /// all get the dense values (whole Winograd pieces bit for bit), and nothing outside the rects
+    /// changes.
+    #[test]
+    fn winograd_regions_compute_only_their_rects() {
+        let mut r = polfuse_io::testing::XorShift::new(9);
+        let mut rnd = |n: usize| uniform(&mut r, n);
+        let conv = Conv2d::new(12, 10, 3, 1, (1, 1, 1, 1), rnd(12 * 10 * 9), rnd(12));
+        let (h, w) = (37, 101);
+        let x = Tensor::from_vec(10, h, w, rnd(10 * h * w));
+        let res = Tensor::from_vec(12, h, w, rnd(12 * h * w));
+        let parts = [x.view(0..6), x.view(6..10)];
+        let mut dense = Tensor::default();
+        conv.forward_into(&parts, &mut dense, Some(&res), None, Act::Tanh);
+        let rect = |y0, y1, x0, x1| Rect { y0, y1, x0, x1 };
+        // Whole Winograd pieces give the dense Winograd values bit for bit (same tiles, same sums).
+        let exact = vec![rect(0, 16, 0, 64), rect(16, 37, 32, 96)];
+        let mixed = vec![rect(2, 9, 0, 101), rect(20, 30, 64, 80), rect(11, 14, 16, 96)];
+        for (rects, exact) in [
+            (exact, super::direct::kernel() == super::direct::Kernel::Avx512),
+            (mixed, false),
+        ] {
+            let mut out = Tensor::from_vec(12, h, w, vec![7.0; 12 * h * w]);
+            conv.forward_into(&parts, &mut out, Some(&res), Some(&rects), Act::Tanh);
+            for o in 0..12 {
+                for yy in 0..h {
+                    for xx in 0..w {
+                        let i = (o * h + yy) * w + xx;
+                        if rects
+                            .iter()
+                            .any(|r| (r.y0..r.y1).contains(&yy) && (r.x0..r.x1).contains(&xx))
+                        {
+                            let d = (out.data[i] - dense.data[i]).abs();
+                            assert!(if exact { d == 0.0 } else { d < 1e-5 }, "({o}, {yy}, {xx}): {d}");
+                        } else {
+                            assert_eq!(out.data[i], 7.0, "({o}, {yy}, {xx}) outside the region");
+                        }
+                    }
+                }
+            }
+        }
+    }
+
     /// With a region, the rects get the dense values and everything else keeps what it held.
     #[test]
     fn region_computes_only_its_rects() {

@@ -226,23 +226,42 @@ impl Packed {
             }
         }
         // Sparse: each piece (at most 16 rows by 3 vectors of a rect) gets its own small padded copy,
-        // which stays in cache while all output channels are computed from it.
+        // which stays in cache while all output channels are computed from it. Where Winograd runs,
+        // the whole PIECE_W-column spans of rects from even rows are its pieces instead (flagged).
+        let pw = super::winograd::PIECE_W;
+        let split = |r: &Rect| match self.wino {
+            Some(_) if r.y0.is_multiple_of(2) => r.x0 + r.x1.min(ow).saturating_sub(r.x0) / pw * pw,
+            _ => r.x0,
+        };
         PIECES.with(|pieces| {
             let mut pieces = pieces.borrow_mut();
             pieces.clear();
             pieces.extend(region.iter().flat_map(|r| {
                 let (y1, x1) = (r.y1.min(oh), r.x1.min(ow));
-                let x0 = r.x0.min(ow) / LANES * LANES;
+                let xs = split(r);
+                let x0 = xs.min(ow) / LANES * LANES;
                 (r.y0..y1).step_by(16).flat_map(move |y| {
-                    (x0..x1).step_by(NV * LANES).map(move |x| Rect {
+                    let rows = move |x0: usize, x1: usize| Rect {
                         y0: y,
                         y1: (y + 16).min(y1),
-                        x0: x,
-                        x1: (x + NV * LANES).min(x1),
-                    })
+                        x0,
+                        x1,
+                    };
+                    let wino = (r.x0..xs).step_by(pw).map(move |x| (rows(x, x + pw), true));
+                    let direct = (x0..x1)
+                        .step_by(NV * LANES)
+                        .map(move |x| (rows(x, (x + NV * LANES).min(x1)), false));
+                    wino.chain(direct)
                 })
             }));
-            pieces.par_iter().for_each(|pc| {
+            let wout = super::winograd::SendPtr(out_ptr.0);
+            pieces.par_iter().for_each(|&(pc, wino)| {
+                if wino {
+                    let u = self.wino.as_deref().expect("flagged only with Winograd weights");
+                    let o = wout;
+                    super::winograd::piece(self, u, parts, o, res, (oh, ow), act, pc);
+                    return;
+                }
                 LOCAL.with(|cell| {
                     let nv = (pc.x1 - pc.x0).div_ceil(LANES);
                     let (lh, lwp) = (pc.y1 - pc.y0 + k - 1, nv * LANES + k - 1);
@@ -322,7 +341,7 @@ thread_local! {
     /// convolution builds, kept so that a steady step allocates nothing.
     static OFFSETS: std::cell::RefCell<Vec<usize>> = const { std::cell::RefCell::new(Vec::new()) };
     static VECTORS: std::cell::RefCell<Vec<(usize, usize, usize)>> = const { std::cell::RefCell::new(Vec::new()) };
-    static PIECES: std::cell::RefCell<Vec<Rect>> = const { std::cell::RefCell::new(Vec::new()) };
+    static PIECES: std::cell::RefCell<Vec<(Rect, bool)>> = const { std::cell::RefCell::new(Vec::new()) };
 }
 
 /// Copies the concatenation of `parts` into `buf` (C × hp × wp) with `pad` zeros before, zeros after.

@@ -16,11 +16,15 @@
 //! kernel, and a dense 260x346 E2P step about 110 ms instead of 146 (`POLFUSE_WINOGRAD=0|1 cargo bench
 //! -p polfuse-e2p --bench e2p_step`, same machine, one after the other).
 //!
+//! Sparse regions run the whole 64-column spans of their rects (from even rows) as Winograd pieces,
+//! each with its own padded copy, and the rest on the direct kernel, whose 16-column vectors fit
+//! single 16x16 tiles better than a 16-tile vector does.
+//!
 //! The rounding differs from the direct sum's by a few units in the last place (the transforms scale by
 //! ½ and add before the products); the parity tests hold with either. `POLFUSE_WINOGRAD=0` turns it
 //! off, to compare.
 
-use super::direct::{fill_padded, Packed, LANES, OCB};
+use super::direct::{fill_padded, Packed, Rect, LANES, OCB};
 use super::{Act, Tensor, View};
 use rayon::prelude::*;
 #[cfg(target_arch = "x86_64")]
@@ -78,22 +82,38 @@ pub(super) fn transform_weights(out_c: usize, in_c: usize, weight: &[f32]) -> Ve
 }
 
 thread_local! {
-    /// The padded input (calling thread), and each worker's transformed tiles and sums.
+    /// The padded input of a dense call (calling thread) or of a region's piece (each worker), and
+    /// each worker's transformed tiles and sums, kept between calls.
     static PAD: std::cell::RefCell<Vec<f32>> = const { std::cell::RefCell::new(Vec::new()) };
+    static LOCAL: std::cell::RefCell<Vec<f32>> = const { std::cell::RefCell::new(Vec::new()) };
     static SCRATCH: std::cell::RefCell<(Vec<f32>, Vec<f32>)> = const { std::cell::RefCell::new((Vec::new(), Vec::new())) };
+}
+
+/// Rows and row stride of the padded copy that the tiles of `rows` x `cols` outputs read: tile t
+/// reads padded columns 2t..2t+3 (and rows likewise), and the loads of a vector reach 2·16·nvt + 1.
+fn padded_size(rows: usize, cols: usize) -> (usize, usize) {
+    let nvt = cols.div_ceil(2).div_ceil(LANES);
+    (2 * rows.div_ceil(2) + 2, 2 * LANES * nvt + 2 + LANES)
 }
 
 /// The whole output of `p` (a 3x3, padding 1 layer with Winograd weights) from the concatenation of
 /// `parts`, plus `res`, then `act`. `out` has the output shape already.
 pub(super) fn forward(p: &Packed, wino: &[f32], parts: &[View], out: &mut Tensor, res: Option<&Tensor>, act: Act) {
     let (oh, ow) = (out.h, out.w);
-    let (ty_n, tx_n) = (oh.div_ceil(2), ow.div_ceil(2));
-    let nvt = tx_n.div_ceil(LANES);
-    // Tile t reads padded columns 2t..2t+3 and rows likewise; loads of a vector reach 2·16·nvt + 1.
-    let (hp, wp) = (2 * ty_n + 2, 2 * LANES * nvt + 2 + LANES);
-    let groups = nvt.div_ceil(NT);
-    let out_ptr = SendPtr(out.data.as_mut_ptr());
-    let res_ptr = res.map(|r| SendConst(r.data.as_ptr()));
+    let (hp, wp) = padded_size(oh, ow);
+    let whole = Rect {
+        y0: 0,
+        y1: oh,
+        x0: 0,
+        x1: ow,
+    };
+    let target = Target {
+        out: SendPtr(out.data.as_mut_ptr()),
+        res: res.map(|r| SendConst(r.data.as_ptr())),
+        oh,
+        ow,
+        act,
+    };
     PAD.with(|cell| {
         let mut buf = cell.borrow_mut();
         let need = p.in_c * hp * wp;
@@ -102,45 +122,131 @@ pub(super) fn forward(p: &Packed, wino: &[f32], parts: &[View], out: &mut Tensor
         }
         let buf = &mut buf[..need];
         fill_padded(parts, p.pad, 0, 0, hp, wp, buf);
-        let buf: &[f32] = buf;
-        (0..ty_n * groups).into_par_iter().for_each(|task| {
+        let nvt = ow.div_ceil(2).div_ceil(LANES);
+        let groups = nvt.div_ceil(NT);
+        (0..oh.div_ceil(2) * groups).into_par_iter().for_each(|task| {
             let (ty, g) = (task / groups, task % groups);
-            let v0 = g * NT;
-            let nv = (nvt - v0).min(NT);
-            SCRATCH.with(|s| {
-                let (v, m) = &mut *s.borrow_mut();
-                v.resize(XI * v_stride(p.in_c), 0.0);
-                m.resize(p.out_c.div_ceil(OCB) * XI * OCB * NT * LANES, 0.0);
-                let job = Job {
+            // SAFETY: the buffer is the padded copy of the whole input, sized by padded_size.
+            unsafe {
+                tiles(
                     p,
                     wino,
                     buf,
-                    wp,
-                    plane: hp * wp,
-                    oh,
-                    ow,
+                    (hp, wp),
+                    whole,
                     ty,
-                    v0,
-                    act,
-                    res: res_ptr.map(|r| r.0),
-                };
-                // SAFETY: `applies` checked AVX-512; every load is inside the padded buffer (hp, wp
-                // above), and each task writes only its own rows 2ty, 2ty+1 and tile columns.
-                let o = out_ptr;
-                unsafe {
-                    match nv {
-                        3 => job.run::<3>(v, m, o.0),
-                        2 => job.run::<2>(v, m, o.0),
-                        _ => job.run::<1>(v, m, o.0),
-                    }
-                }
-            })
+                    g * NT,
+                    (nvt - g * NT).min(NT),
+                    &target,
+                )
+            };
         });
     });
 }
 
+/// Width of the pieces of a sparse region that Winograd computes: two tile vectors. Narrower rects
+/// would leave most of a 16-tile vector idle, and the direct kernel takes them.
+pub(super) const PIECE_W: usize = 4 * LANES;
+
+/// One piece of a sparse region (at most 16 rows by [`PIECE_W`] columns, from an even row): its own
+/// small padded copy of the input it reads, which stays in cache while it is transformed. The rest of
+/// the output is left alone; pieces of concurrent calls must be disjoint.
+#[allow(clippy::too_many_arguments)]
+pub(super) fn piece(
+    p: &Packed,
+    wino: &[f32],
+    parts: &[View],
+    out: SendPtr,
+    res: Option<&Tensor>,
+    (oh, ow): (usize, usize),
+    act: Act,
+    pc: Rect,
+) {
+    let target = Target {
+        out,
+        res: res.map(|r| SendConst(r.data.as_ptr())),
+        oh,
+        ow,
+        act,
+    };
+    LOCAL.with(|cell| {
+        let (hp, wp) = padded_size(pc.y1 - pc.y0, pc.x1 - pc.x0);
+        let mut buf = cell.borrow_mut();
+        let need = p.in_c * hp * wp;
+        if buf.len() < need {
+            buf.resize(need, 0.0);
+        }
+        let buf = &mut buf[..need];
+        fill_padded(parts, p.pad, pc.y0, pc.x0, hp, wp, buf);
+        let nvt = (pc.x1 - pc.x0).div_ceil(2).div_ceil(LANES);
+        for ty in 0..(pc.y1 - pc.y0).div_ceil(2) {
+            for v0 in (0..nvt).step_by(NT) {
+                // SAFETY: the buffer is the piece's padded copy, sized by padded_size.
+                unsafe { tiles(p, wino, buf, (hp, wp), pc, ty, v0, (nvt - v0).min(NT), &target) };
+            }
+        }
+    })
+}
+
+/// Where the outputs go: the output tensor (oh x ow per channel), the residual, the activation.
+struct Target {
+    out: SendPtr,
+    res: Option<SendConst>,
+    oh: usize,
+    ow: usize,
+    act: Act,
+}
+
+/// Tile row `ty` and tile vectors `v0..v0 + nv` of the outputs `rect`, whose padded input is `buf`
+/// ((rows, row stride) `size`, origin at the rect's top-left corner).
+///
+/// # Safety
+/// AVX-512 (checked by `applies`); `buf` as stated; rects of concurrent calls are disjoint.
+#[allow(clippy::too_many_arguments)]
+unsafe fn tiles(
+    p: &Packed,
+    wino: &[f32],
+    buf: &[f32],
+    size: (usize, usize),
+    rect: Rect,
+    ty: usize,
+    v0: usize,
+    nv: usize,
+    target: &Target,
+) {
+    SCRATCH.with(|s| {
+        let (v, m) = &mut *s.borrow_mut();
+        v.resize(XI * v_stride(p.in_c), 0.0);
+        m.resize(p.out_c.div_ceil(OCB) * XI * OCB * NT * LANES, 0.0);
+        let job = Job {
+            p,
+            wino,
+            buf,
+            wp: size.1,
+            plane: size.0 * size.1,
+            rect,
+            oh: target.oh,
+            ow: target.ow,
+            ty,
+            v0,
+            act: target.act,
+            res: target.res.map(|r| r.0),
+        };
+        let o = target.out;
+        // SAFETY: as stated for `tiles`; every load is inside the padded buffer, and this task writes
+        // only its own rows 2ty, 2ty+1 and tile columns of `rect`.
+        unsafe {
+            match nv {
+                3 => job.run::<3>(v, m, o.0),
+                2 => job.run::<2>(v, m, o.0),
+                _ => job.run::<1>(v, m, o.0),
+            }
+        }
+    })
+}
+
 #[derive(Clone, Copy)]
-struct SendPtr(*mut f32);
+pub(super) struct SendPtr(pub(super) *mut f32);
 // SAFETY: tasks write disjoint output elements (see forward).
 unsafe impl Send for SendPtr {}
 unsafe impl Sync for SendPtr {}
@@ -151,7 +257,8 @@ struct SendConst(*const f32);
 unsafe impl Send for SendConst {}
 unsafe impl Sync for SendConst {}
 
-/// One task: tile row `ty`, tile vectors v0.. (up to NT).
+/// One task: tile row `ty`, tile vectors v0.. (up to NT) of the outputs `rect`, whose padded input
+/// (origin at the rect's corner) is `buf`.
 #[cfg_attr(not(target_arch = "x86_64"), allow(dead_code))]
 struct Job<'a> {
     p: &'a Packed,
@@ -159,6 +266,8 @@ struct Job<'a> {
     buf: &'a [f32],
     wp: usize,
     plane: usize,
+    rect: Rect,
+    /// The whole output's size.
     oh: usize,
     ow: usize,
     ty: usize,
@@ -286,20 +395,20 @@ impl Job<'_> {
                     pr[0][c] = _mm512_add_ps(_mm512_add_ps(m0, m1), m2);
                     pr[1][c] = _mm512_sub_ps(_mm512_sub_ps(m1, m2), m3);
                 }
-                let ox0 = 2 * LANES * (self.v0 + n);
+                let ox0 = self.rect.x0 + 2 * LANES * (self.v0 + n);
                 for (r, row) in pr.iter().enumerate() {
-                    let oy = 2 * self.ty + r;
-                    if oy >= self.oh {
+                    let oy = self.rect.y0 + 2 * self.ty + r;
+                    if oy >= self.rect.y1 {
                         break;
                     }
                     let y0 = _mm512_add_ps(_mm512_add_ps(_mm512_add_ps(row[0], row[1]), row[2]), bias);
                     let y1 = _mm512_add_ps(_mm512_sub_ps(_mm512_sub_ps(row[1], row[2]), row[3]), bias);
                     for (half, idx) in [lo, hi].into_iter().enumerate() {
                         let ox = ox0 + half * LANES;
-                        if ox >= self.ow {
+                        if ox >= self.rect.x1 {
                             break;
                         }
-                        let cnt = (self.ow - ox).min(LANES);
+                        let cnt = (self.rect.x1 - ox).min(LANES);
                         let mask: __mmask16 = if cnt == LANES { 0xffff } else { (1u16 << cnt) - 1 };
                         let mut y = _mm512_permutex2var_ps(y0, idx, y1);
                         let pos = (o * self.oh + oy) * self.ow + ox;
