@@ -249,6 +249,34 @@ impl Readout {
     }
 }
 
+/// A frame entering every pixel: propagate with the old L^F (or start at the new one on the first
+/// frame), then swap in the new L^F and α from the per-value tables.
+struct FrameSwap<'a> {
+    t: i64,
+    first: bool,
+    log: &'a [f32],
+    alpha: &'a [f32],
+}
+
+impl FrameSwap<'_> {
+    fn run(&self, clock: &mut [Clock], level: &mut [Level], samples: &[u16]) {
+        let top = self.log.len() - 1;
+        for ((c, p), &v) in clock.iter_mut().zip(level.iter_mut()).zip(samples) {
+            let v = (v as usize).min(top);
+            let new = self.log[v];
+            if self.first {
+                p.l = new as f64;
+            } else {
+                let beta = decay(c.alpha as f64 * (self.t - c.t_last) as f64);
+                p.l = beta * p.l + (1.0 - beta) * c.lf as f64;
+            }
+            c.t_last = self.t;
+            c.lf = new;
+            c.alpha = self.alpha[v];
+        }
+    }
+}
+
 /// The filter over a whole sensor.
 pub struct ComplementaryFilter {
     geometry: SensorGeometry,
@@ -260,7 +288,8 @@ pub struct ComplementaryFilter {
     t_latest: i64,
     exposure_term: f64,
     has_frame: bool,
-    log_scratch: Vec<f32>,
+    /// The log and α tables of the latest frame, kept for the next.
+    frame_luts: (Vec<f32>, Vec<f32>),
     /// Pixels still settling after the last frame or readout (deduplicated).
     active: Vec<u32>,
     is_active: Vec<bool>,
@@ -305,7 +334,7 @@ impl ComplementaryFilter {
             t_latest: i64::MIN,
             exposure_term: 0.0,
             has_frame: false,
-            log_scratch: Vec::new(),
+            frame_luts: (Vec::new(), Vec::new()),
             active: Vec::new(),
             is_active: vec![false; geometry.pixels()],
             touched: Vec::new(),
@@ -458,26 +487,26 @@ impl ComplementaryFilter {
         let t = frame.timestamp_us;
         self.check_time(t, "frame")?;
         let domain = self.config.thresholds.domain;
-        let mut lf = std::mem::take(&mut self.log_scratch);
-        domain.log_frame(frame, &mut lf);
+        // L^F and α(p) depend only on the sample value: one table of each per frame.
+        let (mut log, mut gain_lut) = std::mem::take(&mut self.frame_luts);
+        domain.log_lut(frame, &mut log);
         self.exposure_term = domain.exposure_term(frame);
         let (lmin, lmax) = domain.range(self.exposure_term);
         let alpha = self.config.alpha_rad_s;
         let gain = self.config.adaptive;
-        let first = !self.has_frame;
-        for ((c, p), &new) in self.clock.iter_mut().zip(&mut self.level).zip(&lf) {
-            if first {
-                p.l = new as f64;
-            } else {
-                let beta = decay(c.alpha as f64 * (t - c.t_last) as f64);
-                p.l = beta * p.l + (1.0 - beta) * c.lf as f64;
-            }
-            c.t_last = t;
-            c.lf = new;
+        gain_lut.clear();
+        gain_lut.extend(log.iter().map(|&new| {
             let a = gain.map_or(alpha, |g| g.alpha(alpha, new as f64, lmin, lmax));
-            c.alpha = (a * 1e-6) as f32;
-        }
-        self.log_scratch = lf;
+            (a * 1e-6) as f32
+        }));
+        let swap = FrameSwap {
+            t,
+            first: !self.has_frame,
+            log: &log,
+            alpha: &gain_lut,
+        };
+        swap.run(&mut self.clock, &mut self.level, &frame.pixels);
+        self.frame_luts = (log, gain_lut);
         self.has_frame = true;
         self.t_latest = t;
         self.active.clear();

@@ -44,13 +44,19 @@ impl LogDomain {
 
     /// Log of every sample, into `out` (resized).
     pub fn log_frame(&self, frame: &Frame, out: &mut Vec<f32>) {
-        let (s, e) = (Self::dn8_scale(frame), self.exposure_term(frame));
-        // A lookup table over the sample values keeps this O(pixels) with one ln per distinct value.
-        let lut: Vec<f32> = (0..=frame.max_value() as u32)
-            .map(|v| ((v as f64 * s + self.offset).ln() - e) as f32)
-            .collect();
+        let mut lut = Vec::new();
+        self.log_lut(frame, &mut lut);
         out.clear();
-        out.extend(frame.pixels.iter().map(|&v| lut[v as usize]));
+        out.extend(frame.pixels.iter().map(|&v| lut[(v as usize).min(lut.len() - 1)]));
+    }
+
+    /// The log of each possible sample value of `frame`'s format (0 ..= max), into `lut` (resized): a
+    /// frame then costs one ln per distinct value. Samples above the format's maximum, which a valid
+    /// frame does not hold, are read as the maximum.
+    pub fn log_lut(&self, frame: &Frame, lut: &mut Vec<f32>) {
+        let (s, e) = (Self::dn8_scale(frame), self.exposure_term(frame));
+        lut.clear();
+        lut.extend((0..=frame.max_value() as u32).map(|v| ((v as f64 * s + self.offset).ln() - e) as f32));
     }
 
     /// Log of one 8-bit-scaled value at a given exposure term.
