@@ -347,7 +347,7 @@ thread_local! {
 /// Copies the concatenation of `parts` into `buf` (C × hp × wp) with `pad` zeros before, zeros after.
 /// Copies the concatenation of `parts` into `buf` (C planes of hp × wp): buffer (y, x) holds padded
 /// input (y0 + y, x0 + x), that is input (y0 + y − top, x0 + x − left), or 0 outside the input.
-pub(super) fn fill_padded(
+fn fill_padded(
     parts: &[View],
     pad: (usize, usize, usize, usize),
     y0: usize,

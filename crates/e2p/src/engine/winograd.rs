@@ -14,17 +14,19 @@
 //!
 //! Measured on 2 AVX-512 threads: a 64->64 gate at 130x173 takes 4.1 ms instead of 6.1 with the direct
 //! kernel, and a dense 260x346 E2P step about 110 ms instead of 146 (`POLFUSE_WINOGRAD=0|1 cargo bench
-//! -p polfuse-e2p --bench e2p_step`, same machine, one after the other).
+//! -p polfuse-e2p --bench e2p_step`, same machine, one after the other); reading the input directly
+//! instead of from a padded copy saves about 4 % more.
 //!
-//! Sparse regions run the whole 64-column spans of their rects (from even rows) as Winograd pieces,
-//! each with its own padded copy, and the rest on the direct kernel, whose 16-column vectors fit
+//! The input transform reads the input tensors directly, with masked loads at the borders (zero
+//! padding without a padded copy). Sparse regions run the whole 64-column spans of their rects (from
+//! even rows) as Winograd pieces, and the rest on the direct kernel, whose 16-column vectors fit
 //! single 16x16 tiles better than a 16-tile vector does.
 //!
 //! The rounding differs from the direct sum's by a few units in the last place (the transforms scale by
 //! ½ and add before the products); the parity tests hold with either. `POLFUSE_WINOGRAD=0` turns it
 //! off, to compare.
 
-use super::direct::{fill_padded, Packed, Rect, LANES, OCB};
+use super::direct::{Packed, Rect, LANES, OCB};
 use super::{Act, Tensor, View};
 use rayon::prelude::*;
 #[cfg(target_arch = "x86_64")]
@@ -82,25 +84,14 @@ pub(super) fn transform_weights(out_c: usize, in_c: usize, weight: &[f32]) -> Ve
 }
 
 thread_local! {
-    /// The padded input of a dense call (calling thread) or of a region's piece (each worker), and
-    /// each worker's transformed tiles and sums, kept between calls.
-    static PAD: std::cell::RefCell<Vec<f32>> = const { std::cell::RefCell::new(Vec::new()) };
-    static LOCAL: std::cell::RefCell<Vec<f32>> = const { std::cell::RefCell::new(Vec::new()) };
+    /// Each worker's transformed tiles and sums, kept between calls.
     static SCRATCH: std::cell::RefCell<(Vec<f32>, Vec<f32>)> = const { std::cell::RefCell::new((Vec::new(), Vec::new())) };
 }
 
-/// Rows and row stride of the padded copy that the tiles of `rows` x `cols` outputs read: tile t
-/// reads padded columns 2t..2t+3 (and rows likewise), and the loads of a vector reach 2·16·nvt + 1.
-fn padded_size(rows: usize, cols: usize) -> (usize, usize) {
-    let nvt = cols.div_ceil(2).div_ceil(LANES);
-    (2 * rows.div_ceil(2) + 2, 2 * LANES * nvt + 2 + LANES)
-}
-
 /// The whole output of `p` (a 3x3, padding 1 layer with Winograd weights) from the concatenation of
-/// `parts`, plus `res`, then `act`. `out` has the output shape already.
+/// `parts`, plus `res`, then `act`. `out` has the output shape already, which is the input's.
 pub(super) fn forward(p: &Packed, wino: &[f32], parts: &[View], out: &mut Tensor, res: Option<&Tensor>, act: Act) {
     let (oh, ow) = (out.h, out.w);
-    let (hp, wp) = padded_size(oh, ow);
     let whole = Rect {
         y0: 0,
         y1: oh,
@@ -114,33 +105,12 @@ pub(super) fn forward(p: &Packed, wino: &[f32], parts: &[View], out: &mut Tensor
         ow,
         act,
     };
-    PAD.with(|cell| {
-        let mut buf = cell.borrow_mut();
-        let need = p.in_c * hp * wp;
-        if buf.len() < need {
-            buf.resize(need, 0.0);
-        }
-        let buf = &mut buf[..need];
-        fill_padded(parts, p.pad, 0, 0, hp, wp, buf);
-        let nvt = ow.div_ceil(2).div_ceil(LANES);
-        let groups = nvt.div_ceil(NT);
-        (0..oh.div_ceil(2) * groups).into_par_iter().for_each(|task| {
-            let (ty, g) = (task / groups, task % groups);
-            // SAFETY: the buffer is the padded copy of the whole input, sized by padded_size.
-            unsafe {
-                tiles(
-                    p,
-                    wino,
-                    buf,
-                    (hp, wp),
-                    whole,
-                    ty,
-                    g * NT,
-                    (nvt - g * NT).min(NT),
-                    &target,
-                )
-            };
-        });
+    let nvt = ow.div_ceil(2).div_ceil(LANES);
+    let groups = nvt.div_ceil(NT);
+    (0..oh.div_ceil(2) * groups).into_par_iter().for_each(|task| {
+        let (ty, g) = (task / groups, task % groups);
+        // SAFETY: `applies` checked AVX-512; tasks write disjoint tiles.
+        unsafe { tiles(p, wino, parts, whole, ty, g * NT, (nvt - g * NT).min(NT), &target) };
     });
 }
 
@@ -148,9 +118,8 @@ pub(super) fn forward(p: &Packed, wino: &[f32], parts: &[View], out: &mut Tensor
 /// would leave most of a 16-tile vector idle, and the direct kernel takes them.
 pub(super) const PIECE_W: usize = 4 * LANES;
 
-/// One piece of a sparse region (at most 16 rows by [`PIECE_W`] columns, from an even row): its own
-/// small padded copy of the input it reads, which stays in cache while it is transformed. The rest of
-/// the output is left alone; pieces of concurrent calls must be disjoint.
+/// One piece of a sparse region (at most 16 rows by [`PIECE_W`] columns, from an even row). The rest
+/// of the output is left alone; pieces of concurrent calls must be disjoint.
 #[allow(clippy::too_many_arguments)]
 pub(super) fn piece(
     p: &Packed,
@@ -169,23 +138,24 @@ pub(super) fn piece(
         ow,
         act,
     };
-    LOCAL.with(|cell| {
-        let (hp, wp) = padded_size(pc.y1 - pc.y0, pc.x1 - pc.x0);
-        let mut buf = cell.borrow_mut();
-        let need = p.in_c * hp * wp;
-        if buf.len() < need {
-            buf.resize(need, 0.0);
+    let nvt = (pc.x1 - pc.x0).div_ceil(2).div_ceil(LANES);
+    for ty in 0..(pc.y1 - pc.y0).div_ceil(2) {
+        for v0 in (0..nvt).step_by(NT) {
+            // SAFETY: `applies` checked AVX-512; the caller's pieces are disjoint.
+            unsafe { tiles(p, wino, parts, pc, ty, v0, (nvt - v0).min(NT), &target) };
         }
-        let buf = &mut buf[..need];
-        fill_padded(parts, p.pad, pc.y0, pc.x0, hp, wp, buf);
-        let nvt = (pc.x1 - pc.x0).div_ceil(2).div_ceil(LANES);
-        for ty in 0..(pc.y1 - pc.y0).div_ceil(2) {
-            for v0 in (0..nvt).step_by(NT) {
-                // SAFETY: the buffer is the piece's padded copy, sized by padded_size.
-                unsafe { tiles(p, wino, buf, (hp, wp), pc, ty, v0, (nvt - v0).min(NT), &target) };
-            }
-        }
-    })
+    }
+}
+
+/// Lanes of a 16-wide load from column `start` that fall inside a row of `w` columns.
+#[cfg_attr(not(target_arch = "x86_64"), allow(dead_code))]
+fn column_mask(start: isize, w: usize) -> u16 {
+    let lo = (-start).clamp(0, 16) as u32;
+    let hi = (w as isize - start).clamp(0, 16) as u32;
+    if hi <= lo {
+        return 0;
+    }
+    (((1u32 << hi) - 1) & !((1u32 << lo) - 1)) as u16
 }
 
 /// Where the outputs go: the output tensor (oh x ow per channel), the residual, the activation.
@@ -197,17 +167,15 @@ struct Target {
     act: Act,
 }
 
-/// Tile row `ty` and tile vectors `v0..v0 + nv` of the outputs `rect`, whose padded input is `buf`
-/// ((rows, row stride) `size`, origin at the rect's top-left corner).
+/// Tile row `ty` and tile vectors `v0..v0 + nv` of the outputs `rect`, from the input `parts`.
 ///
 /// # Safety
-/// AVX-512 (checked by `applies`); `buf` as stated; rects of concurrent calls are disjoint.
+/// AVX-512 (checked by `applies`); rects of concurrent calls are disjoint.
 #[allow(clippy::too_many_arguments)]
 unsafe fn tiles(
     p: &Packed,
     wino: &[f32],
-    buf: &[f32],
-    size: (usize, usize),
+    parts: &[View],
     rect: Rect,
     ty: usize,
     v0: usize,
@@ -221,9 +189,7 @@ unsafe fn tiles(
         let job = Job {
             p,
             wino,
-            buf,
-            wp: size.1,
-            plane: size.0 * size.1,
+            parts,
             rect,
             oh: target.oh,
             ow: target.ow,
@@ -233,7 +199,7 @@ unsafe fn tiles(
             res: target.res.map(|r| r.0),
         };
         let o = target.out;
-        // SAFETY: as stated for `tiles`; every load is inside the padded buffer, and this task writes
+        // SAFETY: as stated for `tiles`; input loads are masked to the input, and this task writes
         // only its own rows 2ty, 2ty+1 and tile columns of `rect`.
         unsafe {
             match nv {
@@ -263,11 +229,9 @@ unsafe impl Sync for SendConst {}
 struct Job<'a> {
     p: &'a Packed,
     wino: &'a [f32],
-    buf: &'a [f32],
-    wp: usize,
-    plane: usize,
+    parts: &'a [View<'a>],
     rect: Rect,
-    /// The whole output's size.
+    /// The whole output's size, which is the input's.
     oh: usize,
     ow: usize,
     ty: usize,
@@ -290,49 +254,61 @@ impl Job<'_> {
         // Input transform of N tile vectors for every input channel: V[ξ][i][n][16].
         let even = _mm512_set_epi32(30, 28, 26, 24, 22, 20, 18, 16, 14, 12, 10, 8, 6, 4, 2, 0);
         let odd = _mm512_set_epi32(31, 29, 27, 25, 23, 21, 19, 17, 15, 13, 11, 9, 7, 5, 3, 1);
-        let src = self.buf.as_ptr();
+        let (h, w) = (self.oh, self.ow);
         let stride = v_stride(in_c);
-        for i in 0..in_c {
-            for n in 0..N {
-                // SAFETY: V[ξ][i][n] for every ξ is inside v, which holds XI·in_c·NT·16 values.
-                let vb = unsafe { v.as_mut_ptr().add((i * NT + n) * LANES) };
-                let col = 2 * LANES * (self.v0 + n);
-                let mut e = [[_mm512_setzero_ps(); 4]; 4];
-                for (r, er) in e.iter_mut().enumerate() {
-                    // SAFETY: inside the padded buffer (see forward).
-                    let row = unsafe { src.add(i * self.plane + (2 * self.ty + r) * self.wp + col) };
-                    let (a0, a1, b0, b1) = unsafe {
-                        (
-                            _mm512_loadu_ps(row),
-                            _mm512_loadu_ps(row.add(LANES)),
-                            _mm512_loadu_ps(row.add(2)),
-                            _mm512_loadu_ps(row.add(2 + LANES)),
-                        )
-                    };
-                    let d0 = _mm512_permutex2var_ps(a0, even, a1);
-                    let d1 = _mm512_permutex2var_ps(a0, odd, a1);
-                    let d2 = _mm512_permutex2var_ps(b0, even, b1);
-                    let d3 = _mm512_permutex2var_ps(b0, odd, b1);
-                    // Bᵀ = [[1, 0, −1, 0], [0, 1, 1, 0], [0, −1, 1, 0], [0, 1, 0, −1]] along the row.
-                    *er = [
-                        _mm512_sub_ps(d0, d2),
-                        _mm512_add_ps(d1, d2),
-                        _mm512_sub_ps(d2, d1),
-                        _mm512_sub_ps(d1, d3),
-                    ];
-                }
-                for c in 0..4 {
-                    let t = [
-                        _mm512_sub_ps(e[0][c], e[2][c]),
-                        _mm512_add_ps(e[1][c], e[2][c]),
-                        _mm512_sub_ps(e[2][c], e[1][c]),
-                        _mm512_sub_ps(e[1][c], e[3][c]),
-                    ];
-                    for (r, &x) in t.iter().enumerate() {
-                        // SAFETY: see vb.
-                        unsafe { _mm512_storeu_ps(vb.add((r * 4 + c) * stride), x) };
+        let mut i = 0;
+        for part in self.parts {
+            for ch in part.c0..part.c0 + part.c {
+                let plane = part.t.data[ch * h * w..(ch + 1) * h * w].as_ptr();
+                for n in 0..N {
+                    // SAFETY: V[ξ][i][n] for every ξ is inside v, which holds XI·in_c·NT·16 values.
+                    let vb = unsafe { v.as_mut_ptr().add((i * NT + n) * LANES) };
+                    // Tile t of this vector reads input columns 2t − 1 .. 2t + 2 (zero outside).
+                    let x = (self.rect.x0 + 2 * LANES * (self.v0 + n)) as isize - 1;
+                    let mk = [0, LANES as isize, 2, 2 + LANES as isize].map(|o| column_mask(x + o, w));
+                    let mut e = [[_mm512_setzero_ps(); 4]; 4];
+                    for (r, er) in e.iter_mut().enumerate() {
+                        let iy = (self.rect.y0 + 2 * self.ty + r) as isize - 1;
+                        if iy < 0 || iy as usize >= h {
+                            continue;
+                        }
+                        // The pointer may lie before or past the row; only lanes inside it are read.
+                        let row = plane.wrapping_offset(iy * w as isize + x);
+                        // SAFETY: masked loads touch only lanes inside the plane.
+                        let (a0, a1, b0, b1) = unsafe {
+                            (
+                                _mm512_maskz_loadu_ps(mk[0], row),
+                                _mm512_maskz_loadu_ps(mk[1], row.wrapping_add(LANES)),
+                                _mm512_maskz_loadu_ps(mk[2], row.wrapping_add(2)),
+                                _mm512_maskz_loadu_ps(mk[3], row.wrapping_add(2 + LANES)),
+                            )
+                        };
+                        let d0 = _mm512_permutex2var_ps(a0, even, a1);
+                        let d1 = _mm512_permutex2var_ps(a0, odd, a1);
+                        let d2 = _mm512_permutex2var_ps(b0, even, b1);
+                        let d3 = _mm512_permutex2var_ps(b0, odd, b1);
+                        // Bᵀ = [[1, 0, −1, 0], [0, 1, 1, 0], [0, −1, 1, 0], [0, 1, 0, −1]] along the row.
+                        *er = [
+                            _mm512_sub_ps(d0, d2),
+                            _mm512_add_ps(d1, d2),
+                            _mm512_sub_ps(d2, d1),
+                            _mm512_sub_ps(d1, d3),
+                        ];
+                    }
+                    for c in 0..4 {
+                        let t = [
+                            _mm512_sub_ps(e[0][c], e[2][c]),
+                            _mm512_add_ps(e[1][c], e[2][c]),
+                            _mm512_sub_ps(e[2][c], e[1][c]),
+                            _mm512_sub_ps(e[1][c], e[3][c]),
+                        ];
+                        for (r, &x) in t.iter().enumerate() {
+                            // SAFETY: see vb.
+                            unsafe { _mm512_storeu_ps(vb.add((r * 4 + c) * stride), x) };
+                        }
                     }
                 }
+                i += 1;
             }
         }
         // M[b][ξ][j][n] = Σᵢ U[b][ξ][i][j]·V[ξ][i][n], ξ outermost so that V[ξ] stays in L1 for every
