@@ -223,8 +223,8 @@ struct SendConst(*const f32);
 unsafe impl Send for SendConst {}
 unsafe impl Sync for SendConst {}
 
-/// One task: tile row `ty`, tile vectors v0.. (up to NT) of the outputs `rect`, whose padded input
-/// (origin at the rect's corner) is `buf`.
+/// One task: tile row `ty`, tile vectors v0.. (up to NT) of the outputs `rect` (tile row 0 starts at
+/// the rect's top row), from the concatenation of `parts`.
 #[cfg_attr(not(target_arch = "x86_64"), allow(dead_code))]
 struct Job<'a> {
     p: &'a Packed,
