@@ -409,10 +409,7 @@ mod tests {
         // Whole Winograd pieces give the dense Winograd values bit for bit (same tiles, same sums).
         let exact = vec![rect(0, 16, 0, 64), rect(16, 37, 32, 96)];
         let mixed = vec![rect(2, 9, 0, 101), rect(20, 30, 64, 80), rect(11, 14, 16, 96)];
-        for (rects, exact) in [
-            (exact, super::direct::kernel() == super::direct::Kernel::Avx512),
-            (mixed, false),
-        ] {
+        for (rects, exact) in [(exact, super::direct::available()), (mixed, false)] {
             let mut out = Tensor::from_vec(12, h, w, vec![7.0; 12 * h * w]);
             conv.forward_into(&parts, &mut out, Some(&res), Some(&rects), Act::Tanh);
             for o in 0..12 {

@@ -1,5 +1,5 @@
 //! Winograd F(2x2, 3x3) for the dense 3x3 stride-1 convolutions with padding 1 (Lavin & Gray, 2016),
-//! with AVX-512: 16 multiplications give a 2x2 block of outputs where the direct kernel needs 36, so
+//! with AVX-512, or AVX2 + FMA (`avx2`): 16 multiplications give a 2x2 block of outputs where the direct kernel needs 36, so
 //! the layers that dominate an E2P step (the ConvGRU gates and residual blocks) need 2.25 times fewer
 //! multiply-adds.
 //!
@@ -15,7 +15,8 @@
 //! Measured on 2 AVX-512 threads: a 64->64 gate at 130x173 takes 4.1 ms instead of 6.1 with the direct
 //! kernel, and a dense 260x346 E2P step about 110 ms instead of 146 (`POLFUSE_WINOGRAD=0|1 cargo bench
 //! -p polfuse-e2p --bench e2p_step`, same machine, one after the other); reading the input directly
-//! instead of from a padded copy saves about 4 % more.
+//! instead of from a padded copy saves about 4 % more. With the AVX2 kernel (`POLFUSE_KERNEL=avx2`) a
+//! step takes about 210 ms instead of 265.
 //!
 //! The input transform reads the input tensors directly, with masked loads at the borders (zero
 //! padding without a padded copy). Sparse regions run the whole 64-column spans of their rects (from
@@ -32,6 +33,9 @@ use rayon::prelude::*;
 #[cfg(target_arch = "x86_64")]
 use std::arch::x86_64::*;
 
+#[cfg(target_arch = "x86_64")]
+mod avx2;
+
 /// Tile vectors per task (as the direct kernel's vectors per block).
 const NT: usize = 3;
 /// Transformed values per tile.
@@ -47,7 +51,8 @@ fn v_stride(in_c: usize) -> usize {
 pub(super) fn applies(k: usize, pad: (usize, usize, usize, usize), in_c: usize, out_c: usize) -> bool {
     static ON: std::sync::OnceLock<bool> = std::sync::OnceLock::new();
     let on = *ON.get_or_init(|| {
-        super::direct::kernel() == super::direct::Kernel::Avx512
+        let kernel = super::direct::kernel();
+        matches!(kernel, super::direct::Kernel::Avx512 | super::direct::Kernel::Avx2)
             && std::env::var("POLFUSE_WINOGRAD").as_deref() != Ok("0")
     });
     on && k == 3 && pad == (1, 1, 1, 1) && in_c >= 8 && out_c >= 8
@@ -201,6 +206,18 @@ unsafe fn tiles(
         let o = target.out;
         // SAFETY: as stated for `tiles`; input loads are masked to the input, and this task writes
         // only its own rows 2ty, 2ty+1 and tile columns of `rect`.
+        #[cfg(target_arch = "x86_64")]
+        if super::direct::kernel() == super::direct::Kernel::Avx2 {
+            // SAFETY: as above, with the AVX2 kernel, which `applies` chose.
+            unsafe {
+                match nv {
+                    3 => avx2::run::<3>(&job, v, m, o.0),
+                    2 => avx2::run::<2>(&job, v, m, o.0),
+                    _ => avx2::run::<1>(&job, v, m, o.0),
+                }
+            }
+            return;
+        }
         unsafe {
             match nv {
                 3 => job.run::<3>(v, m, o.0),
