@@ -1,5 +1,6 @@
 //! The CPU inference engine: NCHW f32 tensors (batch 1) and the operations E2P and FireNet use:
-//! convolution (direct AVX-512 for stride 1, im2col + `gemm` otherwise), on a whole map or on tiles,
+//! convolution (direct AVX-512 or AVX2 for stride 1, Winograd F(2x2, 3x3) for its 3x3 padding-1
+//! layers, im2col + `gemm` otherwise), on a whole map or on tiles,
 //! activations, pooling, bilinear upsampling with align_corners, space to depth, concatenation and
 //! channel views. It names no model.
 
