@@ -1,6 +1,7 @@
 //! One dense E2P V16 step at 260x346 (10.63 GMAC = 21.3 GFLOP) on all threads of this machine, with the
-//! full-size parity weights and input, after a warm-up step. Prints the median of 7 steps. The PyTorch
-//! peer of issue 5 is not part of this benchmark yet.
+//! full-size parity weights and input, after a warm-up step. Prints the median of 7 steps.
+//! `python3 train/bench_e2p.py` runs it in alternation with the PyTorch peer and prints the ratio;
+//! `POLFUSE_KERNEL=avx512|avx2|portable` and `POLFUSE_WINOGRAD=0` pick the paths to compare.
 //!
 //! `cargo bench -p polfuse-e2p --bench e2p_step`
 
