@@ -92,6 +92,15 @@ struct Clock {
     lf: f32,
 }
 
+impl Clock {
+    /// The estimate `l` (at `t_last`) carried to `t` ≥ `t_last` between events: β·l + (1 − β)·L^F.
+    #[inline(always)]
+    fn toward(&self, l: f64, t: i64) -> f64 {
+        let beta = decay(self.alpha as f64 * (t - self.t_last).max(0) as f64);
+        beta * l + (1.0 - beta) * self.lf as f64
+    }
+}
+
 /// What an event changes: the estimate, and the steps it adds (16 bytes). Split from [`Clock`] so that
 /// each pass over a batch touches one 16-byte record per event (1.4 MB for a DAVIS346, within L2).
 #[derive(Debug, Clone, Copy, Default)]
@@ -217,8 +226,7 @@ impl Readout {
     fn pixels<const LINEAR: bool>(&self, clock: &[Clock], level: &[Level], out: &mut [f32]) {
         let scale = self.scale.unwrap_or(1.0);
         for ((c, p), o) in clock.iter().zip(level).zip(out.iter_mut()) {
-            let beta = decay(c.alpha as f64 * (self.t - c.t_last).max(0) as f64);
-            let l = beta * p.l + (1.0 - beta) * c.lf as f64;
+            let l = c.toward(p.l, self.t);
             *o = if LINEAR {
                 // exp_fast is finite, so the DN is the clamp of dn8_of without its non-finite cases.
                 ((exp_fast(l + self.exposure) - self.offset).max(0.0) * scale) as f32
@@ -264,12 +272,7 @@ impl FrameSwap<'_> {
         for ((c, p), &v) in clock.iter_mut().zip(level.iter_mut()).zip(samples) {
             let v = (v as usize).min(top);
             let new = self.log[v];
-            if self.first {
-                p.l = new as f64;
-            } else {
-                let beta = decay(c.alpha as f64 * (self.t - c.t_last) as f64);
-                p.l = beta * p.l + (1.0 - beta) * c.lf as f64;
-            }
+            p.l = if self.first { new as f64 } else { c.toward(p.l, self.t) };
             c.t_last = self.t;
             c.lf = new;
             c.alpha = self.alpha[v];
@@ -509,11 +512,10 @@ impl ComplementaryFilter {
         self.frame_luts = (log, gain_lut);
         self.has_frame = true;
         self.t_latest = t;
-        self.active.clear();
-        self.active.extend(0..self.clock.len() as u32);
-        self.is_active.iter_mut().for_each(|a| *a = true);
+        // Every pixel settles anew: the next incremental readout reads them all (marked lazily, so a
+        // frame costs nothing here when no incremental readout follows).
         self.touched.clear();
-        self.all_dirty = false;
+        self.all_dirty = true;
         Ok(())
     }
 
@@ -571,9 +573,7 @@ impl ComplementaryFilter {
     /// L̂ of pixel `idx` at time `t` (≥ its last update), without changing the state.
     #[inline]
     pub fn log_at(&self, idx: usize, t: i64) -> f64 {
-        let c = &self.clock[idx];
-        let beta = decay(c.alpha as f64 * (t - c.t_last).max(0) as f64);
-        beta * self.level[idx].l + (1.0 - beta) * c.lf as f64
+        self.clock[idx].toward(self.level[idx].l, t)
     }
 
     /// The log estimate of every pixel at `t` into `out` (resized); each value is
@@ -588,8 +588,7 @@ impl ComplementaryFilter {
     pub fn readout_log_incremental(&mut self, t: i64, out: &mut Vec<f32>) -> Result<usize> {
         self.check_time(t, "readout")?;
         if out.len() != self.clock.len() {
-            out.clear();
-            out.extend((0..self.clock.len()).map(|i| self.log_at(i, t) as f32));
+            self.readout(t, None, out)?;
             return Ok(self.clock.len());
         }
         if std::mem::take(&mut self.all_dirty) {
