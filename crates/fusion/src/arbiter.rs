@@ -107,8 +107,9 @@ impl Arbiter {
         &self.config
     }
 
+    /// e^(−Δt / memory), with the filter's branch-free exponential (an event's Δt is unpredictable).
     fn decay(&self, dt: i64) -> f32 {
-        (-(dt.max(0) as f64) / self.config.memory_us as f64).exp() as f32
+        crate::complementary_filter::decay(dt.max(0) as f64 / self.config.memory_us as f64) as f32
     }
 
     fn check_time(&self, t: i64, what: &'static str) -> Result<()> {
