@@ -2,10 +2,9 @@
 //! truth. Every method is read out at the same times (every E2P step), so errors and compute are
 //! comparable; compute is per second of recording.
 
-use super::arbiter_args::ArbiterArgs;
-use super::e2p_args::{E2pArgs, FireNetArgs};
 use super::filter_args::FilterArgs;
-use crate::eval::truth::{self, Errors, NetworkSetup};
+use super::network_args::NetworkArgs;
+use crate::eval::truth::{self, Errors};
 use clap::Args;
 use indicatif::{ProgressBar, ProgressStyle};
 use serde::Serialize;
@@ -31,11 +30,7 @@ pub struct BenchArgs {
     #[arg(long)]
     pub json: bool,
     #[command(flatten)]
-    pub e2p: E2pArgs,
-    #[command(flatten)]
-    pub firenet: FireNetArgs,
-    #[command(flatten)]
-    pub arbiter: ArbiterArgs,
+    pub network: NetworkArgs,
     #[command(flatten)]
     pub filter: FilterArgs,
 }
@@ -61,12 +56,7 @@ pub fn run(args: &BenchArgs) -> anyhow::Result<()> {
     let mut rows = Vec::new();
     for scene in &args.scenes {
         bar.set_message(scene.clone());
-        let network = NetworkSetup {
-            net: args.e2p.e2p()?,
-            firenet: args.firenet.load(polfuse_io::MosaicLayout::E2P)?,
-            every_us,
-            arbiter: args.arbiter.config(),
-        };
+        let network = args.network.setup(every_us)?;
         let r = truth::run(scene, args.seconds, args.seed, &filter, every_us, Some(network))?;
         let n = r.network.as_ref().expect("a network was given");
         let mut scored = vec![

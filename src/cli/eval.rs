@@ -1,11 +1,9 @@
 //! `polfuse eval`: score a method on a recording with a protocol.
 
-use super::arbiter_args::ArbiterArgs;
-use super::e2p_args::{E2pArgs, FireNetArgs};
 use super::filter_args::FilterArgs;
+use super::network_args::NetworkArgs;
 use super::reader_args::ReaderArgs;
 use crate::eval::holdout::{self, HoldoutSettings};
-use crate::eval::truth::NetworkSetup;
 use clap::{Args, ValueEnum};
 use std::path::PathBuf;
 
@@ -51,11 +49,7 @@ pub struct EvalArgs {
     #[arg(long, default_value_t = 50.0)]
     pub e2p_every_ms: f64,
     #[command(flatten)]
-    pub e2p: E2pArgs,
-    #[command(flatten)]
-    pub firenet: FireNetArgs,
-    #[command(flatten)]
-    pub arbiter: ArbiterArgs,
+    pub network: NetworkArgs,
     #[command(flatten)]
     pub filter: FilterArgs,
     #[command(flatten)]
@@ -74,12 +68,7 @@ pub fn run(args: &EvalArgs) -> anyhow::Result<()> {
         let network = if args.with_e2p {
             let every_us = (args.e2p_every_ms * 1000.0).round() as i64;
             anyhow::ensure!(every_us > 0, "--e2p-every-ms must be positive");
-            Some(NetworkSetup {
-                net: args.e2p.e2p()?,
-                firenet: args.firenet.load(polfuse_io::MosaicLayout::E2P)?,
-                every_us,
-                arbiter: args.arbiter.config(),
-            })
+            Some(args.network.setup(every_us)?)
         } else {
             None
         };

@@ -72,7 +72,7 @@ pub fn run(args: &FuseArgs) -> anyhow::Result<()> {
         let c = calibrate_pass(first.as_mut(), cf.thresholds.domain)?;
         cf.thresholds = c.thresholds(&cf.thresholds);
     }
-    let needs_net = methods.iter().any(|m| matches!(m, Method::E2p | Method::Arbiter));
+    let needs_net = methods.iter().any(|m| m.needs_network());
     let net = if needs_net { Some(args.e2p.e2p()?) } else { None };
     let firenet = if methods.contains(&Method::FireNet) {
         args.firenet.load(info.mosaic)?

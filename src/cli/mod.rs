@@ -11,6 +11,7 @@ pub mod eval;
 pub mod filter_args;
 pub mod fuse;
 pub mod info;
+pub mod network_args;
 pub mod reader_args;
 pub mod reconstruct;
 pub mod simulate;

@@ -62,6 +62,11 @@ impl Method {
     pub fn needs_frames(self) -> bool {
         !matches!(self, Method::E2p | Method::FireNet)
     }
+
+    /// Whether the method needs the E2P network.
+    pub fn needs_network(self) -> bool {
+        matches!(self, Method::E2p | Method::Arbiter)
+    }
 }
 
 impl fmt::Display for Method {
@@ -160,7 +165,7 @@ impl Fuser {
             "polarization needs a polarized mosaic, and this one is 'none' (a plain DAVIS; --mosaic overrides)"
         );
         let wants = |m: &[Method]| methods.iter().any(|x| m.contains(x));
-        let needs_net = wants(&[Method::E2p, Method::Arbiter]);
+        let needs_net = methods.iter().any(|m| m.needs_network());
         anyhow::ensure!(!needs_net || net.is_some(), "e2p and arbiter need E2P weights");
         let needs_firenet = wants(&[Method::FireNet]);
         anyhow::ensure!(
@@ -362,14 +367,11 @@ mod tests {
     }
 
     fn fuser(methods: &[Method]) -> Fuser {
-        let net = methods
-            .iter()
-            .any(|m| matches!(m, Method::E2p | Method::Arbiter))
-            .then(|| {
-                let sd =
-                    polfuse_e2p::checkpoint::load_bytes(Path::new("shipped"), crate::reconstruct::SHIPPED_E2P).unwrap();
-                E2p::new(&sd).unwrap()
-            });
+        let net = methods.iter().any(|m| m.needs_network()).then(|| {
+            let sd =
+                polfuse_e2p::checkpoint::load_bytes(Path::new("shipped"), crate::reconstruct::SHIPPED_E2P).unwrap();
+            E2p::new(&sd).unwrap()
+        });
         Fuser::new(
             G,
             polfuse_io::MosaicLayout::E2P,
