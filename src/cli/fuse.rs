@@ -12,7 +12,7 @@ use crate::fuse::{run_grid, Fuser, GridState, Method};
 use anyhow::Context;
 use clap::Args;
 use indicatif::{ProgressBar, ProgressStyle};
-use polfuse_io::format::atomic::write_atomic;
+use polfuse_io::format::atomic::AtomicFile;
 use polfuse_io::format::npy::NpyWriter;
 use polfuse_io::format::Recording;
 use polfuse_io::window::WindowSpec;
@@ -96,47 +96,43 @@ pub fn run(args: &FuseArgs) -> anyhow::Result<()> {
             &args.e2p,
             &args.firenet,
             &args.reader,
+            // What the checkpoint holds; a checkpoint of another layout is refused, not misread.
+            "csv-length-v2",
         ),
     );
-    let mut csv = String::from("index,t_us,events,tiles_computed,tiles_total\n");
-    let mut resume = None;
+    let (mut resume, mut csv_len) = (None, None);
     if let Some(bytes) = checkpoint.saved()? {
         let mut r = checkpoint.reader(&bytes)?;
         let state = GridState::restore(&mut r)?;
-        csv = r.str()?;
+        csv_len = Some(r.u64()?);
         fuser.restore(&mut r)?; // snapshot errors name the file and the offset
         resume = Some(state);
     }
+    let after = resume.map(|g| g.written as u64);
     let mut stacks = Vec::new();
     for m in &methods {
         let dir = args.out.join(m.name());
         std::fs::create_dir_all(&dir).with_context(|| format!("cannot create {}", dir.display()))?;
         for q in ["intensity", "aolp", "dolp"] {
             let path = dir.join(format!("{q}.npy"));
-            stacks.push(match resume {
-                Some(g) => NpyWriter::resume(&path, mh, mw, g.written as u64)?,
-                None => NpyWriter::create_resumable(&path, mh, mw)?,
-            });
+            stacks.push(NpyWriter::resumable(&path, mh, mw, after)?);
         }
     }
     if let Some(g) = resume {
         eprintln!("resuming after readout {} ({:.3} s)", g.written, g.at as f64 * 1e-6);
     }
     // The arbiter's weights, beside its estimate.
-    let mut weight_stack = match (methods.contains(&Method::Arbiter), resume) {
-        (false, _) => None,
-        (true, Some(g)) => Some(NpyWriter::resume(
-            &args.out.join("arbiter/weight.npy"),
-            mh,
-            mw,
-            g.written as u64,
-        )?),
-        (true, None) => Some(NpyWriter::create_resumable(
-            &args.out.join("arbiter/weight.npy"),
-            mh,
-            mw,
-        )?),
-    };
+    let mut weight_stack = methods
+        .contains(&Method::Arbiter)
+        .then(|| NpyWriter::resumable(&args.out.join("arbiter/weight.npy"), mh, mw, after))
+        .transpose()?;
+    // Rows are appended as they come (a checkpoint records the length), not rewritten at each one.
+    let mut csv = AtomicFile::resumable(
+        &args.out.join("readouts.csv"),
+        csv_len,
+        b"index,t_us,events,tiles_computed,tiles_total\n",
+    )?;
+    let mut written = resume.map_or(0, |g| g.written);
     let bar = ProgressBar::new_spinner();
     bar.set_style(ProgressStyle::with_template("{spinner} {msg} [{elapsed}]").expect("template"));
     let started = Instant::now();
@@ -150,7 +146,8 @@ pub fn run(args: &FuseArgs) -> anyhow::Result<()> {
         if let (Some(s), Some(w)) = (&mut weight_stack, &r.arbiter_weights) {
             s.push(w)?;
         }
-        csv += &format!("{},{},{},{},{}\n", r.index, r.t_us, r.events, r.tiles.0, r.tiles.1);
+        csv.write_all(format!("{},{},{},{},{}\n", r.index, r.t_us, r.events, r.tiles.0, r.tiles.1).as_bytes())?;
+        written = state.written;
         bar.set_message(format!("{} readouts, up to {:.2} s", r.index + 1, r.t_us as f64 * 1e-6));
         bar.tick();
         if checkpoint.due(state.written) {
@@ -159,7 +156,7 @@ pub fn run(args: &FuseArgs) -> anyhow::Result<()> {
             }
             let mut w = checkpoint.writer();
             state.save(&mut w);
-            w.str(&csv);
+            w.u64(csv.sync()?);
             fuser.save(&mut w);
             checkpoint.save(w, state.written)?;
         }
@@ -168,13 +165,14 @@ pub fn run(args: &FuseArgs) -> anyhow::Result<()> {
     });
     bar.finish_and_clear();
     // Whatever happened, the readouts made so far are good: keep them.
-    let written = csv.lines().count() - 1;
     if written > 0 {
         for s in stacks.into_iter().chain(weight_stack) {
             s.finish()?;
         }
-        write_atomic(&args.out.join("readouts.csv"), csv.as_bytes())?;
+        csv.commit()?;
         checkpoint.remove();
+    } else {
+        csv.discard();
     }
     if let Err(e) = run {
         return Err(e.context(format!(

@@ -9,7 +9,7 @@ use anyhow::Context;
 use clap::{Args, ValueEnum};
 use indicatif::{ProgressBar, ProgressStyle};
 use polfuse_e2p::nets::firenet::PolarizationFireNet;
-use polfuse_io::format::atomic::write_atomic;
+use polfuse_io::format::atomic::AtomicFile;
 use polfuse_io::format::npy::NpyWriter;
 use polfuse_io::format::Recording;
 use polfuse_io::window::{Position, WindowSpec, Windows};
@@ -91,11 +91,10 @@ pub fn run(args: &ReconstructArgs) -> anyhow::Result<()> {
             args.seconds,
             &args.reader,
             // What the checkpoint holds; a checkpoint of another layout is refused, not misread.
-            "window-position-v2",
+            "window-position-csv-length-v3",
         ),
     );
-    let mut csv = String::from("index,t_start_us,t_end_us,events,tiles_computed,tiles_total\n");
-    let mut t_end = None;
+    let (mut t_end, mut csv_len) = (None, None);
     let (mut n, mut computed, mut total, started) = (0usize, 0usize, 0usize, Instant::now());
     let mut resume_at = None;
     if let Some(bytes) = checkpoint.saved()? {
@@ -104,7 +103,7 @@ pub fn run(args: &ReconstructArgs) -> anyhow::Result<()> {
         let at = Position::load(&mut r)?;
         t_end = Some(r.i64()?);
         (computed, total) = (r.u64()? as usize, r.u64()? as usize);
-        csv = r.str()?;
+        csv_len = Some(r.u64()?);
         net.restore(&mut r)?; // snapshot errors name the file and the offset
         eprintln!("resuming after window {n} ({:.3} s)", at.t as f64 * 1e-6);
         resume_at = Some(at);
@@ -112,11 +111,14 @@ pub fn run(args: &ReconstructArgs) -> anyhow::Result<()> {
     let mut stacks = Vec::with_capacity(3);
     for name in ["intensity", "aolp", "dolp"] {
         let path = args.out.join(format!("{name}.npy"));
-        stacks.push(match resume_at {
-            Some(_) => NpyWriter::resume(&path, mh, mw, n as u64)?,
-            None => NpyWriter::create_resumable(&path, mh, mw)?,
-        });
+        stacks.push(NpyWriter::resumable(&path, mh, mw, resume_at.map(|_| n as u64))?);
     }
+    // Rows are appended as they come (a checkpoint records the length), not rewritten at each one.
+    let mut csv = AtomicFile::resumable(
+        &args.out.join("windows.csv"),
+        csv_len,
+        b"index,t_start_us,t_end_us,events,tiles_computed,tiles_total\n",
+    )?;
     let bar = ProgressBar::new_spinner();
     bar.set_style(ProgressStyle::with_template("{spinner} {msg} [{elapsed}]").expect("template"));
     let made_before = n;
@@ -147,15 +149,18 @@ pub fn run(args: &ReconstructArgs) -> anyhow::Result<()> {
         {
             s.push(img)?;
         }
-        csv += &format!(
-            "{},{},{},{},{},{}\n",
-            w.index,
-            w.t_start,
-            w.t_end,
-            w.events.len(),
-            r.tiles.0,
-            r.tiles.1
-        );
+        csv.write_all(
+            format!(
+                "{},{},{},{},{},{}\n",
+                w.index,
+                w.t_start,
+                w.t_end,
+                w.events.len(),
+                r.tiles.0,
+                r.tiles.1
+            )
+            .as_bytes(),
+        )?;
         (n, computed, total) = (n + 1, computed + r.tiles.0, total + r.tiles.1);
         bar.set_message(format!("{n} windows, up to {:.2} s", w.t_end as f64 * 1e-6));
         bar.tick();
@@ -169,7 +174,7 @@ pub fn run(args: &ReconstructArgs) -> anyhow::Result<()> {
             snap.i64(end);
             snap.u64(computed as u64);
             snap.u64(total as u64);
-            snap.str(&csv);
+            snap.u64(csv.sync()?);
             net.save(&mut snap);
             checkpoint.save(snap, n)?;
         }
@@ -181,8 +186,10 @@ pub fn run(args: &ReconstructArgs) -> anyhow::Result<()> {
         for s in stacks {
             s.finish()?;
         }
-        write_atomic(&args.out.join("windows.csv"), csv.as_bytes())?;
+        csv.commit()?;
         checkpoint.remove();
+    } else {
+        csv.discard();
     }
     if let Some(e) = failure {
         return Err(anyhow::Error::new(e).context(format!(

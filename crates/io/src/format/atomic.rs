@@ -79,6 +79,26 @@ impl AtomicFile {
         })
     }
 
+    /// A resumable file: [`AtomicFile::reopen`] at `resume_at` bytes when a checkpoint gave that length,
+    /// else a new one starting with `head`.
+    pub fn resumable(target: &Path, resume_at: Option<u64>, head: &[u8]) -> Result<Self> {
+        match resume_at {
+            Some(keep) => Self::reopen(target, keep),
+            None => {
+                let mut f = Self::create_resumable(target)?;
+                f.write_all(head)?;
+                Ok(f)
+            }
+        }
+    }
+
+    /// Drops the file unfinished and removes its partial file, resumable or not.
+    pub fn discard(mut self) {
+        if self.out.take().is_some() {
+            let _ = std::fs::remove_file(&self.tmp);
+        }
+    }
+
     /// Makes everything written so far durable (for a checkpoint); returns the bytes written.
     pub fn sync(&mut self) -> Result<u64> {
         let out = self.out.as_mut().expect("not finished");
@@ -141,4 +161,31 @@ pub fn write_atomic(target: &Path, bytes: &[u8]) -> Result<()> {
     let mut f = AtomicFile::create(target)?;
     f.write_all(bytes)?;
     f.commit()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A resumable file starts with its head, continues from the length a checkpoint recorded (what
+    /// came after is dropped), appears only when committed, and leaves nothing when discarded.
+    #[test]
+    fn resumable_files_continue_from_the_checkpoint_and_discard_cleanly() {
+        let dir = tempfile::tempdir().unwrap();
+        let target = dir.path().join("rows.csv");
+        let mut f = AtomicFile::resumable(&target, None, b"head\n").unwrap();
+        f.write_all(b"a\n").unwrap();
+        let keep = f.sync().unwrap();
+        f.write_all(b"lost\n").unwrap();
+        drop(f);
+        assert!(!target.exists() && AtomicFile::partial_path(&target).exists());
+        let mut f = AtomicFile::resumable(&target, Some(keep), b"ignored").unwrap();
+        f.write_all(b"b\n").unwrap();
+        f.commit().unwrap();
+        assert_eq!(std::fs::read(&target).unwrap(), b"head\na\nb\n");
+        let other = dir.path().join("empty.csv");
+        AtomicFile::resumable(&other, None, b"head\n").unwrap().discard();
+        assert!(!other.exists() && !AtomicFile::partial_path(&other).exists());
+        assert!(AtomicFile::resumable(&other, Some(3), b"").is_err(), "nothing to resume");
+    }
 }

@@ -44,6 +44,15 @@ impl NpyWriter {
         })
     }
 
+    /// A resumable stack: [`NpyWriter::resume`] after `resume_after` images when a checkpoint gave
+    /// that count, else [`NpyWriter::create_resumable`].
+    pub fn resumable(path: &Path, h: usize, w: usize, resume_after: Option<u64>) -> Result<Self> {
+        match resume_after {
+            Some(frames) => Self::resume(path, h, w, frames),
+            None => Self::create_resumable(path, h, w),
+        }
+    }
+
     /// Makes the images pushed so far durable; returns how many there are.
     pub fn sync(&mut self) -> Result<u64> {
         self.file.sync()?;
