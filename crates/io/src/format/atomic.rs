@@ -186,6 +186,9 @@ mod tests {
         let other = dir.path().join("empty.csv");
         AtomicFile::resumable(&other, None, b"head\n").unwrap().discard();
         assert!(!other.exists() && !AtomicFile::partial_path(&other).exists());
-        assert!(AtomicFile::resumable(&other, Some(3), b"").is_err(), "nothing to resume");
+        assert!(
+            AtomicFile::resumable(&other, Some(3), b"").is_err(),
+            "nothing to resume"
+        );
     }
 }

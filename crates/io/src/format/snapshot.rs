@@ -48,24 +48,27 @@ impl SnapshotWriter {
         self.bytes(v.as_bytes());
     }
 
-    pub fn f32s(&mut self, v: &[f32]) {
+    /// A length-prefixed array of `N`-byte little-endian values (what `SnapshotReader::array` reads).
+    fn array<T: Copy, const N: usize>(&mut self, v: &[T], f: fn(T) -> [u8; N]) {
         self.u64(v.len() as u64);
-        v.iter().for_each(|x| self.buf.extend_from_slice(&x.to_le_bytes()));
+        self.buf.reserve(v.len() * N);
+        v.iter().for_each(|&x| self.buf.extend_from_slice(&f(x)));
+    }
+
+    pub fn f32s(&mut self, v: &[f32]) {
+        self.array(v, f32::to_le_bytes)
     }
 
     pub fn f64s(&mut self, v: &[f64]) {
-        self.u64(v.len() as u64);
-        v.iter().for_each(|x| self.buf.extend_from_slice(&x.to_le_bytes()));
+        self.array(v, f64::to_le_bytes)
     }
 
     pub fn i64s(&mut self, v: &[i64]) {
-        self.u64(v.len() as u64);
-        v.iter().for_each(|x| self.buf.extend_from_slice(&x.to_le_bytes()));
+        self.array(v, i64::to_le_bytes)
     }
 
     pub fn u16s(&mut self, v: &[u16]) {
-        self.u64(v.len() as u64);
-        v.iter().for_each(|x| self.buf.extend_from_slice(&x.to_le_bytes()));
+        self.array(v, u16::to_le_bytes)
     }
 }
 
