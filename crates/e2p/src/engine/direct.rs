@@ -254,11 +254,10 @@ impl Packed {
                     wino.chain(direct)
                 })
             }));
-            let wout = super::winograd::SendPtr(out_ptr.0);
             pieces.par_iter().for_each(|&(pc, wino)| {
                 if wino {
                     let u = self.wino.as_deref().expect("flagged only with Winograd weights");
-                    let o = wout;
+                    let o = out_ptr;
                     super::winograd::piece(self, u, parts, o, res, (oh, ow), act, pc);
                     return;
                 }
@@ -303,7 +302,7 @@ pub struct Rect {
 }
 
 #[derive(Clone, Copy)]
-struct SendPtr(*mut f32);
+pub(super) struct SendPtr(pub(super) *mut f32);
 // SAFETY: tasks write disjoint output elements (see forward_into).
 unsafe impl Send for SendPtr {}
 unsafe impl Sync for SendPtr {}

@@ -27,7 +27,7 @@
 //! ½ and add before the products); the parity tests hold with either. `POLFUSE_WINOGRAD=0` turns it
 //! off, to compare.
 
-use super::direct::{Packed, Rect, LANES, OCB};
+use super::direct::{Packed, Rect, SendPtr, LANES, OCB};
 use super::{Act, Tensor, View};
 use rayon::prelude::*;
 #[cfg(target_arch = "x86_64")]
@@ -105,7 +105,7 @@ pub(super) fn forward(p: &Packed, wino: &[f32], parts: &[View], out: &mut Tensor
     };
     let target = Target {
         out: SendPtr(out.data.as_mut_ptr()),
-        res: res.map(|r| SendConst(r.data.as_ptr())),
+        res,
         oh,
         ow,
         act,
@@ -114,7 +114,7 @@ pub(super) fn forward(p: &Packed, wino: &[f32], parts: &[View], out: &mut Tensor
     let groups = nvt.div_ceil(NT);
     (0..oh.div_ceil(2) * groups).into_par_iter().for_each(|task| {
         let (ty, g) = (task / groups, task % groups);
-        // SAFETY: `applies` checked AVX-512; tasks write disjoint tiles.
+        // SAFETY: `applies` checked the CPU; tasks write disjoint tiles.
         unsafe { tiles(p, wino, parts, whole, ty, g * NT, (nvt - g * NT).min(NT), &target) };
     });
 }
@@ -136,17 +136,11 @@ pub(super) fn piece(
     act: Act,
     pc: Rect,
 ) {
-    let target = Target {
-        out,
-        res: res.map(|r| SendConst(r.data.as_ptr())),
-        oh,
-        ow,
-        act,
-    };
+    let target = Target { out, res, oh, ow, act };
     let nvt = (pc.x1 - pc.x0).div_ceil(2).div_ceil(LANES);
     for ty in 0..(pc.y1 - pc.y0).div_ceil(2) {
         for v0 in (0..nvt).step_by(NT) {
-            // SAFETY: `applies` checked AVX-512; the caller's pieces are disjoint.
+            // SAFETY: `applies` checked the CPU; the caller's pieces are disjoint.
             unsafe { tiles(p, wino, parts, pc, ty, v0, (nvt - v0).min(NT), &target) };
         }
     }
@@ -164,9 +158,9 @@ fn column_mask(start: isize, w: usize) -> u16 {
 }
 
 /// Where the outputs go: the output tensor (oh x ow per channel), the residual, the activation.
-struct Target {
+struct Target<'a> {
     out: SendPtr,
-    res: Option<SendConst>,
+    res: Option<&'a Tensor>,
     oh: usize,
     ow: usize,
     act: Act,
@@ -175,7 +169,7 @@ struct Target {
 /// Tile row `ty` and tile vectors `v0..v0 + nv` of the outputs `rect`, from the input `parts`.
 ///
 /// # Safety
-/// AVX-512 (checked by `applies`); rects of concurrent calls are disjoint.
+/// AVX-512 or AVX2 (checked by `applies`); rects of concurrent calls are disjoint.
 #[allow(clippy::too_many_arguments)]
 unsafe fn tiles(
     p: &Packed,
@@ -201,7 +195,7 @@ unsafe fn tiles(
             ty,
             v0,
             act: target.act,
-            res: target.res.map(|r| r.0),
+            res: target.res.map(|r| r.data.as_ptr()),
         };
         let o = target.out;
         // SAFETY: as stated for `tiles`; input loads are masked to the input, and this task writes
@@ -227,18 +221,6 @@ unsafe fn tiles(
         }
     })
 }
-
-#[derive(Clone, Copy)]
-pub(super) struct SendPtr(pub(super) *mut f32);
-// SAFETY: tasks write disjoint output elements (see forward).
-unsafe impl Send for SendPtr {}
-unsafe impl Sync for SendPtr {}
-
-#[derive(Clone, Copy)]
-struct SendConst(*const f32);
-// SAFETY: the residual is only read while the convolution runs.
-unsafe impl Send for SendConst {}
-unsafe impl Sync for SendConst {}
 
 /// One task: tile row `ty`, tile vectors v0.. (up to NT) of the outputs `rect` (tile row 0 starts at
 /// the rect's top row), from the concatenation of `parts`.
