@@ -48,7 +48,10 @@ struct Row {
 /// Runs `polfuse bench`.
 pub fn run(args: &BenchArgs) -> anyhow::Result<()> {
     let (filter, auto) = args.filter.config(polfuse_io::MosaicLayout::E2P)?;
-    anyhow::ensure!(!auto, "--thresholds auto is for recordings; give a value or a file");
+    anyhow::ensure!(
+        auto.is_none(),
+        "--thresholds auto is for recordings; give a value or a file"
+    );
     let every_us = (args.every_ms * 1000.0).round() as i64;
     anyhow::ensure!(every_us > 0, "--every-ms must be positive");
     let bar = ProgressBar::new(args.scenes.len() as u64);

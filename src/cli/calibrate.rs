@@ -18,6 +18,9 @@ pub struct CalibrateArgs {
     /// Offset of the log domain ln(DN₈ + offset) − ln(exposure_ms) the thresholds are stated in.
     #[arg(long, default_value_t = 10.0)]
     pub log_offset: f64,
+    /// Also fit a threshold pair for every pixel (shrunk toward its channel), saved as a per-pixel map.
+    #[arg(long)]
+    pub per_pixel: bool,
     /// Print the result as JSON.
     #[arg(long)]
     pub json: bool,
@@ -28,17 +31,10 @@ pub struct CalibrateArgs {
 /// Calibrates thresholds on a whole recording (every frame pair and the events between them).
 pub fn calibrate_pass(
     r: &mut dyn polfuse_io::RecordingReader,
-    domain: LogDomain,
+    opts: CalibrationOptions,
 ) -> anyhow::Result<polfuse_fusion::calibration::Calibration> {
     let info = r.info().clone();
-    let mut cal = Calibrator::new(
-        info.geometry,
-        info.mosaic,
-        CalibrationOptions {
-            domain,
-            ..Default::default()
-        },
-    );
+    let mut cal = Calibrator::new(info.geometry, info.mosaic, opts);
     let mut started = false;
     while let Some(item) = r.next_item()? {
         match item {
@@ -67,7 +63,12 @@ pub fn run(args: &CalibrateArgs) -> anyhow::Result<()> {
         offset: args.log_offset,
         ..LogDomain::default()
     };
-    let c = calibrate_pass(r.as_mut(), domain)?;
+    let opts = CalibrationOptions {
+        domain,
+        per_pixel: args.per_pixel,
+        ..Default::default()
+    };
+    let c = calibrate_pass(r.as_mut(), opts)?;
     let fallback = Thresholds {
         domain,
         ..Thresholds::default()
@@ -98,6 +99,24 @@ pub fn run(args: &CalibrateArgs) -> anyhow::Result<()> {
     for ch in &c.channels {
         let name = ch.angle_deg.map_or("all pixels".to_string(), |a| format!("{a:>3}°"));
         println!("{name:>10}  ON {}   OFF {}", fmt(&ch.on), fmt(&ch.off));
+    }
+    let spread = |s: &Option<polfuse_fusion::calibration::pixel::PixelSpread>| match s {
+        Some(s) => format!(
+            "spread {:.4} (sample noise {:.4}, {} px with samples)",
+            s.sigma_pixels, s.sigma_sample, s.pixels
+        ),
+        None => "channel value".into(),
+    };
+    if args.per_pixel {
+        println!("per pixel: each pixel's samples shrunk toward its channel");
+        for ch in &c.channels {
+            let name = ch.angle_deg.map_or("all pixels".to_string(), |a| format!("{a:>3}°"));
+            println!(
+                "{name:>10}  ON {}   OFF {}",
+                spread(&ch.on_pixels),
+                spread(&ch.off_pixels)
+            );
+        }
     }
     println!("saved to {}", args.out.display());
     Ok(())

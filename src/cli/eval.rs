@@ -62,7 +62,7 @@ pub fn run(args: &EvalArgs) -> anyhow::Result<()> {
     if args.protocol == Protocol::Truth {
         let (filter, calibrate) = args.filter.config(polfuse_io::MosaicLayout::E2P)?;
         anyhow::ensure!(
-            !calibrate,
+            calibrate.is_none(),
             "--thresholds auto is for recordings; with --protocol truth give a value or a file"
         );
         let network = if args.with_e2p {

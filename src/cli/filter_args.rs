@@ -2,6 +2,7 @@
 
 use anyhow::Context;
 use clap::Args;
+use polfuse_fusion::calibration::CalibrationOptions;
 use polfuse_fusion::{AdaptiveGain, CfConfig, LogDomain, Thresholds};
 use std::path::PathBuf;
 
@@ -14,9 +15,10 @@ pub struct FilterArgs {
     /// Constant α instead of the paper's adaptive gain.
     #[arg(long)]
     pub no_adaptive_gain: bool,
-    /// Thresholds: a number c (ON = OFF = c, ln units), a JSON file from `polfuse calibrate`, or `auto`
-    /// (calibrate on the data the method is allowed to see). Default 0.25.
-    #[arg(long, value_name = "C|FILE|auto")]
+    /// Thresholds: a number c (ON = OFF = c, ln units), a JSON file from `polfuse calibrate`, `auto`
+    /// (calibrate each channel on the data the method is allowed to see) or `auto-pixel` (the same, and
+    /// a map of every pixel's own pair). Default 0.25.
+    #[arg(long, value_name = "C|FILE|auto|auto-pixel")]
     pub thresholds: Option<String>,
     /// Offset of the log domain ln(DN₈ + offset) − ln(exposure_ms).
     #[arg(long, default_value_t = 10.0)]
@@ -24,8 +26,8 @@ pub struct FilterArgs {
 }
 
 impl FilterArgs {
-    /// The filter settings, and whether thresholds are to be calibrated.
-    pub fn config(&self, mosaic: polfuse_io::MosaicLayout) -> anyhow::Result<(CfConfig, bool)> {
+    /// The filter settings, and how to calibrate the thresholds when they are to be calibrated.
+    pub fn config(&self, mosaic: polfuse_io::MosaicLayout) -> anyhow::Result<(CfConfig, Option<CalibrationOptions>)> {
         let domain = LogDomain {
             offset: self.log_offset,
             ..LogDomain::default()
@@ -35,20 +37,27 @@ impl FilterArgs {
             "--log-offset must be positive"
         );
         let (mut thresholds, auto) = match self.thresholds.as_deref() {
-            None => (Thresholds::default(), false),
-            Some("auto") => (Thresholds::default(), true),
+            None => (Thresholds::default(), None),
+            Some(a @ ("auto" | "auto-pixel")) => (
+                Thresholds::default(),
+                Some(CalibrationOptions {
+                    domain,
+                    per_pixel: a == "auto-pixel",
+                    ..Default::default()
+                }),
+            ),
             Some(s) => match s.parse::<f64>() {
-                Ok(c) => (Thresholds::uniform(c, c), false),
+                Ok(c) => (Thresholds::uniform(c, c), None),
                 Err(_) => (
                     Thresholds::load(&PathBuf::from(s)).with_context(|| format!("--thresholds {s}"))?,
-                    false,
+                    None,
                 ),
             },
         };
         if self
             .thresholds
             .as_deref()
-            .is_none_or(|s| s == "auto" || s.parse::<f64>().is_ok())
+            .is_none_or(|s| matches!(s, "auto" | "auto-pixel") || s.parse::<f64>().is_ok())
         {
             thresholds.domain = domain;
         }

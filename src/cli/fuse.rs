@@ -67,9 +67,9 @@ pub fn run(args: &FuseArgs) -> anyhow::Result<()> {
     let info = reader.info().clone();
     let g = info.geometry;
     let (mut cf, auto) = args.filter.config(info.mosaic)?;
-    if auto {
+    if let Some(opts) = auto {
         let mut first = args.reader.open(args.file.as_deref())?;
-        let c = calibrate_pass(first.as_mut(), cf.thresholds.domain)?;
+        let c = calibrate_pass(first.as_mut(), opts)?;
         cf.thresholds = c.thresholds(&cf.thresholds);
     }
     let needs_net = methods.iter().any(|m| m.needs_network());

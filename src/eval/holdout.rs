@@ -15,8 +15,8 @@ use serde::Serialize;
 #[derive(Debug, Clone)]
 pub struct HoldoutSettings {
     pub filter: CfConfig,
-    /// Estimate thresholds from the fed frames first (see the module documentation).
-    pub calibrate: bool,
+    /// Estimate thresholds from the fed frames first, with these options (see the module documentation).
+    pub calibrate: Option<CalibrationOptions>,
     /// A pixel counts as changed when its log differs by more than this between frames k−1 and k.
     pub changed_threshold: f64,
 }
@@ -25,7 +25,7 @@ impl Default for HoldoutSettings {
     fn default() -> Self {
         Self {
             filter: CfConfig::default(),
-            calibrate: false,
+            calibrate: None,
             changed_threshold: 0.15,
         }
     }
@@ -57,13 +57,9 @@ pub fn run(
 ) -> anyhow::Result<HoldoutResult> {
     let mut config = settings.filter.clone();
     let mut calibration = None;
-    if settings.calibrate {
+    if let Some(opts) = settings.calibrate {
         let mut r = open()?;
         let g = r.info().geometry;
-        let opts = CalibrationOptions {
-            domain: config.thresholds.domain,
-            ..Default::default()
-        };
         let mut cal = Calibrator::new(g, config.mosaic, opts);
         let mut k = 0usize;
         let mut started = false;

@@ -8,7 +8,8 @@ Main types:
   frames entered at mid-exposure, full and incremental readouts.
 - [`LogDomain`]: frame samples to log irradiance (ln(DN₈ + offset) − ln(exposure_ms)) and back.
 - [`Thresholds`]: ON/OFF contrast thresholds per polarizer channel or per pixel, and their JSON file.
-- [`calibration::Calibrator`]: threshold estimation per channel from frame pairs and events.
+- [`calibration::Calibrator`]: threshold estimation per channel from frame pairs and events, and
+  optionally per pixel (each pixel's samples shrunk toward its channel, [`calibration::pixel`]).
 - [`Arbiter`] with [`ArbiterConfig`]: per-macro-pixel blend weights from recent event activity and
   frame exposure quality, blending in Stokes space.
 - [`polarization_readout`]: polarization (intensity, AoLP, DoLP) from the filter or straight from a frame.

@@ -6,9 +6,15 @@
 //! of the median are rejected and the estimate is the median of the rest, with the standard error of a
 //! median (1.2533·σ/√n, σ = 1.4826·MAD). ΔL is in the filter's log domain, so the thresholds absorb
 //! bandwidth and refractory effects as seen at frame rate. See `cf.md`.
+//!
+//! With [`CalibrationOptions::per_pixel`], each pixel's own samples are also shrunk toward its channel's
+//! estimate ([`pixel`]), and the result carries a per-pixel map next to the channel values.
+
+pub mod pixel;
 
 use crate::log_domain::LogDomain;
 use crate::thresholds::{OnOff, Thresholds};
+use pixel::PixelSpread;
 use polfuse_io::{EventBatch, Frame, MosaicLayout, PolarizerAngle, SensorGeometry};
 use serde::Serialize;
 
@@ -25,6 +31,8 @@ pub struct CalibrationOptions {
     pub min_net_events: u32,
     /// The sign's events must outnumber the other sign's by this factor.
     pub dominance: f64,
+    /// Also estimate a per-pixel map from each pixel's own samples.
+    pub per_pixel: bool,
 }
 
 impl Default for CalibrationOptions {
@@ -36,6 +44,7 @@ impl Default for CalibrationOptions {
             min_delta: 0.15,
             min_net_events: 2,
             dominance: 2.0,
+            per_pixel: false,
         }
     }
 }
@@ -55,6 +64,11 @@ pub struct ChannelCalibration {
     pub angle_deg: Option<u16>,
     pub on: Option<Estimate>,
     pub off: Option<Estimate>,
+    /// With a per-pixel map: how the ON and OFF thresholds spread over the channel's pixels.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub on_pixels: Option<PixelSpread>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub off_pixels: Option<PixelSpread>,
 }
 
 /// The result of a calibration run.
@@ -64,13 +78,20 @@ pub struct Calibration {
     pub mosaic: String,
     pub frame_pairs: usize,
     pub channels: Vec<ChannelCalibration>,
+    /// Row-major per-pixel (on, off), when asked for (saved with the thresholds, not here).
+    #[serde(skip)]
+    pub pixel_map: Vec<(f32, f32)>,
 }
 
 impl Calibration {
-    /// Thresholds for the filter; channels without enough samples take `fallback`'s values.
+    /// Thresholds for the filter; channels without enough samples take `fallback`'s values. With a
+    /// per-pixel fit, its map replaces `fallback`'s.
     pub fn thresholds(&self, fallback: &Thresholds) -> Thresholds {
         let mut t = fallback.clone();
         t.domain = self.domain;
+        if !self.pixel_map.is_empty() {
+            t.per_pixel = self.pixel_map.clone();
+        }
         let all = self.channels.len() == 1;
         for (i, c) in self.channels.iter().enumerate() {
             let targets: Vec<usize> = if all { (0..4).collect() } else { vec![i] };
@@ -95,12 +116,24 @@ pub struct Calibrator {
     off: Vec<u32>,
     prev: Option<(Vec<f32>, Vec<f32>)>,
     samples: Vec<[Vec<f32>; 2]>,
+    /// With a per-pixel map: the pixel of each sample.
+    sample_pixels: Vec<[Vec<u32>; 2]>,
     pairs: usize,
+    /// Each pixel's channel (0 on a plain sensor).
+    channel: Vec<u8>,
 }
 
 impl Calibrator {
     pub fn new(geometry: SensorGeometry, mosaic: MosaicLayout, opts: CalibrationOptions) -> Self {
         let n = if mosaic == MosaicLayout::None { 1 } else { 4 };
+        let w = geometry.width as usize;
+        let channel = (0..geometry.pixels())
+            .map(|i| {
+                mosaic
+                    .angle_at((i % w) as u16, (i / w) as u16)
+                    .map_or(0, |a| a.channel() as u8)
+            })
+            .collect();
         Self {
             geometry,
             mosaic,
@@ -109,7 +142,9 @@ impl Calibrator {
             off: vec![0; geometry.pixels()],
             prev: None,
             samples: (0..n).map(|_| [Vec::new(), Vec::new()]).collect(),
+            sample_pixels: (0..n).map(|_| [Vec::new(), Vec::new()]).collect(),
             pairs: 0,
+            channel,
         }
     }
 
@@ -141,7 +176,6 @@ impl Calibrator {
         if let Some((plog, pdn)) = &self.prev {
             self.pairs += 1;
             let o = &self.opts;
-            let w = self.geometry.width as usize;
             for i in 0..log.len() {
                 let ok = |d: f32| (o.min_dn8..=o.max_dn8).contains(&(d as f64));
                 if !ok(pdn[i]) || !ok(dn8[i]) {
@@ -149,14 +183,22 @@ impl Calibrator {
                 }
                 let dl = (log[i] - plog[i]) as f64;
                 let (n_on, n_off) = (self.on[i] as f64, self.off[i] as f64);
-                let ch = self
-                    .mosaic
-                    .angle_at((i % w) as u16, (i / w) as u16)
-                    .map_or(0, PolarizerAngle::channel);
-                if dl >= o.min_delta && n_on - n_off >= o.min_net_events as f64 && n_on > o.dominance * n_off {
-                    self.samples[ch][0].push((dl / (n_on - n_off)) as f32);
+                let ch = self.channel[i] as usize;
+                let sample = if dl >= o.min_delta
+                    && n_on - n_off >= o.min_net_events as f64
+                    && n_on > o.dominance * n_off
+                {
+                    Some((0, dl / (n_on - n_off)))
                 } else if -dl >= o.min_delta && n_off - n_on >= o.min_net_events as f64 && n_off > o.dominance * n_on {
-                    self.samples[ch][1].push((-dl / (n_off - n_on)) as f32);
+                    Some((1, -dl / (n_off - n_on)))
+                } else {
+                    None
+                };
+                if let Some((sign, v)) = sample {
+                    self.samples[ch][sign].push(v as f32);
+                    if o.per_pixel {
+                        self.sample_pixels[ch][sign].push(i as u32);
+                    }
                 }
             }
         }
@@ -165,23 +207,48 @@ impl Calibrator {
         self.prev = Some((log, dn8));
     }
 
-    /// The estimates.
+    /// The estimates. With a per-pixel map, a channel and polarity without its own estimate leaves
+    /// its pixels at `DEFAULT_THRESHOLD`, as [`Calibration::thresholds`] does with its fallback.
     pub fn finish(self) -> Calibration {
-        let channels = self
-            .samples
-            .iter()
-            .enumerate()
-            .map(|(i, s)| ChannelCalibration {
+        let per_pixel = self.opts.per_pixel;
+        let n = if per_pixel { self.geometry.pixels() } else { 0 };
+        // The ON and OFF maps: each channel's value, then each pixel's own where it has samples.
+        let mut maps = [vec![0f32; n], vec![0f32; n]];
+        let mut channels = Vec::new();
+        for (i, s) in self.samples.iter().enumerate() {
+            let mut fits = [None, None];
+            let mut spreads = [None, None];
+            for (sign, map) in maps.iter_mut().enumerate() {
+                let fit = robust_fit(&s[sign]);
+                if per_pixel {
+                    let value = fit.map_or(crate::thresholds::DEFAULT_THRESHOLD, |f| f.0.value);
+                    for (m, &ch) in map.iter_mut().zip(&self.channel) {
+                        if ch as usize == i {
+                            *m = value as f32;
+                        }
+                    }
+                    spreads[sign] = fit.map(|(e, keep)| {
+                        let pixels = &self.sample_pixels[i][sign];
+                        pixel::shrink(&s[sign], pixels, keep, e.value, |p, v| map[p as usize] = v as f32)
+                    });
+                }
+                fits[sign] = fit.map(|f| f.0);
+            }
+            channels.push(ChannelCalibration {
                 angle_deg: (self.mosaic != MosaicLayout::None).then(|| PolarizerAngle::ALL[i].degrees()),
-                on: robust(&s[0]),
-                off: robust(&s[1]),
-            })
-            .collect();
+                on: fits[0],
+                off: fits[1],
+                on_pixels: spreads[0],
+                off_pixels: spreads[1],
+            });
+        }
+        let [on, off] = maps;
         Calibration {
             domain: self.opts.domain,
             mosaic: self.mosaic.to_string(),
             frame_pairs: self.pairs,
             channels,
+            pixel_map: on.into_iter().zip(off).collect(),
         }
     }
 }
@@ -198,6 +265,11 @@ fn median(v: &mut [f32]) -> f64 {
 
 /// Median with 3-MAD outlier rejection; None below 10 samples.
 pub fn robust(samples: &[f32]) -> Option<Estimate> {
+    robust_fit(samples).map(|f| f.0)
+}
+
+/// [`robust`], and the range of the samples it kept.
+fn robust_fit(samples: &[f32]) -> Option<(Estimate, (f64, f64))> {
     let mut v: Vec<f32> = samples.iter().copied().filter(|x| x.is_finite()).collect();
     if v.len() < 10 {
         return None;
@@ -214,12 +286,14 @@ pub fn robust(samples: &[f32]) -> Option<Estimate> {
     let value = median(&mut kept);
     let mut dev: Vec<f32> = kept.iter().map(|&x| (x as f64 - value).abs() as f32).collect();
     let sigma = 1.4826 * median(&mut dev);
-    Some(Estimate {
+    let estimate = Estimate {
         value,
         stderr: 1.2533 * sigma / (kept.len() as f64).sqrt(),
         samples: kept.len(),
         rejected,
-    })
+    };
+    let r = 3.0 * 1.4826 * mad;
+    Some((estimate, (m - r, m + r)))
 }
 
 #[cfg(test)]
