@@ -129,3 +129,52 @@ fn calibrate_saves_a_per_pixel_map_that_eval_accepts() {
         assert!(v["ratio"].as_f64().unwrap() < 1.0, "{t}: {v}");
     }
 }
+
+fn truth_eval(thresholds: &str) -> serde_json::Value {
+    let o = std::process::Command::new(env!("CARGO_BIN_EXE_polfuse"))
+        .args([
+            "eval",
+            "--protocol",
+            "truth",
+            "--scene",
+            "fast-motion",
+            "--seconds",
+            "0.3",
+            "--json",
+        ])
+        .args(["--thresholds", thresholds])
+        .output()
+        .unwrap();
+    assert!(
+        o.status.success(),
+        "{thresholds}: {}",
+        String::from_utf8_lossy(&o.stderr)
+    );
+    serde_json::from_slice(&o.stdout).unwrap()
+}
+
+#[test]
+fn the_truth_protocol_calibrates_on_the_simulated_frames_and_events() {
+    let nominal = truth_eval("0.2");
+    assert!(nominal.get("calibration").is_none());
+    let (channels, pixels) = (truth_eval("auto"), truth_eval("auto-pixel"));
+    let c = &pixels["calibration"];
+    assert!(c["frame_pairs"].as_u64().unwrap() >= 6, "{c}");
+    assert!(c["channels"][3]["off_pixels"]["pixels"].as_u64().unwrap() > 1000, "{c}");
+    assert!(channels["calibration"]["channels"][0].get("on_pixels").is_none());
+    // Mismatch and the offset domain make the nominal 0.2 wrong for this sensor: calibrated thresholds
+    // cut the filter's DoLP error by a fifth, and the per-pixel map cuts it further.
+    let dolp = |v: &serde_json::Value| v["cf"]["dolp_mae"].as_f64().unwrap();
+    assert!(
+        dolp(&channels) < 0.8 * dolp(&nominal),
+        "{} vs {}",
+        dolp(&channels),
+        dolp(&nominal)
+    );
+    assert!(
+        dolp(&pixels) < dolp(&channels),
+        "{} vs {}",
+        dolp(&pixels),
+        dolp(&channels)
+    );
+}

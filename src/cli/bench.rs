@@ -48,10 +48,6 @@ struct Row {
 /// Runs `polfuse bench`.
 pub fn run(args: &BenchArgs) -> anyhow::Result<()> {
     let (filter, auto) = args.filter.config(polfuse_io::MosaicLayout::E2P)?;
-    anyhow::ensure!(
-        auto.is_none(),
-        "--thresholds auto is for recordings; give a value or a file"
-    );
     let every_us = (args.every_ms * 1000.0).round() as i64;
     anyhow::ensure!(every_us > 0, "--every-ms must be positive");
     let bar = ProgressBar::new(args.scenes.len() as u64);
@@ -60,6 +56,11 @@ pub fn run(args: &BenchArgs) -> anyhow::Result<()> {
     for scene in &args.scenes {
         bar.set_message(scene.clone());
         let network = args.network.setup(every_us)?;
+        // `auto`: thresholds calibrated on each scene's own frames and events.
+        let mut filter = filter.clone();
+        if let Some(opts) = auto {
+            filter.thresholds = truth::calibrate(scene, args.seconds, args.seed, opts, &filter.thresholds)?.0;
+        }
         let r = truth::run(scene, args.seconds, args.seed, &filter, every_us, Some(network))?;
         let n = r.network.as_ref().expect("a network was given");
         let mut scored = vec![

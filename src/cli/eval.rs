@@ -60,11 +60,13 @@ pub struct EvalArgs {
 pub fn run(args: &EvalArgs) -> anyhow::Result<()> {
     let open = || args.reader.open(args.file.as_deref());
     if args.protocol == Protocol::Truth {
-        let (filter, calibrate) = args.filter.config(polfuse_io::MosaicLayout::E2P)?;
-        anyhow::ensure!(
-            calibrate.is_none(),
-            "--thresholds auto is for recordings; with --protocol truth give a value or a file"
-        );
+        let (mut filter, calibrate) = args.filter.config(polfuse_io::MosaicLayout::E2P)?;
+        let mut calibration = None;
+        if let Some(opts) = calibrate {
+            let (t, c) = crate::eval::truth::calibrate(&args.scene, args.seconds, args.seed, opts, &filter.thresholds)?;
+            filter.thresholds = t;
+            calibration = Some(c);
+        }
         let network = if args.with_e2p {
             let every_us = (args.e2p_every_ms * 1000.0).round() as i64;
             anyhow::ensure!(every_us > 0, "--e2p-every-ms must be positive");
@@ -72,7 +74,7 @@ pub fn run(args: &EvalArgs) -> anyhow::Result<()> {
         } else {
             None
         };
-        let r = crate::eval::truth::run(
+        let mut r = crate::eval::truth::run(
             &args.scene,
             args.seconds,
             args.seed,
@@ -80,6 +82,7 @@ pub fn run(args: &EvalArgs) -> anyhow::Result<()> {
             (args.truth_every_ms * 1000.0).round() as i64,
             network,
         )?;
+        r.calibration = calibration;
         if args.json {
             println!("{}", serde_json::to_string_pretty(&r)?);
         } else {
@@ -112,6 +115,24 @@ pub fn run(args: &EvalArgs) -> anyhow::Result<()> {
             };
             row("cf", r.cf);
             row("frames", r.frames);
+            if let Some(c) = &r.calibration {
+                let on: Vec<String> = c
+                    .channels
+                    .iter()
+                    .map(|ch| ch.on.map_or("-".into(), |e| format!("{:.4}", e.value)))
+                    .collect();
+                let off: Vec<String> = c
+                    .channels
+                    .iter()
+                    .map(|ch| ch.off.map_or("-".into(), |e| format!("{:.4}", e.value)))
+                    .collect();
+                println!(
+                    "(thresholds calibrated on the simulated frames and events{}: ON {} OFF {})",
+                    if c.pixel_map.is_empty() { "" } else { ", per pixel" },
+                    on.join(" "),
+                    off.join(" ")
+                );
+            }
             if let Some(n) = &r.network {
                 println!(
                     "at the {} E2P steps (every {:.1} ms):",

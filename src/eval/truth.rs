@@ -7,7 +7,8 @@
 //! DoLP-weighted circular π-periodic mean absolute error in degrees, DoLP as mean absolute error.
 
 use crate::fuse::{Fuser, Method};
-use polfuse_fusion::CfConfig;
+use polfuse_fusion::calibration::{Calibration, CalibrationOptions, Calibrator};
+use polfuse_fusion::{CfConfig, Thresholds};
 use polfuse_io::{Item, PolarizationImage};
 use polfuse_sim::{preset, Preset, SimConfig, Simulator};
 use serde::Serialize;
@@ -38,6 +39,9 @@ pub struct TruthResult {
     /// filter and the frames at the same samples, for a fair comparison).
     #[serde(skip_serializing_if = "Option::is_none")]
     pub network: Option<NetworkResult>,
+    /// The calibration the filter's thresholds came from, when they were calibrated ([`calibrate`]).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub calibration: Option<Calibration>,
 }
 
 /// The scores at the network's steps.
@@ -83,6 +87,43 @@ pub fn errors(est: &PolarizationImage, gt: &PolarizationImage) -> Errors {
         aolp_weighted_mae_deg: if wsum > 0.0 { (ea / wsum).to_degrees() } else { 0.0 },
         dolp_mae: ed / n,
     }
+}
+
+/// Thresholds calibrated on `scene` as simulated for `seconds` (the same seed, so the same pixels): a
+/// first run of the simulator feeds its frames and events, never its truth, to a [`Calibrator`].
+/// Channels without enough samples keep `fallback`'s values.
+pub fn calibrate(
+    scene: &str,
+    seconds: f64,
+    seed: u64,
+    opts: CalibrationOptions,
+    fallback: &Thresholds,
+) -> anyhow::Result<(Thresholds, Calibration)> {
+    let g = polfuse_io::SensorGeometry::DAVIS346;
+    let p = preset(scene, seed, g)?;
+    let cfg = SimConfig {
+        dvs: p.dvs,
+        aps: p.aps,
+        seed,
+        ..SimConfig::default()
+    };
+    let mut cal = Calibrator::new(g, polfuse_io::MosaicLayout::E2P, opts);
+    let mut started = false;
+    let mut sim = Simulator::new(p.scene.as_ref(), cfg)?;
+    sim.run((seconds * 1e6).round() as i64, &mut |item| {
+        match item {
+            Item::Events(b) if started => cal.events(&b),
+            Item::Frame(f) => {
+                cal.frame(&f);
+                started = true;
+            }
+            _ => {}
+        }
+        Ok(())
+    })?;
+    let c = cal.finish();
+    anyhow::ensure!(c.frame_pairs > 0, "calibration needs two frames; simulate longer");
+    Ok((c.thresholds(fallback), c))
 }
 
 /// Simulates `scene` for `seconds` and scores the methods every `truth_every_us`.
@@ -228,5 +269,6 @@ pub fn run_preset(
             firenet: (at_net[4].n > 0).then(|| at_net[4].mean()),
             arbiter: at_net[3].mean(),
         }),
+        calibration: None,
     })
 }
