@@ -3,7 +3,7 @@
 //! values cannot, and pixels that the calibration never saw keep their channel's value.
 
 use polfuse_fusion::calibration::{CalibrationOptions, Calibrator};
-use polfuse_io::{Item, MosaicLayout, SensorGeometry};
+use polfuse_io::{MosaicLayout, SensorGeometry};
 use polfuse_sim::dvs::DvsArray;
 use polfuse_sim::{preset, SimConfig, Simulator};
 
@@ -32,17 +32,9 @@ fn per_pixel_map_follows_the_simulated_mismatch() {
         ..Default::default()
     };
     let mut cal = Calibrator::new(g, MosaicLayout::E2P, opts);
-    let mut started = false;
     let mut sim = Simulator::new(p.scene.as_ref(), cfg).unwrap();
     sim.run(1_000_000, &mut |item| {
-        match item {
-            Item::Events(b) if started => cal.events(&b),
-            Item::Frame(f) => {
-                cal.frame(&f);
-                started = true;
-            }
-            _ => {}
-        }
+        cal.feed(&item);
         Ok(())
     })
     .unwrap();

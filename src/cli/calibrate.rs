@@ -4,7 +4,6 @@ use super::reader_args::ReaderArgs;
 use clap::Args;
 use polfuse_fusion::calibration::{CalibrationOptions, Calibrator};
 use polfuse_fusion::{LogDomain, Thresholds};
-use polfuse_io::Item;
 use std::path::PathBuf;
 
 /// Arguments of `polfuse calibrate`.
@@ -35,16 +34,8 @@ pub fn calibrate_pass(
 ) -> anyhow::Result<polfuse_fusion::calibration::Calibration> {
     let info = r.info().clone();
     let mut cal = Calibrator::new(info.geometry, info.mosaic, opts);
-    let mut started = false;
     while let Some(item) = r.next_item()? {
-        match item {
-            Item::Events(b) if started => cal.events(&b),
-            Item::Frame(f) => {
-                cal.frame(&f);
-                started = true;
-            }
-            _ => {}
-        }
+        cal.feed(&item);
     }
     let c = cal.finish();
     anyhow::ensure!(

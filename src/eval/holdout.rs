@@ -61,15 +61,14 @@ pub fn run(
         let mut r = open()?;
         let g = r.info().geometry;
         let mut cal = Calibrator::new(g, config.mosaic, opts);
+        // Only the fed (even) frames close pairs; events before the first one are dropped there.
         let mut k = 0usize;
-        let mut started = false;
         while let Some(item) = r.next_item()? {
             match item {
-                Item::Events(b) if started => cal.events(&b),
+                Item::Events(b) => cal.events(&b),
                 Item::Frame(f) => {
                     if k.is_multiple_of(2) {
                         cal.frame(&f);
-                        started = true;
                     }
                     k += 1;
                 }

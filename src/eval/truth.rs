@@ -108,17 +108,9 @@ pub fn calibrate(
         ..SimConfig::default()
     };
     let mut cal = Calibrator::new(g, polfuse_io::MosaicLayout::E2P, opts);
-    let mut started = false;
     let mut sim = Simulator::new(p.scene.as_ref(), cfg)?;
     sim.run((seconds * 1e6).round() as i64, &mut |item| {
-        match item {
-            Item::Events(b) if started => cal.events(&b),
-            Item::Frame(f) => {
-                cal.frame(&f);
-                started = true;
-            }
-            _ => {}
-        }
+        cal.feed(&item);
         Ok(())
     })?;
     let c = cal.finish();

@@ -15,7 +15,7 @@ pub mod pixel;
 use crate::log_domain::LogDomain;
 use crate::thresholds::{OnOff, Thresholds};
 use pixel::PixelSpread;
-use polfuse_io::{EventBatch, Frame, MosaicLayout, PolarizerAngle, SensorGeometry};
+use polfuse_io::{EventBatch, Frame, Item, MosaicLayout, PolarizerAngle, SensorGeometry};
 use serde::Serialize;
 
 /// Gating of the calibration samples.
@@ -156,11 +156,22 @@ impl Calibrator {
                 continue;
             }
             let idx = b.y[i] as usize * w + b.x[i] as usize;
-            if b.polarity[i] {
-                self.on[idx] += 1;
+            let n = if b.polarity[i] {
+                &mut self.on[idx]
             } else {
-                self.off[idx] += 1;
-            }
+                &mut self.off[idx]
+            };
+            *n = n.saturating_add(1);
+        }
+    }
+
+    /// One item of a recording: events are counted, each frame closes a pair (events before the first
+    /// frame belong to no pair and are dropped there), anything else is ignored.
+    pub fn feed(&mut self, item: &Item) {
+        match item {
+            Item::Events(b) => self.events(b),
+            Item::Frame(f) => self.frame(f),
+            _ => {}
         }
     }
 
@@ -322,7 +333,20 @@ mod tests {
         // Dark enough that even 4 steps of the largest threshold stay below saturation.
         let dn0 = 30.0f64;
         let f0 = Frame::new(40, 40, 8, 0, 1000, vec![dn0 as u16; 1600]).unwrap();
-        cal.frame(&f0);
+        // Events before the first frame belong to no pair: five OFF events on every pixel, which would
+        // turn every ON sample negative if they were counted.
+        let early: EventBatch = (0..1600u16)
+            .flat_map(|i| {
+                (0..5).map(move |_| polfuse_io::Event {
+                    t: 0,
+                    x: i % 40,
+                    y: i / 40,
+                    polarity: false,
+                })
+            })
+            .collect();
+        cal.feed(&Item::Events(early));
+        cal.feed(&Item::Frame(f0));
         let mut px = vec![0u16; 1600];
         let mut ev = EventBatch::new();
         for y in 0..40u16 {
