@@ -19,7 +19,10 @@
 //! step takes about 210 ms instead of 265.
 //!
 //! The input transform reads the input tensors directly, with masked loads at the borders (zero
-//! padding without a padded copy). Sparse regions run the whole 64-column spans of their rects (from
+//! padding without a padded copy). It prefetches each task's rows of the input channel four ahead, and
+//! the output transform the rows of the next block of output channels: one stream per channel and row
+//! is more than the hardware prefetchers follow. Together that takes a dense step from 99–103 ms to
+//! 94–97 (three alternating pairs of the e2p_step bench). Sparse regions run the whole 64-column spans of their rects (from
 //! even rows) as Winograd pieces, and the rest on the direct kernel, whose 16-column vectors fit
 //! single 16x16 tiles better than a 16-tile vector does.
 //!
@@ -40,6 +43,9 @@ mod avx2;
 const NT: usize = 3;
 /// Transformed values per tile.
 const XI: usize = 16;
+
+/// How many input channels ahead the input transform prefetches.
+const PREFETCH_CH: usize = 4;
 
 /// Values between V[ξ] and V[ξ + 1]: one vector more than they hold, so that the sixteen stores of a
 /// tile's transform do not all fall in one L1 set (the plain stride is a multiple of 4 KB).
@@ -259,6 +265,9 @@ impl Job<'_> {
         for part in self.parts {
             for ch in part.c0..part.c0 + part.c {
                 let plane = part.t.data[ch * h * w..(ch + 1) * h * w].as_ptr();
+                if ch + PREFETCH_CH < part.c0 + part.c {
+                    self.prefetch_inputs::<N>(plane.wrapping_add(PREFETCH_CH * h * w));
+                }
                 for n in 0..N {
                     // SAFETY: V[ξ][i][n] for every ξ is inside v, which holds XI·in_c·NT·16 values.
                     let vb = unsafe { v.as_mut_ptr().add((i * NT + n) * LANES) };
@@ -341,8 +350,54 @@ impl Job<'_> {
             }
         }
         for b in 0..blocks {
+            self.prefetch_outputs::<N>(b + 1, out);
             // SAFETY: as for run.
             unsafe { self.output::<N>(&m[b * XI * OCB * NT * LANES..], b, out) };
+        }
+    }
+
+    /// Asks for the input rows of this task in the channel plane `plane`, ahead of the transform: the
+    /// hardware prefetchers cannot follow one stream per channel and row.
+    #[cfg(target_arch = "x86_64")]
+    #[inline]
+    fn prefetch_inputs<const N: usize>(&self, plane: *const f32) {
+        let x = (self.rect.x0 + 2 * LANES * self.v0) as isize - 1;
+        for r in 0..4 {
+            let iy = (self.rect.y0 + 2 * self.ty + r) as isize - 1;
+            if iy < 0 || iy as usize >= self.oh {
+                continue;
+            }
+            let row = plane.wrapping_offset(iy * self.ow as isize + x);
+            for k in (0..N * 2 * LANES + 2).step_by(LANES) {
+                // SAFETY: a prefetch never faults, wherever the address points.
+                unsafe { _mm_prefetch::<_MM_HINT_T0>(row.wrapping_add(k) as *const i8) };
+            }
+        }
+    }
+
+    /// Asks for the output rows (and the residual's) of block `b` ahead of their stores.
+    #[cfg(target_arch = "x86_64")]
+    #[inline]
+    fn prefetch_outputs<const N: usize>(&self, b: usize, out: *mut f32) {
+        let oc = (b * OCB..(b * OCB + OCB).min(self.p.out_c)).filter(|_| b * OCB < self.p.out_c);
+        let ox0 = self.rect.x0 + 2 * LANES * self.v0;
+        let ox1 = (ox0 + N * 2 * LANES).min(self.rect.x1);
+        for o in oc {
+            for r in 0..2 {
+                let oy = self.rect.y0 + 2 * self.ty + r;
+                if oy >= self.rect.y1 {
+                    break;
+                }
+                for ox in (ox0..ox1).step_by(LANES) {
+                    let pos = (o * self.oh + oy) * self.ow + ox;
+                    // SAFETY: a prefetch never faults, wherever the address points.
+                    unsafe { _mm_prefetch::<_MM_HINT_ET0>(out.wrapping_add(pos) as *const i8) };
+                    if let Some(res) = self.res {
+                        // SAFETY: as above.
+                        unsafe { _mm_prefetch::<_MM_HINT_T0>(res.wrapping_add(pos) as *const i8) };
+                    }
+                }
+            }
         }
     }
 

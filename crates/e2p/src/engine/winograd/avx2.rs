@@ -4,7 +4,7 @@
 //! registers suffice; the activation is applied to the stored values with the scalar code of
 //! `Act::apply`, as the direct AVX2 kernel does.
 
-use super::{column_mask, v_stride, Job, LANES, NT, OCB, XI};
+use super::{column_mask, v_stride, Job, LANES, NT, OCB, PREFETCH_CH, XI};
 use std::arch::x86_64::*;
 
 /// An AVX2 lane mask for the lanes `bits` (one bit per lane) of an 8-lane load.
@@ -38,6 +38,9 @@ pub(super) unsafe fn run<const N: usize>(job: &Job, v: &mut [f32], m: &mut [f32]
     for part in job.parts {
         for ch in part.c0..part.c0 + part.c {
             let plane = part.t.data[ch * h * w..(ch + 1) * h * w].as_ptr();
+            if ch + PREFETCH_CH < part.c0 + part.c {
+                job.prefetch_inputs::<N>(plane.wrapping_add(PREFETCH_CH * h * w));
+            }
             for n in 0..N {
                 // SAFETY: V[ξ][i][n] for every ξ is inside v (see the parent's `tiles`).
                 let vb = unsafe { v.as_mut_ptr().add((i * NT + n) * LANES) };
@@ -121,6 +124,7 @@ pub(super) unsafe fn run<const N: usize>(job: &Job, v: &mut [f32], m: &mut [f32]
         }
     }
     for b in 0..blocks {
+        job.prefetch_outputs::<N>(b + 1, out);
         // SAFETY: as for run.
         unsafe { output::<N>(job, &m[b * XI * OCB * NT * LANES..], b, out) };
     }
