@@ -33,6 +33,9 @@ pub struct CalibrationOptions {
     pub dominance: f64,
     /// Also estimate a per-pixel map from each pixel's own samples.
     pub per_pixel: bool,
+    /// Samples kept per channel and polarity: past this many, a uniform random subset of all of them
+    /// is kept (reservoir sampling), so that hours of recording take bounded memory.
+    pub max_samples: usize,
 }
 
 impl Default for CalibrationOptions {
@@ -45,6 +48,7 @@ impl Default for CalibrationOptions {
             min_net_events: 2,
             dominance: 2.0,
             per_pixel: false,
+            max_samples: 1 << 21,
         }
     }
 }
@@ -121,6 +125,9 @@ pub struct Calibrator {
     pairs: usize,
     /// Each pixel's channel (0 on a plain sensor).
     channel: Vec<u8>,
+    /// Samples offered per channel and polarity, kept or not, and the reservoir's generator.
+    offered: Vec<[u64; 2]>,
+    rng: u64,
 }
 
 impl Calibrator {
@@ -145,6 +152,8 @@ impl Calibrator {
             sample_pixels: (0..n).map(|_| [Vec::new(), Vec::new()]).collect(),
             pairs: 0,
             channel,
+            offered: vec![[0; 2]; n],
+            rng: 0x9E37_79B9_7F4A_7C15,
         }
     }
 
@@ -206,9 +215,27 @@ impl Calibrator {
                     None
                 };
                 if let Some((sign, v)) = sample {
-                    self.samples[ch][sign].push(v as f32);
+                    let seen = self.offered[ch][sign];
+                    self.offered[ch][sign] += 1;
+                    let slot = if (seen as usize) < o.max_samples {
+                        self.samples[ch][sign].push(0.0);
+                        if o.per_pixel {
+                            self.sample_pixels[ch][sign].push(0);
+                        }
+                        seen as usize
+                    } else {
+                        // Algorithm R: the new sample replaces a random one with probability max/seen.
+                        self.rng ^= self.rng << 13;
+                        self.rng ^= self.rng >> 7;
+                        self.rng ^= self.rng << 17;
+                        match (self.rng % (seen + 1)) as usize {
+                            j if j < o.max_samples => j,
+                            _ => continue,
+                        }
+                    };
+                    self.samples[ch][sign][slot] = v as f32;
                     if o.per_pixel {
-                        self.sample_pixels[ch][sign].push(i as u32);
+                        self.sample_pixels[ch][sign][slot] = i as u32;
                     }
                 }
             }
@@ -373,5 +400,52 @@ mod tests {
             let on = r.channels[ch].on.unwrap();
             assert!((on.value - want).abs() < 0.01, "channel {ch}: {on:?} vs {want}");
         }
+    }
+
+    #[test]
+    fn kept_samples_are_bounded_and_still_give_the_threshold() {
+        // A plain 20x20 sensor brightening and darkening by 3 steps of c = 0.25 over 40 frame pairs:
+        // 8000 ON and 8000 OFF samples offered, 50 of each kept.
+        let g = SensorGeometry { width: 20, height: 20 };
+        let opts = CalibrationOptions {
+            per_pixel: true,
+            max_samples: 50,
+            ..Default::default()
+        };
+        let mut cal = Calibrator::new(g, MosaicLayout::None, opts);
+        let (dn0, c) = (40.0f64, 0.25);
+        let dn1 = (((dn0 + 10.0).ln() + 3.0 * c).exp() - 10.0).round();
+        for k in 0..41u16 {
+            let up = k % 2 == 1;
+            let t = k as i64 * 40_000;
+            if k > 0 {
+                let ev: EventBatch = (0..400u16)
+                    .flat_map(|i| {
+                        (0..3).map(move |_| polfuse_io::Event {
+                            t: t - 100,
+                            x: i % 20,
+                            y: i / 20,
+                            polarity: up,
+                        })
+                    })
+                    .collect();
+                cal.feed(&Item::Events(ev));
+            }
+            let dn = if up { dn1 } else { dn0 };
+            cal.feed(&Item::Frame(
+                Frame::new(20, 20, 8, t, t + 1000, vec![dn as u16; 400]).unwrap(),
+            ));
+        }
+        let r = cal.finish();
+        for e in [r.channels[0].on.unwrap(), r.channels[0].off.unwrap()] {
+            assert_eq!(e.samples + e.rejected, 50, "{e:?}");
+            assert!((e.value - c).abs() < 0.01, "{e:?}");
+        }
+        let spread = r.channels[0].on_pixels.unwrap();
+        assert_eq!(spread.samples, 50);
+        assert!(r
+            .pixel_map
+            .iter()
+            .all(|&(on, off)| (on as f64 - c).abs() < 0.01 && (off as f64 - c).abs() < 0.01));
     }
 }
