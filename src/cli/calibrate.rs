@@ -34,10 +34,18 @@ pub fn calibrate_pass(
 ) -> anyhow::Result<polfuse_fusion::calibration::Calibration> {
     let info = r.info().clone();
     let mut cal = Calibrator::new(info.geometry, info.mosaic, opts);
+    let bar = super::spinner("calibrating");
+    let mut frames = 0u64;
     while let Some(item) = r.next_item()? {
+        if matches!(item, polfuse_io::Item::Frame(_)) {
+            frames += 1;
+            bar.set_message(format!("calibrating: {frames} frames"));
+        }
         cal.feed(&item);
     }
+    bar.set_message("calibrating: fitting");
     let c = cal.finish();
+    bar.finish_and_clear();
     anyhow::ensure!(
         c.frame_pairs > 0,
         "{}: calibration needs at least two frames",

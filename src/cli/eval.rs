@@ -63,7 +63,9 @@ pub fn run(args: &EvalArgs) -> anyhow::Result<()> {
         let (mut filter, calibrate) = args.filter.config(polfuse_io::MosaicLayout::E2P)?;
         let mut calibration = None;
         if let Some(opts) = calibrate {
+            let bar = super::spinner(format!("calibrating on the simulated {} frames and events", args.scene));
             let (t, c) = crate::eval::truth::calibrate(&args.scene, args.seconds, args.seed, opts, &filter.thresholds)?;
+            bar.finish_and_clear();
             filter.thresholds = t;
             calibration = Some(c);
         }
@@ -74,6 +76,7 @@ pub fn run(args: &EvalArgs) -> anyhow::Result<()> {
         } else {
             None
         };
+        let bar = super::spinner(format!("simulating and scoring {}", args.scene));
         let mut r = crate::eval::truth::run(
             &args.scene,
             args.seconds,
@@ -82,6 +85,7 @@ pub fn run(args: &EvalArgs) -> anyhow::Result<()> {
             (args.truth_every_ms * 1000.0).round() as i64,
             network,
         )?;
+        bar.finish_and_clear();
         r.calibration = calibration;
         if args.json {
             println!("{}", serde_json::to_string_pretty(&r)?);
@@ -116,21 +120,35 @@ pub fn run(args: &EvalArgs) -> anyhow::Result<()> {
             row("cf", r.cf);
             row("frames", r.frames);
             if let Some(c) = &r.calibration {
-                let on: Vec<String> = c
-                    .channels
-                    .iter()
-                    .map(|ch| ch.on.map_or("-".into(), |e| format!("{:.4}", e.value)))
-                    .collect();
-                let off: Vec<String> = c
-                    .channels
-                    .iter()
-                    .map(|ch| ch.off.map_or("-".into(), |e| format!("{:.4}", e.value)))
-                    .collect();
+                // The channel values in use; `*` marks a channel left at the default (too few samples).
+                let show = |pick: fn(&polfuse_fusion::calibration::ChannelCalibration) -> bool, k: usize, v: f64| {
+                    format!(
+                        "{v:.4}{}",
+                        if pick(&c.channels[k.min(c.channels.len() - 1)]) {
+                            ""
+                        } else {
+                            "*"
+                        }
+                    )
+                };
+                let t = &filter.thresholds.channels;
+                let on: Vec<String> = (0..4).map(|k| show(|ch| ch.on.is_some(), k, t[k].on)).collect();
+                let off: Vec<String> = (0..4).map(|k| show(|ch| ch.off.is_some(), k, t[k].off)).collect();
+                let starred = on.iter().chain(&off).any(|v| v.ends_with('*'));
                 println!(
-                    "(thresholds calibrated on the simulated frames and events{}: ON {} OFF {})",
-                    if c.pixel_map.is_empty() { "" } else { ", per pixel" },
+                    "(thresholds calibrated on the simulated frames and events{}: ON {} OFF {}{})",
+                    if c.pixel_map.is_empty() {
+                        ""
+                    } else {
+                        ", with a per-pixel map"
+                    },
                     on.join(" "),
-                    off.join(" ")
+                    off.join(" "),
+                    if starred {
+                        "; * too few samples, default kept"
+                    } else {
+                        ""
+                    }
                 );
             }
             if let Some(n) = &r.network {
@@ -162,7 +180,9 @@ pub fn run(args: &EvalArgs) -> anyhow::Result<()> {
         calibrate,
         ..Default::default()
     };
+    let bar = super::spinner("scoring the held-out frames");
     let r = holdout::run(open, &settings)?;
+    bar.finish_and_clear();
     if args.json {
         println!("{}", serde_json::to_string_pretty(&r)?);
     } else {

@@ -50,6 +50,15 @@ pub enum Command {
     Reconstruct(reconstruct::ReconstructArgs),
 }
 
+/// A spinner with the elapsed time for a step of unknown length (cleared when dropped or finished).
+pub(crate) fn spinner(msg: impl Into<std::borrow::Cow<'static, str>>) -> indicatif::ProgressBar {
+    let bar = indicatif::ProgressBar::new_spinner();
+    bar.set_style(indicatif::ProgressStyle::with_template("{spinner} {msg} [{elapsed}]").expect("static template"));
+    bar.set_message(msg);
+    bar.enable_steady_tick(std::time::Duration::from_millis(200));
+    bar
+}
+
 /// Sets up `tracing` on stderr.
 pub fn init_logging(verbose: u8) {
     let level = match verbose {
