@@ -22,9 +22,11 @@
 //! padding without a padded copy). It prefetches each task's rows of the input channel four ahead, and
 //! the output transform the rows of the next block of output channels: one stream per channel and row
 //! is more than the hardware prefetchers follow. Together that takes a dense step from 99–103 ms to
-//! 94–97 (three alternating pairs of the e2p_step bench). Sparse regions run the whole 64-column spans of their rects (from
-//! even rows) as Winograd pieces, and the rest on the direct kernel, whose 16-column vectors fit
-//! single 16x16 tiles better than a 16-tile vector does.
+//! 94–97 (three alternating pairs of the e2p_step bench).
+//!
+//! Sparse regions run the whole 64-column spans of their rects (from even rows) as Winograd pieces,
+//! and the rest on the direct kernel, whose 16-column vectors fit single 16x16 tiles better than a
+//! 16-tile vector does.
 //!
 //! The rounding differs from the direct sum's by a few units in the last place (the transforms scale by
 //! ½ and add before the products); the parity tests hold with either. `POLFUSE_WINOGRAD=0` turns it
