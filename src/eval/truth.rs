@@ -114,7 +114,10 @@ pub fn calibrate(
         Ok(())
     })?;
     let c = cal.finish();
-    anyhow::ensure!(c.frame_pairs > 0, "calibration needs two frames; simulate longer");
+    anyhow::ensure!(
+        c.frame_pairs > 0,
+        "calibrating on {scene}: {seconds} s of simulation hold fewer than two frames; simulate longer"
+    );
     Ok((c.thresholds(fallback), c))
 }
 
