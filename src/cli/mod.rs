@@ -8,6 +8,7 @@ pub mod checkpoint_args;
 pub mod convert_weights;
 pub mod e2p_args;
 pub mod eval;
+pub mod export;
 pub mod filter_args;
 pub mod fuse;
 pub mod info;
@@ -48,6 +49,8 @@ pub enum Command {
     Eval(eval::EvalArgs),
     /// Polarization from the events of a recording with E2P (dense or sparse) or Polarization FireNet.
     Reconstruct(reconstruct::ReconstructArgs),
+    /// PNG images (intensity, AoLP, DoLP side by side) of a folder written by `fuse` or `reconstruct`.
+    Export(export::ExportArgs),
 }
 
 /// A spinner with the elapsed time for a step of unknown length (cleared when dropped or finished).
@@ -86,5 +89,6 @@ pub fn run(cli: Cli) -> anyhow::Result<()> {
         Command::Simulate(a) => simulate::run(&a),
         Command::ConvertWeights(a) => convert_weights::run(&a),
         Command::Reconstruct(a) => reconstruct::run(&a),
+        Command::Export(a) => export::run(&a),
     }
 }

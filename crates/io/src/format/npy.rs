@@ -1,7 +1,8 @@
 //! NumPy `.npy` stacks of float32 images (F × H × W, little-endian, C order). The writer streams:
 //! frames are appended as they come, so memory stays bounded, and the header, written with room for
 //! any frame count, gets the final count at `finish`. The file is atomic: it appears only when
-//! finished. [`read_stack`] reads such a stack back (what `polfuse fuse` and `reconstruct` write).
+//! finished. [`read_stack`] reads such a stack back (what `polfuse fuse` and `reconstruct` write), and
+//! [`StackReader`] reads it frame by frame.
 
 use super::atomic::AtomicFile;
 use crate::error::{Error, Position, Result};
@@ -99,93 +100,164 @@ impl Stack {
     }
 }
 
-/// Reads a little-endian float32 C-order `.npy` of 3 dimensions (format versions 1 to 3).
+/// Reads a little-endian float32 C-order `.npy` of 3 dimensions (format versions 1 to 3), whole.
 pub fn read_stack(path: &Path) -> Result<Stack> {
-    let b = std::fs::read(path).map_err(|e| Error::io(path, "read", e))?;
-    let at = |o: usize| Position::Byte(o as u64);
-    if b.len() < 10 || &b[..6] != b"\x93NUMPY" {
-        return Err(Error::corrupt(
-            path,
-            at(0),
-            "the .npy magic \\x93NUMPY",
-            format!("{:?}", &b[..b.len().min(6)]),
-        ));
+    let mut r = StackReader::open(path)?;
+    let (frames, h, w) = (r.frames, r.h, r.w);
+    let mut data = Vec::with_capacity(frames * h * w);
+    let mut frame = Vec::new();
+    while r.next_frame(&mut frame)? {
+        data.extend_from_slice(&frame);
     }
-    let (len, start): (usize, usize) = match b[6] {
-        1 => (u16::from_le_bytes([b[8], b[9]]) as usize, 10),
-        2 | 3 if b.len() >= 12 => (u32::from_le_bytes([b[8], b[9], b[10], b[11]]) as usize, 12),
-        v => {
+    Ok(Stack { frames, h, w, data })
+}
+
+/// Reads such a stack frame by frame, so that memory stays bounded however long it is. The shape is
+/// checked against the file's length when it is opened.
+pub struct StackReader {
+    path: std::path::PathBuf,
+    file: std::io::BufReader<std::fs::File>,
+    pub frames: usize,
+    pub h: usize,
+    pub w: usize,
+    next: usize,
+    bytes: Vec<u8>,
+}
+
+impl StackReader {
+    pub fn open(path: &Path) -> Result<Self> {
+        use std::io::Read;
+        let f = std::fs::File::open(path).map_err(|e| Error::io(path, "read", e))?;
+        let size = f.metadata().map_err(|e| Error::io(path, "read", e))?.len();
+        let mut file = std::io::BufReader::new(f);
+        let at = |o: usize| Position::Byte(o as u64);
+        // Magic, version and the header length field (2 bytes in version 1, 4 in versions 2 and 3).
+        let mut lead = Vec::with_capacity(12);
+        file.by_ref()
+            .take(12)
+            .read_to_end(&mut lead)
+            .map_err(|e| Error::io(path, "read", e))?;
+        if lead.len() < 10 || &lead[..6] != b"\x93NUMPY" {
+            return Err(Error::corrupt(
+                path,
+                at(0),
+                "the .npy magic \\x93NUMPY",
+                format!("{:?}", &lead[..lead.len().min(6)]),
+            ));
+        }
+        let (len, start): (usize, usize) = match lead[6] {
+            1 => (u16::from_le_bytes([lead[8], lead[9]]) as usize, 10),
+            2 | 3 if lead.len() >= 12 => (u32::from_le_bytes([lead[8], lead[9], lead[10], lead[11]]) as usize, 12),
+            v => {
+                return Err(Error::Unsupported {
+                    path: path.into(),
+                    what: format!(".npy format version {v}"),
+                })
+            }
+        };
+        let end = start
+            .checked_add(len)
+            .filter(|&e| e as u64 <= size)
+            .ok_or_else(|| Error::truncated(path, at(start), format!("a header of {len} bytes")))?;
+        // The part of the header already read with the lead (version 1 reads two bytes of it).
+        let mut head = lead[start..].to_vec();
+        if head.len() > len {
+            return Err(Error::corrupt(path, at(start), "a header dict", format!("{len} bytes")));
+        }
+        file.by_ref()
+            .take((end - start - head.len()) as u64)
+            .read_to_end(&mut head)
+            .map_err(|e| Error::io(path, "read", e))?;
+        let head = String::from_utf8_lossy(&head).into_owned();
+        let field = |key: &str| -> Option<String> {
+            let i = head.find(&format!("'{key}'"))? + key.len() + 2;
+            let rest = head[i..].trim_start().strip_prefix(':')?.trim_start();
+            Some(rest.to_string())
+        };
+        let descr = field("descr").unwrap_or_default();
+        if !descr.starts_with("'<f4'") {
+            return Err(Error::corrupt(
+                path,
+                at(start),
+                "descr '<f4' (little-endian float32)",
+                descr.chars().take(12).collect::<String>(),
+            ));
+        }
+        if field("fortran_order").is_none_or(|f| !f.starts_with("False")) {
             return Err(Error::Unsupported {
                 path: path.into(),
-                what: format!(".npy format version {v}"),
-            })
+                what: "Fortran-order arrays".into(),
+            });
         }
-    };
-    let end = start
-        .checked_add(len)
-        .filter(|&e| e <= b.len())
-        .ok_or_else(|| Error::truncated(path, at(start), format!("a header of {len} bytes")))?;
-    let head = String::from_utf8_lossy(&b[start..end]);
-    let field = |key: &str| -> Option<String> {
-        let i = head.find(&format!("'{key}'"))? + key.len() + 2;
-        let rest = head[i..].trim_start().strip_prefix(':')?.trim_start();
-        Some(rest.to_string())
-    };
-    let descr = field("descr").unwrap_or_default();
-    if !descr.starts_with("'<f4'") {
-        return Err(Error::corrupt(
-            path,
-            at(start),
-            "descr '<f4' (little-endian float32)",
-            descr.chars().take(12).collect::<String>(),
-        ));
-    }
-    if field("fortran_order").is_none_or(|f| !f.starts_with("False")) {
-        return Err(Error::Unsupported {
+        let shape = field("shape").unwrap_or_default();
+        let dims: Vec<usize> = shape
+            .strip_prefix('(')
+            .and_then(|s| s.split(')').next())
+            .map(|s| {
+                s.split(',')
+                    .filter(|d| !d.trim().is_empty())
+                    .filter_map(|d| d.trim().parse().ok())
+                    .collect()
+            })
+            .unwrap_or_default();
+        let [frames, h, w] = dims[..] else {
+            return Err(Error::corrupt(
+                path,
+                at(start),
+                "a shape of 3 dimensions (F, H, W)",
+                shape.chars().take(40).collect::<String>(),
+            ));
+        };
+        let n = frames
+            .checked_mul(h)
+            .and_then(|v| v.checked_mul(w))
+            .filter(|n| n.checked_mul(4).is_some())
+            .ok_or_else(|| {
+                Error::corrupt(
+                    path,
+                    at(start),
+                    "a shape that fits in memory",
+                    format!("({frames}, {h}, {w})"),
+                )
+            })?;
+        let body = size - end as u64;
+        if body / 4 < n as u64 {
+            return Err(Error::truncated(
+                path,
+                at(end + body as usize / 4 * 4),
+                format!("{n} float32 values ({frames}x{h}x{w}), found {}", body / 4),
+            ));
+        }
+        Ok(Self {
             path: path.into(),
-            what: "Fortran-order arrays".into(),
-        });
-    }
-    let shape = field("shape").unwrap_or_default();
-    let dims: Vec<usize> = shape
-        .strip_prefix('(')
-        .and_then(|s| s.split(')').next())
-        .map(|s| {
-            s.split(',')
-                .filter(|d| !d.trim().is_empty())
-                .filter_map(|d| d.trim().parse().ok())
-                .collect()
+            file,
+            frames,
+            h,
+            w,
+            next: 0,
+            bytes: Vec::new(),
         })
-        .unwrap_or_default();
-    let [frames, h, w] = dims[..] else {
-        return Err(Error::corrupt(
-            path,
-            at(start),
-            "a shape of 3 dimensions (F, H, W)",
-            shape.chars().take(40).collect::<String>(),
-        ));
-    };
-    let n = frames.checked_mul(h).and_then(|v| v.checked_mul(w)).ok_or_else(|| {
-        Error::corrupt(
-            path,
-            at(start),
-            "a shape that fits in memory",
-            format!("({frames}, {h}, {w})"),
-        )
-    })?;
-    let body = &b[end..];
-    if body.len() / 4 < n {
-        return Err(Error::truncated(
-            path,
-            at(end + body.len() / 4 * 4),
-            format!("{n} float32 values ({frames}x{h}x{w}), found {}", body.len() / 4),
-        ));
     }
-    let data = body[..n * 4]
-        .chunks_exact(4)
-        .map(|c| f32::from_le_bytes([c[0], c[1], c[2], c[3]]))
-        .collect();
-    Ok(Stack { frames, h, w, data })
+
+    /// The next frame (h·w values) into `out`; false after the last one.
+    pub fn next_frame(&mut self, out: &mut Vec<f32>) -> Result<bool> {
+        use std::io::Read;
+        if self.next == self.frames {
+            return Ok(false);
+        }
+        self.bytes.resize(self.h * self.w * 4, 0);
+        self.file
+            .read_exact(&mut self.bytes)
+            .map_err(|e| Error::io(&self.path, "read", e))?;
+        out.clear();
+        out.extend(
+            self.bytes
+                .chunks_exact(4)
+                .map(|c| f32::from_le_bytes([c[0], c[1], c[2], c[3]])),
+        );
+        self.next += 1;
+        Ok(true)
+    }
 }
 
 fn header(frames: u64, h: usize, w: usize) -> Vec<u8> {
@@ -268,5 +340,34 @@ mod tests {
         assert!(read_stack(&f8).unwrap_err().to_string().contains("float32"));
         std::fs::write(&f8, b"not numpy").unwrap();
         assert!(read_stack(&f8).unwrap_err().to_string().contains("magic"));
+        // Every cut of a good stack is an error, never a panic; the header alone has no dict.
+        for n in 0..good.len() {
+            std::fs::write(&cut, &good[..n]).unwrap();
+            assert!(read_stack(&cut).is_err(), "cut at {n}");
+        }
+        let mut tiny = good[..10].to_vec();
+        tiny[8] = 1;
+        tiny.extend_from_slice(b"{}");
+        std::fs::write(&cut, &tiny).unwrap();
+        assert!(read_stack(&cut).is_err());
+    }
+
+    #[test]
+    fn stacks_stream_frame_by_frame() {
+        let dir = tempfile::tempdir().unwrap();
+        let p = dir.path().join("s.npy");
+        let mut w = NpyWriter::create(&p, 2, 1).unwrap();
+        for k in 0..5 {
+            w.push(&[k as f32, -(k as f32)]).unwrap();
+        }
+        w.finish().unwrap();
+        let mut r = StackReader::open(&p).unwrap();
+        assert_eq!((r.frames, r.h, r.w), (5, 2, 1));
+        let mut f = Vec::new();
+        for k in 0..5 {
+            assert!(r.next_frame(&mut f).unwrap());
+            assert_eq!(f, vec![k as f32, -(k as f32)]);
+        }
+        assert!(!r.next_frame(&mut f).unwrap());
     }
 }
