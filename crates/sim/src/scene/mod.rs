@@ -63,6 +63,23 @@ pub struct Camera {
     pub center: (f64, f64),
 }
 
+/// sin and cos of the shake's phase 2π·hz·t. Every pixel of a simulation step asks at the same t, so
+/// each thread keeps the last answer (the same bits as computing it again).
+fn shake_phase(hz: f64, t: f64) -> (f64, f64) {
+    thread_local! {
+        static LAST: std::cell::Cell<(u64, u64, f64, f64)> = const { std::cell::Cell::new((u64::MAX, u64::MAX, 0.0, 0.0)) };
+    }
+    LAST.with(|last| {
+        let (h, k, s, c) = last.get();
+        if (h, k) == (hz.to_bits(), t.to_bits()) {
+            return (s, c);
+        }
+        let (s, c) = (2.0 * std::f64::consts::PI * hz * t).sin_cos();
+        last.set((hz.to_bits(), t.to_bits(), s, c));
+        (s, c)
+    })
+}
+
 impl Camera {
     /// True when the camera never moves.
     pub fn is_still(&self) -> bool {
@@ -79,7 +96,7 @@ impl Camera {
         let (mut sx, mut sy) = (x + self.pan_px_s.0 * t, y + self.pan_px_s.1 * t);
         if self.roll_rad_s == 0.0 {
             if self.shake_px != 0.0 {
-                let (s, c) = (2.0 * std::f64::consts::PI * self.shake_hz * t).sin_cos();
+                let (s, c) = shake_phase(self.shake_hz, t);
                 sx += self.shake_px * s;
                 sy += self.shake_px * c;
             }
