@@ -5,6 +5,7 @@ pub mod arbiter_args;
 pub mod bench;
 pub mod calibrate;
 pub mod checkpoint_args;
+pub mod convert;
 pub mod convert_weights;
 pub mod e2p_args;
 pub mod eval;
@@ -51,6 +52,8 @@ pub enum Command {
     Reconstruct(reconstruct::ReconstructArgs),
     /// PNG images (intensity, AoLP, DoLP side by side) of a folder written by `fuse` or `reconstruct`.
     Export(export::ExportArgs),
+    /// Convert a recording to AEDAT 4, AEDAT 2.0 or E2PD HDF5 (by the output's extension).
+    Convert(convert::ConvertArgs),
 }
 
 /// A spinner with the elapsed time for a step of unknown length (cleared when dropped or finished).
@@ -90,5 +93,6 @@ pub fn run(cli: Cli) -> anyhow::Result<()> {
         Command::ConvertWeights(a) => convert_weights::run(&a),
         Command::Reconstruct(a) => reconstruct::run(&a),
         Command::Export(a) => export::run(&a),
+        Command::Convert(a) => convert::run(&a),
     }
 }

@@ -1,0 +1,180 @@
+//! `polfuse convert IN OUT`: a recording in any format polfuse reads, written as AEDAT 4 (`.aedat4`,
+//! streamed), AEDAT 2.0 (`.aedat`, jAER's DAVIS346 layout) or E2PD HDF5 (`.h5`), as OUT's extension
+//! says. Events and frames go through in top-left coordinates, and each writer lays them out as its
+//! format expects, so reading OUT gives back the same events and frames. Ground truth (from E2PD
+//! input) is kept in E2PD output. AEDAT 2.0 and E2PD are written from memory when the input ends; AEDAT 4
+//! streams. Every output is atomic: nothing appears at OUT unless the whole input converted.
+
+use super::reader_args::ReaderArgs;
+use anyhow::Context;
+use clap::Args;
+use polfuse_io::format::aedat2::Aedat2Writer;
+use polfuse_io::format::aedat4::{Aedat4Writer, Compression, WriterOptions};
+use polfuse_io::format::e2pd::E2pdWriter;
+use polfuse_io::{Item, MosaicLayout, RecordingReader, SensorGeometry};
+use std::path::PathBuf;
+
+/// Arguments of `polfuse convert`.
+#[derive(Debug, Args)]
+pub struct ConvertArgs {
+    /// Recording to convert (any format polfuse reads).
+    pub input: PathBuf,
+    /// Output; the extension picks the format: .aedat4, .aedat (AEDAT 2.0) or .h5 (E2PD).
+    pub output: PathBuf,
+    /// AEDAT 4 packet compression: lz4, zstd or none.
+    #[arg(long, default_value = "lz4")]
+    pub compression: String,
+    #[command(flatten)]
+    pub reader: ReaderArgs,
+}
+
+/// Events held back at most while looking for the first frame (whose bit depth AEDAT 4 states first).
+const PEEK_EVENTS: usize = 1 << 22;
+
+/// One of the writers.
+enum Out {
+    Aedat4(Aedat4Writer),
+    Aedat2(Aedat2Writer),
+    E2pd(E2pdWriter, Option<i64>),
+}
+
+impl Out {
+    fn write(&mut self, item: &Item) -> polfuse_io::Result<()> {
+        match (self, item) {
+            (Out::Aedat4(w), Item::Events(b)) => w.write_events(b),
+            (Out::Aedat4(w), Item::Frame(f)) => w.write_frame(f),
+            (Out::Aedat2(w), Item::Events(b)) => w.write_events(b),
+            (Out::Aedat2(w), Item::Frame(f)) => w.write_frame(f),
+            (Out::E2pd(w, _), Item::Events(b)) => w.write_events(b),
+            (Out::E2pd(w, last), Item::Frame(f)) => {
+                *last = Some(f.timestamp_us);
+                w.write_frame(f)
+            }
+            // E2PD keeps truth at the frame times only, as its layout does.
+            (Out::E2pd(w, last), Item::Truth(t)) if *last == Some(t.timestamp_us) => w.write_truth(t),
+            _ => Ok(()),
+        }
+    }
+
+    fn finish(self) -> polfuse_io::Result<()> {
+        match self {
+            Out::Aedat4(w) => w.finish(),
+            Out::Aedat2(w) => w.finish(),
+            Out::E2pd(w, _) => w.finish(),
+        }
+    }
+}
+
+/// Runs `polfuse convert`.
+pub fn run(args: &ConvertArgs) -> anyhow::Result<()> {
+    let same = match (args.input.canonicalize(), args.output.canonicalize()) {
+        (Ok(a), Ok(b)) => a == b,
+        _ => false,
+    };
+    anyhow::ensure!(!same, "{}: the output must not be the input", args.output.display());
+    let mut r: Box<dyn RecordingReader> = args.reader.open(Some(&args.input))?;
+    let info = r.info().clone();
+    let g = info.geometry;
+    let ext = args
+        .output
+        .extension()
+        .and_then(|e| e.to_str())
+        .unwrap_or("")
+        .to_ascii_lowercase();
+    // Items up to the first frame (or a bounded number of events), whose bit depth AEDAT 4 declares.
+    let mut held = Vec::new();
+    let mut held_events = 0usize;
+    let mut bits = None;
+    while held_events < PEEK_EVENTS {
+        let Some(item) = r.next_item()? else { break };
+        match &item {
+            Item::Events(b) => held_events += b.len(),
+            Item::Frame(f) => bits = Some(f.bit_depth),
+            Item::Truth(_) => {}
+        }
+        held.push(item);
+        if bits.is_some() {
+            break;
+        }
+    }
+    let source = format!("polfuse convert {}", info.path.display());
+    let mut out = match ext.as_str() {
+        "aedat4" => {
+            let compression = match args.compression.as_str() {
+                "lz4" => Compression::Lz4,
+                "zstd" => Compression::Zstd,
+                "none" => Compression::None,
+                other => anyhow::bail!("--compression {other}: expected lz4, zstd or none"),
+            };
+            let opts = WriterOptions {
+                source,
+                mosaic: Some(info.mosaic),
+                frame_bit_depth: bits,
+                compression,
+                ..Default::default()
+            };
+            Out::Aedat4(Aedat4Writer::create(&args.output, g, opts)?)
+        }
+        "aedat" => {
+            anyhow::ensure!(
+                g == SensorGeometry::DAVIS346,
+                "{}: AEDAT 2.0 is written in the DAVIS346 layout (346x260); this recording is {}x{}",
+                args.output.display(),
+                g.width,
+                g.height
+            );
+            Out::Aedat2(Aedat2Writer::new(
+                &args.output,
+                g,
+                "eu.seebetter.ini.chips.davis.Davis346B",
+            ))
+        }
+        "h5" | "hdf5" => {
+            anyhow::ensure!(
+                matches!(info.mosaic, MosaicLayout::E2P | MosaicLayout::None),
+                "{}: E2PD files are read with the E2P mosaic [[90,45],[135,0]], and this recording's is {} \
+                 (pass --mosaic if the input's layout was read wrong)",
+                args.output.display(),
+                info.mosaic
+            );
+            Out::E2pd(E2pdWriter::new(&args.output, g, None, &source), None)
+        }
+        other => anyhow::bail!(
+            "{}: the output must end in .aedat4, .aedat or .h5, not '.{other}'",
+            args.output.display()
+        ),
+    };
+    let bar = super::spinner("converting");
+    let (mut events, mut frames) = (0u64, 0u64);
+    let mut held = held.into_iter();
+    loop {
+        let item = match held.next() {
+            Some(item) => item,
+            None => match r.next_item()? {
+                Some(item) => item,
+                None => break,
+            },
+        };
+        match &item {
+            Item::Events(b) => events += b.len() as u64,
+            Item::Frame(_) => {
+                frames += 1;
+                bar.set_message(format!("converting: {events} events, {frames} frames"));
+            }
+            Item::Truth(_) => {}
+        }
+        out.write(&item)
+            .with_context(|| format!("writing {}", args.output.display()))?;
+    }
+    bar.set_message("writing");
+    out.finish()
+        .with_context(|| format!("writing {}", args.output.display()))?;
+    bar.finish_and_clear();
+    println!(
+        "{} ({}) -> {}: {events} events, {frames} frames",
+        info.path.display(),
+        info.format.name(),
+        args.output.display()
+    );
+    Ok(())
+}
