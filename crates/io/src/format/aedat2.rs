@@ -324,15 +324,28 @@ impl RecordingReader for Aedat2Reader {
 
 /// Writes DAVIS recordings as AEDAT 2.0 (jAER layout, `Davis346B` chip class by default), atomically.
 ///
-/// Records are collected in memory and written sorted by time on [`finish`](Self::finish): this writer
-/// is meant for fixtures and exchange with jAER, not for hours of data. Timestamps are stored modulo
-/// 2^32 as jAER does; a reader unwraps them relative to the first record.
+/// A frame becomes reset reads at its exposure start and signal reads at its end, which fall before
+/// and after events already given (frames come at mid-exposure). Records are therefore held and
+/// written sorted by time, in flushes of those older than the newest input time by a lag of at least
+/// 1 s (and twice the longest exposure seen), so memory stays bounded over hours. Timestamps are stored
+/// modulo 2^32 as jAER does; a reader unwraps them relative to the first record.
 pub struct Aedat2Writer {
     path: PathBuf,
     geometry: SensorGeometry,
     chip: String,
     records: Vec<(i64, u32)>,
+    out: Option<AtomicFile>,
+    /// Newest input time (events, and frames at mid-exposure), and every record older than
+    /// `written_before` is written.
+    latest: i64,
+    written_before: i64,
+    lag_us: i64,
+    /// Records held before a flush is tried.
+    flush_records: usize,
 }
+
+/// The smallest reorder lag, µs.
+const MIN_LAG_US: i64 = 1_000_000;
 
 impl Aedat2Writer {
     /// A writer for `path` with the given chip class (e.g. `eu.seebetter.ini.chips.davis.Davis346B`).
@@ -342,6 +355,11 @@ impl Aedat2Writer {
             geometry,
             chip: chip.to_string(),
             records: Vec::new(),
+            out: None,
+            latest: i64::MIN,
+            written_before: i64::MIN,
+            lag_us: MIN_LAG_US,
+            flush_records: 1 << 20,
         }
     }
 
@@ -355,11 +373,68 @@ impl Aedat2Writer {
                     e.x, e.y, g.width, g.height
                 )));
             }
+            if e.t < self.written_before {
+                return Err(self.too_late("an event", e.t));
+            }
             let (x, y) = DVS_ORIENTATION.apply(e.x, e.y, g);
             let addr = ((y as u32) << 22) | ((x as u32) << 12) | ((e.polarity as u32) << 11);
             self.records.push((e.t, addr));
+            self.latest = self.latest.max(e.t);
         }
+        self.flush_old()
+    }
+
+    fn too_late(&self, what: &str, t: i64) -> Error {
+        Error::InvalidData(format!(
+            "{}: {what} at {t} µs after records up to {} µs were written (input more than {} µs out of order)",
+            self.path.display(),
+            self.written_before,
+            self.lag_us
+        ))
+    }
+
+    /// Writes, in time order, the records older than the newest input time by the lag.
+    fn flush_old(&mut self) -> Result<()> {
+        if self.records.len() < self.flush_records {
+            return Ok(());
+        }
+        let before = self.latest.saturating_sub(self.lag_us);
+        if before <= self.written_before {
+            return Ok(());
+        }
+        self.records.sort_by_key(|r| r.0);
+        let n = self.records.partition_point(|r| r.0 < before);
+        let rest = self.records.split_off(n);
+        let old = std::mem::replace(&mut self.records, rest);
+        self.write_records(&old)?;
+        self.written_before = before;
+        // Hold at least twice what stays, so that a flush is not tried after every record.
+        self.flush_records = self.flush_records.max(2 * self.records.len());
         Ok(())
+    }
+
+    /// Appends `records` to the file (created, with its header, on the first call).
+    fn write_records(&mut self, records: &[(i64, u32)]) -> Result<()> {
+        if self.out.is_none() {
+            let mut out = AtomicFile::create(&self.path)?;
+            let header = format!(
+                "#!AER-DAT2.0\r\n# This is a raw AE data file created by polfuse\r\n# Data format is int32 address, int32 timestamp (8 bytes total), repeated for each event\r\n# Timestamps tick is 1 us\r\n# AEChip: {}\r\n#End Of ASCII Header\r\n",
+                self.chip
+            );
+            out.write_all(header.as_bytes())?;
+            self.out = Some(out);
+        }
+        let out = self.out.as_mut().expect("created above");
+        let mut buf = Vec::with_capacity(records.len().min(1 << 20) * 8);
+        for (t, addr) in records {
+            buf.extend_from_slice(&addr.to_be_bytes());
+            buf.extend_from_slice(&(*t as u32).to_be_bytes());
+            if buf.len() >= 1 << 23 {
+                out.write_all(&buf)?;
+                buf.clear();
+            }
+        }
+        out.write_all(&buf)
     }
 
     /// Adds a frame as reset reads at exposure start and signal reads at exposure end (10-bit samples;
@@ -373,6 +448,11 @@ impl Aedat2Writer {
                 frame.width, frame.height, g.width, g.height
             )));
         }
+        if frame.exposure_start_us < self.written_before {
+            return Err(self.too_late("a frame's exposure start", frame.exposure_start_us));
+        }
+        self.lag_us = self.lag_us.max(2 * frame.exposure_us());
+        self.latest = self.latest.max(frame.timestamp_us);
         let to10 = |v: u16| -> u32 {
             if frame.bit_depth >= 10 {
                 (v >> (frame.bit_depth - 10)) as u32
@@ -397,28 +477,80 @@ impl Aedat2Writer {
                 }
             }
         }
-        Ok(())
+        self.flush_old()
     }
 
-    /// Sorts by time and writes the file.
+    /// Writes what is held, in time order, and moves the file into place.
     pub fn finish(mut self) -> Result<()> {
         self.records.sort_by_key(|r| r.0);
-        let mut out = AtomicFile::create(&self.path)?;
-        let header = format!(
-            "#!AER-DAT2.0\r\n# This is a raw AE data file created by polfuse\r\n# Data format is int32 address, int32 timestamp (8 bytes total), repeated for each event\r\n# Timestamps tick is 1 us\r\n# AEChip: {}\r\n#End Of ASCII Header\r\n",
-            self.chip
-        );
-        out.write_all(header.as_bytes())?;
-        let mut buf = Vec::with_capacity(self.records.len().min(1 << 20) * 8);
-        for (t, addr) in &self.records {
-            buf.extend_from_slice(&addr.to_be_bytes());
-            buf.extend_from_slice(&(*t as u32).to_be_bytes());
-            if buf.len() >= 1 << 23 {
-                out.write_all(&buf)?;
-                buf.clear();
-            }
+        let rest = std::mem::take(&mut self.records);
+        self.write_records(&rest)?;
+        self.out.take().expect("written above").commit()
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Events and 10-bit frames over 3 s, handed over in time order with frames at mid-exposure.
+    /// Returns the time before which records were written ahead of `finish`.
+    fn write(path: &Path, flush_records: usize) -> Result<i64> {
+        let g = SensorGeometry {
+            width: 346,
+            height: 260,
+        };
+        let (events, frames) = crate::testing::pattern(g, 0, 3_000_000, 20_000, 4, 10, 40_000, 3);
+        let mut w = Aedat2Writer::new(path, g, "eu.seebetter.ini.chips.davis.Davis346B");
+        w.flush_records = flush_records;
+        let mut next = 0;
+        for f in &frames {
+            let upto = events.t.partition_point(|&t| t <= f.timestamp_us);
+            w.write_events(&events.iter().skip(next).take(upto - next).collect())?;
+            next = upto;
+            w.write_frame(f)?;
         }
-        out.write_all(&buf)?;
-        out.commit()
+        w.write_events(&events.iter().skip(next).collect())?;
+        let flushed = w.written_before;
+        w.finish()?;
+        Ok(flushed)
+    }
+
+    #[test]
+    fn streamed_flushes_give_the_same_file_as_one_sort() {
+        let dir = tempfile::tempdir().unwrap();
+        let (a, b) = (dir.path().join("a.aedat"), dir.path().join("b.aedat"));
+        assert_eq!(write(&a, usize::MAX).unwrap(), i64::MIN);
+        // Records were written well before the end (the last flush comes 1 s, the lag, behind its input).
+        let flushed = write(&b, 1000).unwrap();
+        assert!(flushed > 1_000_000, "{flushed}");
+        let (x, y) = (std::fs::read(&a).unwrap(), std::fs::read(&b).unwrap());
+        assert!(x.len() > 4 * 346 * 260 * 2 * 8, "{} bytes", x.len());
+        assert!(x == y, "the streamed file differs");
+    }
+
+    #[test]
+    fn input_older_than_what_was_written_is_an_error() {
+        let dir = tempfile::tempdir().unwrap();
+        let p = dir.path().join("late.aedat");
+        let g = SensorGeometry {
+            width: 346,
+            height: 260,
+        };
+        let mut w = Aedat2Writer::new(&p, g, "eu.seebetter.ini.chips.davis.Davis346B");
+        w.flush_records = 1;
+        let ev = |t: i64| -> EventBatch {
+            std::iter::once(Event {
+                t,
+                x: 1,
+                y: 2,
+                polarity: true,
+            })
+            .collect()
+        };
+        w.write_events(&ev(0)).unwrap();
+        w.write_events(&ev(5_000_000)).unwrap();
+        let e = w.write_events(&ev(10)).unwrap_err().to_string();
+        assert!(e.contains("late.aedat") && e.contains("out of order"), "{e}");
     }
 }
