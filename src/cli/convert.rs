@@ -2,8 +2,9 @@
 //! streamed), AEDAT 2.0 (`.aedat`, jAER's DAVIS346 layout) or E2PD HDF5 (`.h5`), as OUT's extension
 //! says. Events and frames go through in top-left coordinates, and each writer lays them out as its
 //! format expects, so reading OUT gives back the same events and frames. Ground truth (from E2PD
-//! input) is kept in E2PD output. AEDAT 2.0 and E2PD are written from memory when the input ends; AEDAT 4
-//! streams. Every output is atomic: nothing appears at OUT unless the whole input converted.
+//! input) is kept in E2PD output. AEDAT 4 and AEDAT 2.0 stream (the latter through a reorder window of
+//! about a second); E2PD is held in memory until the input ends. Every output is atomic: nothing
+//! appears at OUT unless the whole input converted.
 
 use super::reader_args::ReaderArgs;
 use anyhow::Context;
