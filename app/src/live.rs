@@ -1,10 +1,12 @@
 //! Live fusion for the viewer: a worker thread runs every method over a recording (`run_grid`) and
 //! sends each readout to the interface as it is made.
 
+use polfuse::cli::calibrate::calibrate_pass;
 use polfuse::cli::e2p_args::{E2pArgs, FireNetArgs};
+use polfuse::cli::filter_args::FilterArgs;
 use polfuse::cli::reader_args::ReaderArgs;
 use polfuse::fuse::{run_grid, Fuser, Method, Readout};
-use polfuse_fusion::{ArbiterConfig, CfConfig};
+use polfuse_fusion::ArbiterConfig;
 use std::path::PathBuf;
 use std::sync::mpsc::{channel, Receiver};
 
@@ -16,13 +18,15 @@ pub enum Message {
     Failed(String),
 }
 
-/// Starts fusing `file` (or the embedded sample) in the background; `wake` is called after each message
-/// (to repaint the interface). The worker stops when the receiver is dropped.
+/// Starts fusing `file` (or the embedded sample) in the background, with the filter settings of
+/// `filter` (`--thresholds auto|auto-pixel` calibrates on the recording first); `wake` is called after
+/// each message (to repaint the interface). The worker stops when the receiver is dropped.
 pub fn start(
     file: Option<PathBuf>,
     reader: ReaderArgs,
     e2p: E2pArgs,
     firenet: FireNetArgs,
+    filter: FilterArgs,
     every_us: i64,
     wake: impl Fn() + Send + 'static,
 ) -> Receiver<Message> {
@@ -31,10 +35,11 @@ pub fn start(
         let run = || -> anyhow::Result<usize> {
             let r = reader.open(file.as_deref())?;
             let info = r.info().clone();
-            let cf = CfConfig {
-                mosaic: info.mosaic,
-                ..CfConfig::default()
-            };
+            let (mut cf, auto) = filter.config(info.mosaic)?;
+            if let Some(opts) = auto {
+                let mut first = reader.open(file.as_deref())?;
+                cf.thresholds = calibrate_pass(first.as_mut(), opts)?.thresholds(&cf.thresholds);
+            }
             let firenet = firenet.load(info.mosaic)?;
             let mut methods = Method::DEFAULT.to_vec();
             if firenet.is_some() {
@@ -80,12 +85,14 @@ mod tests {
         e2p: E2pArgs,
         #[command(flatten)]
         firenet: FireNetArgs,
+        #[command(flatten)]
+        filter: FilterArgs,
     }
 
     #[test]
     fn the_worker_fuses_the_embedded_sample_and_says_when_it_is_done() {
         let f = Flags::parse_from(["test"]);
-        let rx = start(None, f.reader, f.e2p, f.firenet, 100_000, || {});
+        let rx = start(None, f.reader, f.e2p, f.firenet, f.filter, 100_000, || {});
         let (mut readouts, mut done) = (Vec::new(), None);
         for m in rx.iter() {
             match m {
@@ -111,6 +118,7 @@ mod tests {
             f.reader,
             f.e2p,
             f.firenet,
+            f.filter,
             50_000,
             || {},
         );
@@ -118,5 +126,36 @@ mod tests {
             Message::Failed(e) => assert!(e.contains("/nonexistent/x.aedat4"), "{e}"),
             _ => panic!("expected a failure"),
         }
+    }
+
+    /// The filter's estimate at one readout, with these command-line flags.
+    fn cf_at(flags: &[&str], k: usize) -> Vec<f32> {
+        let f = Flags::parse_from(std::iter::once("test").chain(flags.iter().copied()));
+        let rx = start(None, f.reader, f.e2p, f.firenet, f.filter, 100_000, || {});
+        for m in rx.iter() {
+            match m {
+                Message::Readout(r) if r.index == k => {
+                    let (_, img) = r.images.iter().find(|(m, _)| *m == Method::Cf).expect("cf");
+                    return img.intensity.clone();
+                }
+                Message::Failed(e) => panic!("{e}"),
+                _ => {}
+            }
+        }
+        panic!("no readout {k}")
+    }
+
+    #[test]
+    fn the_filter_flags_reach_the_worker() {
+        // Without events (c → 0) the filter only follows the frames; with calibrated thresholds the
+        // events move it between frames.
+        let plain = cf_at(&["--thresholds", "1e-9"], 10);
+        let calibrated = cf_at(&["--thresholds", "auto"], 10);
+        let changed = plain
+            .iter()
+            .zip(&calibrated)
+            .filter(|(a, b)| (*a - *b).abs() > 1e-3)
+            .count();
+        assert!(changed > 100, "{changed} macro-pixels differ");
     }
 }

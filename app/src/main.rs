@@ -9,6 +9,7 @@ mod viewer;
 
 use clap::Parser;
 use polfuse::cli::e2p_args::{E2pArgs, FireNetArgs};
+use polfuse::cli::filter_args::FilterArgs;
 use polfuse::cli::reader_args::ReaderArgs;
 use polfuse_io::window::WindowSpec;
 use std::path::PathBuf;
@@ -31,6 +32,9 @@ struct Args {
     firenet: FireNetArgs,
     #[command(flatten)]
     reader: ReaderArgs,
+    /// Live: the complementary filter's settings, as for `polfuse fuse`.
+    #[command(flatten)]
+    filter: FilterArgs,
 }
 
 fn main() -> anyhow::Result<()> {
@@ -65,9 +69,15 @@ fn main() -> anyhow::Result<()> {
                 Some(t) => (t, None),
                 None => {
                     let ctx = cc.egui_ctx.clone();
-                    let rx = live::start(args.source, args.reader, args.e2p, args.firenet, every_us, move || {
-                        ctx.request_repaint()
-                    });
+                    let rx = live::start(
+                        args.source,
+                        args.reader,
+                        args.e2p,
+                        args.firenet,
+                        args.filter,
+                        every_us,
+                        move || ctx.request_repaint(),
+                    );
                     (timeline::Timeline::new(args.keep), Some(rx))
                 }
             };
