@@ -34,7 +34,8 @@ const PEEK_EVENTS: usize = 1 << 22;
 
 /// One of the writers.
 enum Out {
-    Aedat4(Aedat4Writer),
+    /// With the frame bit depth its header declares (None: no frame came before the writer started).
+    Aedat4(Aedat4Writer, Option<u8>),
     Aedat2(Aedat2Writer),
     E2pd(E2pdWriter, Option<i64>),
 }
@@ -42,8 +43,16 @@ enum Out {
 impl Out {
     fn write(&mut self, item: &Item) -> polfuse_io::Result<()> {
         match (self, item) {
-            (Out::Aedat4(w), Item::Events(b)) => w.write_events(b),
-            (Out::Aedat4(w), Item::Frame(f)) => w.write_frame(f),
+            (Out::Aedat4(w, _), Item::Events(b)) => w.write_events(b),
+            // Undeclared, samples of 9 to 15 bits would read back as full 16-bit ones: scale them up.
+            (Out::Aedat4(w, None), Item::Frame(f)) if f.bit_depth > 8 && f.bit_depth < 16 => {
+                let s = 16 - f.bit_depth;
+                let mut wide = f.clone();
+                wide.bit_depth = 16;
+                wide.pixels.iter_mut().for_each(|v| *v <<= s);
+                w.write_frame(&wide)
+            }
+            (Out::Aedat4(w, _), Item::Frame(f)) => w.write_frame(f),
             (Out::Aedat2(w), Item::Events(b)) => w.write_events(b),
             (Out::Aedat2(w), Item::Frame(f)) => w.write_frame(f),
             (Out::E2pd(w, _), Item::Events(b)) => w.write_events(b),
@@ -59,7 +68,7 @@ impl Out {
 
     fn finish(self) -> polfuse_io::Result<()> {
         match self {
-            Out::Aedat4(w) => w.finish(),
+            Out::Aedat4(w, _) => w.finish(),
             Out::Aedat2(w) => w.finish(),
             Out::E2pd(w, _) => w.finish(),
         }
@@ -114,7 +123,7 @@ pub fn run(args: &ConvertArgs) -> anyhow::Result<()> {
                 compression,
                 ..Default::default()
             };
-            Out::Aedat4(Aedat4Writer::create(&args.output, g, opts)?)
+            Out::Aedat4(Aedat4Writer::create(&args.output, g, opts)?, bits)
         }
         "aedat" => {
             anyhow::ensure!(
@@ -178,4 +187,43 @@ pub fn run(args: &ConvertArgs) -> anyhow::Result<()> {
         args.output.display()
     );
     Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use polfuse_io::Frame;
+
+    /// The frame read back from an AEDAT 4 file whose header declares `declared`.
+    fn through_aedat4(declared: Option<u8>, f: &Frame) -> Frame {
+        let dir = tempfile::tempdir().unwrap();
+        let p = dir.path().join("f.aedat4");
+        let g = SensorGeometry { width: 2, height: 1 };
+        let opts = WriterOptions {
+            frame_bit_depth: declared,
+            ..Default::default()
+        };
+        let mut out = Out::Aedat4(Aedat4Writer::create(&p, g, opts).unwrap(), declared);
+        out.write(&Item::Frame(f.clone())).unwrap();
+        out.finish().unwrap();
+        let mut r = polfuse_io::open(&p, &Default::default()).unwrap();
+        let items = polfuse_io::format::read_all(r.as_mut()).unwrap();
+        items
+            .into_iter()
+            .find_map(|i| match i {
+                Item::Frame(f) => Some(f),
+                _ => None,
+            })
+            .unwrap()
+    }
+
+    #[test]
+    fn frames_keep_their_brightness_with_or_without_a_declared_depth() {
+        let f = Frame::new(2, 1, 10, 1000, 2000, vec![1023, 512]).unwrap();
+        assert_eq!(through_aedat4(Some(10), &f), f);
+        // A 10-bit frame after an undeclared header becomes a 16-bit frame of the same brightness.
+        let wide = through_aedat4(None, &f);
+        assert_eq!((wide.bit_depth, wide.timestamp_us), (16, f.timestamp_us));
+        assert_eq!(wide.pixels, vec![1023 << 6, 512 << 6]);
+    }
 }
