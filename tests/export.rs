@@ -29,13 +29,13 @@ fn decode(p: &Path) -> (u32, u32, Vec<u8>) {
 fn exports_every_readout_of_every_method_as_the_viewer_draws_it() {
     let dir = tempfile::tempdir().unwrap();
     let fused = dir.path().join("fused");
-    let o = polfuse(&["fuse", "--method", "cf,frames", "-o"], &fused);
+    let o = polfuse(&["fuse", "--method", "cf,frames,arbiter", "-o"], &fused);
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     let o = polfuse(&["export"], &fused);
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     let text = String::from_utf8_lossy(&o.stdout);
-    assert!(text.contains("80 images (cf, frames)"), "{text}");
-    for m in ["cf", "frames"] {
+    assert!(text.contains("120 images (arbiter, cf, frames)"), "{text}");
+    for m in ["arbiter", "cf", "frames"] {
         let n = std::fs::read_dir(fused.join("png").join(m)).unwrap().count();
         assert_eq!(n, 40, "{m}");
     }
@@ -67,6 +67,21 @@ fn exports_every_readout_of_every_method_as_the_viewer_draws_it() {
         }
     }
     assert!(masked > 0 && shown > 0, "{masked} masked, {shown} shown");
+    // The arbiter's images add its E2P weight as a fourth panel.
+    let weight = read_stack(&fused.join("arbiter/weight.npy")).unwrap();
+    let (w4, h4, rgb4) = decode(&fused.join("png/arbiter/00007.png"));
+    assert_eq!((w4 as usize, h4 as usize), (4 * i.w, i.h));
+    let mut nonzero = 0;
+    for (k, &v) in weight.frame(7).iter().enumerate() {
+        let (y, x) = (k / i.w, k % i.w);
+        let at = (y * 4 * i.w + 3 * i.w + x) * 3;
+        assert_eq!(
+            [rgb4[at], rgb4[at + 1], rgb4[at + 2]],
+            hot[unit_to_u8(v as f64) as usize]
+        );
+        nonzero += (v > 0.0) as usize;
+    }
+    assert!(nonzero > 0, "the weight map is all zero");
 }
 
 #[test]

@@ -1,6 +1,6 @@
 //! `polfuse export`: PNG images of what `polfuse fuse` or `polfuse reconstruct` wrote, one per readout
 //! or window, with intensity (grey), AoLP (HSV, black where DoLP is low) and DoLP (HOT) side by side as
-//! the viewer draws them. The stacks are read frame by frame, so any length fits in memory; each PNG is
+//! the viewer draws them; the arbiter's images add its E2P weight (HOT) when `weight.npy` is there. The stacks are read frame by frame, so any length fits in memory; each PNG is
 //! written atomically, so a rerun after an interruption only rewrites what it reaches.
 
 use anyhow::Context;
@@ -81,19 +81,40 @@ pub fn run(args: &ExportArgs) -> anyhow::Result<()> {
                 shape(&r[0])
             );
         }
-        readers.push((name.clone(), r));
+        let weight = d.join("weight.npy");
+        let weight = if weight.is_file() {
+            let w = StackReader::open(&weight)?;
+            anyhow::ensure!(
+                shape(&w) == shape(&r[0]),
+                "{}: weight.npy holds {:?} (frames, rows, columns), intensity.npy {:?}",
+                d.display(),
+                shape(&w),
+                shape(&r[0])
+            );
+            Some(w)
+        } else {
+            None
+        };
+        readers.push((name.clone(), r, weight));
     }
-    let total: usize = readers.iter().map(|(_, r)| r[0].frames).sum();
+    let total: usize = readers.iter().map(|(_, r, _)| r[0].frames).sum();
     let bar = ProgressBar::new(total as u64);
     bar.set_style(ProgressStyle::with_template("{bar:30} {pos}/{len} images [{elapsed}]").expect("template"));
     let mut frames = [Vec::new(), Vec::new(), Vec::new()];
-    for (name, mut r) in readers {
+    let mut weight_frame = Vec::new();
+    for (name, mut r, mut weight) in readers {
         let dst = out.join(&name);
         std::fs::create_dir_all(&dst).with_context(|| format!("{}: cannot create the folder", dst.display()))?;
         let (h, w) = (r[0].h, r[0].w);
         for k in 0..r[0].frames {
             for (reader, f) in r.iter_mut().zip(&mut frames) {
                 anyhow::ensure!(reader.next_frame(f)?, "a stack ended before its stated frame count");
+            }
+            if let Some(wr) = &mut weight {
+                anyhow::ensure!(
+                    wr.next_frame(&mut weight_frame)?,
+                    "a stack ended before its stated frame count"
+                );
             }
             let img = PolarizationImage {
                 width: w,
@@ -104,7 +125,12 @@ pub fn run(args: &ExportArgs) -> anyhow::Result<()> {
             };
             write_atomic(
                 &dst.join(format!("{k:05}.png")),
-                &panels_png(&img, args.gain, args.mask)?,
+                &panels_png(
+                    &img,
+                    args.gain,
+                    args.mask,
+                    weight.as_ref().map(|_| weight_frame.as_slice()),
+                )?,
             )?;
             frames = [img.intensity, img.aolp, img.dolp];
             bar.inc(1);

@@ -93,20 +93,31 @@ pub fn dolp_rgb(img: &PolarizationImage) -> Vec<[u8; 3]> {
     img.dolp.iter().map(|&d| lut[unit_to_u8(d as f64) as usize]).collect()
 }
 
-/// Intensity, AoLP and DoLP of `img` side by side (as the viewer shows them), encoded as an RGB PNG of
-/// 3·width × height.
-pub fn panels_png(img: &PolarizationImage, gain: f64, mask: f64) -> crate::Result<Vec<u8>> {
+/// Intensity, AoLP and DoLP of `img` side by side (as the viewer shows them), and `weight` (values in
+/// [0, 1], one per macro-pixel, such as the arbiter's E2P weight) through HOT as a fourth panel when
+/// given, encoded as an RGB PNG of 3·width (or 4·width) × height.
+pub fn panels_png(img: &PolarizationImage, gain: f64, mask: f64, weight: Option<&[f32]>) -> crate::Result<Vec<u8>> {
     let (w, h) = (img.width, img.height);
-    let panels = [intensity_rgb(img, gain), aolp_rgb(img, mask), dolp_rgb(img)];
-    let mut rgb = Vec::with_capacity(3 * w * h * 3);
+    let mut panels = vec![intensity_rgb(img, gain), aolp_rgb(img, mask), dolp_rgb(img)];
+    if let Some(wt) = weight {
+        if wt.len() != w * h {
+            return Err(crate::Error::InvalidData(format!(
+                "a weight map of {} values for {w}x{h} macro-pixels",
+                wt.len()
+            )));
+        }
+        panels.push(wt.iter().map(|&v| hot()[unit_to_u8(v as f64) as usize]).collect());
+    }
+    let n = panels.len();
+    let mut rgb = Vec::with_capacity(n * w * h * 3);
     for y in 0..h {
         for p in &panels {
             rgb.extend(p[y * w..(y + 1) * w].iter().flatten());
         }
     }
-    let bad = |e: png::EncodingError| crate::Error::InvalidData(format!("PNG of {}x{h}: {e}", 3 * w));
+    let bad = |e: png::EncodingError| crate::Error::InvalidData(format!("PNG of {}x{h}: {e}", n * w));
     let mut out = Vec::new();
-    let mut enc = png::Encoder::new(&mut out, (3 * w) as u32, h as u32);
+    let mut enc = png::Encoder::new(&mut out, (n * w) as u32, h as u32);
     enc.set_color(png::ColorType::Rgb);
     enc.set_depth(png::BitDepth::Eight);
     let mut writer = enc.write_header().map_err(bad)?;
