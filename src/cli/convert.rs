@@ -10,7 +10,7 @@ use super::reader_args::ReaderArgs;
 use anyhow::Context;
 use clap::Args;
 use polfuse_io::format::aedat2::Aedat2Writer;
-use polfuse_io::format::aedat4::{Aedat4Writer, Compression, WriterOptions};
+use polfuse_io::format::aedat4::{Aedat4Writer, WriterOptions};
 use polfuse_io::format::e2pd::E2pdWriter;
 use polfuse_io::{Item, MosaicLayout, RecordingReader, SensorGeometry};
 use std::path::PathBuf;
@@ -110,12 +110,7 @@ pub fn run(args: &ConvertArgs) -> anyhow::Result<()> {
     let source = format!("polfuse convert {}", info.path.display());
     let mut out = match ext.as_str() {
         "aedat4" => {
-            let compression = match args.compression.as_str() {
-                "lz4" => Compression::Lz4,
-                "zstd" => Compression::Zstd,
-                "none" => Compression::None,
-                other => anyhow::bail!("--compression {other}: expected lz4, zstd or none"),
-            };
+            let compression = super::compression_flag(&args.compression)?;
             let opts = WriterOptions {
                 source,
                 mosaic: Some(info.mosaic),

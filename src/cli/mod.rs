@@ -65,6 +65,12 @@ pub(crate) fn spinner(msg: impl Into<std::borrow::Cow<'static, str>>) -> indicat
     bar
 }
 
+/// The AEDAT 4 compression named by `--compression`.
+pub(crate) fn compression_flag(name: &str) -> anyhow::Result<polfuse_io::format::aedat4::Compression> {
+    polfuse_io::format::aedat4::Compression::from_flag(name)
+        .ok_or_else(|| anyhow::anyhow!("--compression {name}: expected lz4, zstd or none"))
+}
+
 /// Sets up `tracing` on stderr.
 pub fn init_logging(verbose: u8) {
     let level = match verbose {

@@ -3,7 +3,7 @@
 use anyhow::Context;
 use clap::Args;
 use indicatif::{ProgressBar, ProgressStyle};
-use polfuse_io::format::aedat4::{Aedat4Writer, Compression, WriterOptions};
+use polfuse_io::format::aedat4::{Aedat4Writer, WriterOptions};
 use polfuse_io::format::e2pd::E2pdWriter;
 use polfuse_io::{Item, MosaicLayout, SensorGeometry};
 use polfuse_sim::{preset, SimConfig, Simulator, PRESETS};
@@ -108,12 +108,7 @@ pub fn run(args: &SimulateArgs) -> anyhow::Result<()> {
             w.finish().with_context(|| format!("writing {}", out.display()))?;
         }
         "aedat4" => {
-            let compression = match args.compression.as_str() {
-                "lz4" => Compression::Lz4,
-                "zstd" => Compression::Zstd,
-                "none" => Compression::None,
-                other => anyhow::bail!("--compression {other}: expected lz4, zstd or none"),
-            };
+            let compression = super::compression_flag(&args.compression)?;
             let opts = WriterOptions {
                 source,
                 mosaic: Some(MosaicLayout::E2P),

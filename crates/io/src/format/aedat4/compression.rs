@@ -25,6 +25,16 @@ impl Compression {
         })
     }
 
+    /// The choices a writer offers by name: `lz4`, `zstd` or `none`.
+    pub fn from_flag(name: &str) -> Option<Self> {
+        Some(match name {
+            "lz4" => Self::Lz4,
+            "zstd" => Self::Zstd,
+            "none" => Self::None,
+            _ => return None,
+        })
+    }
+
     /// Name used in the infoNode (`LZ4`, `ZSTD`, `NONE`).
     pub fn name(self) -> &'static str {
         match self {
