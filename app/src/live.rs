@@ -1,7 +1,6 @@
 //! Live fusion for the viewer: a worker thread runs every method over a recording (`run_grid`) and
 //! sends each readout to the interface as it is made.
 
-use polfuse::cli::calibrate::calibrate_pass;
 use polfuse::cli::e2p_args::{E2pArgs, FireNetArgs};
 use polfuse::cli::filter_args::FilterArgs;
 use polfuse::cli::reader_args::ReaderArgs;
@@ -35,11 +34,7 @@ pub fn start(
         let run = || -> anyhow::Result<usize> {
             let r = reader.open(file.as_deref())?;
             let info = r.info().clone();
-            let (mut cf, auto) = filter.config(info.mosaic)?;
-            if let Some(opts) = auto {
-                let mut first = reader.open(file.as_deref())?;
-                cf.thresholds = calibrate_pass(first.as_mut(), opts)?.thresholds(&cf.thresholds);
-            }
+            let cf = filter.config_for(info.mosaic, || reader.open(file.as_deref()))?;
             let firenet = firenet.load(info.mosaic)?;
             let mut methods = Method::DEFAULT.to_vec();
             if firenet.is_some() {

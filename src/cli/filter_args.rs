@@ -36,10 +36,12 @@ impl FilterArgs {
             self.log_offset > 0.0 && self.log_offset.is_finite(),
             "--log-offset must be positive"
         );
-        let (mut thresholds, auto) = match self.thresholds.as_deref() {
-            None => (Thresholds::default(), None),
+        // Values stated here are in --log-offset's domain; a file states its own.
+        let in_domain = |t: Thresholds| Thresholds { domain, ..t };
+        let (thresholds, auto) = match self.thresholds.as_deref() {
+            None => (in_domain(Thresholds::default()), None),
             Some(a @ ("auto" | "auto-pixel")) => (
-                Thresholds::default(),
+                in_domain(Thresholds::default()),
                 Some(CalibrationOptions {
                     domain,
                     per_pixel: a == "auto-pixel",
@@ -47,20 +49,13 @@ impl FilterArgs {
                 }),
             ),
             Some(s) => match s.parse::<f64>() {
-                Ok(c) => (Thresholds::uniform(c, c), None),
+                Ok(c) => (in_domain(Thresholds::uniform(c, c)), None),
                 Err(_) => (
                     Thresholds::load(&PathBuf::from(s)).with_context(|| format!("--thresholds {s}"))?,
                     None,
                 ),
             },
         };
-        if self
-            .thresholds
-            .as_deref()
-            .is_none_or(|s| matches!(s, "auto" | "auto-pixel") || s.parse::<f64>().is_ok())
-        {
-            thresholds.domain = domain;
-        }
         let config = CfConfig {
             alpha_rad_s: self.alpha,
             adaptive: (!self.no_adaptive_gain).then(AdaptiveGain::default),
@@ -69,5 +64,20 @@ impl FilterArgs {
             ..CfConfig::default()
         };
         Ok((config, auto))
+    }
+
+    /// [`FilterArgs::config`] for a recording, with `auto` thresholds calibrated on a first pass over
+    /// it (`open` opens it again).
+    pub fn config_for(
+        &self,
+        mosaic: polfuse_io::MosaicLayout,
+        open: impl FnOnce() -> anyhow::Result<Box<dyn polfuse_io::RecordingReader>>,
+    ) -> anyhow::Result<CfConfig> {
+        let (mut cf, auto) = self.config(mosaic)?;
+        if let Some(opts) = auto {
+            let c = super::calibrate::calibrate_pass(open()?.as_mut(), opts)?;
+            cf.thresholds = c.thresholds(&cf.thresholds);
+        }
+        Ok(cf)
     }
 }

@@ -3,7 +3,6 @@
 //! quantity.
 
 use super::arbiter_args::ArbiterArgs;
-use super::calibrate::calibrate_pass;
 use super::checkpoint_args::{Checkpoint, CheckpointArgs};
 use super::e2p_args::{E2pArgs, FireNetArgs};
 use super::filter_args::FilterArgs;
@@ -66,12 +65,9 @@ pub fn run(args: &FuseArgs) -> anyhow::Result<()> {
     let reader = args.reader.open(args.file.as_deref())?;
     let info = reader.info().clone();
     let g = info.geometry;
-    let (mut cf, auto) = args.filter.config(info.mosaic)?;
-    if let Some(opts) = auto {
-        let mut first = args.reader.open(args.file.as_deref())?;
-        let c = calibrate_pass(first.as_mut(), opts)?;
-        cf.thresholds = c.thresholds(&cf.thresholds);
-    }
+    let cf = args
+        .filter
+        .config_for(info.mosaic, || args.reader.open(args.file.as_deref()))?;
     let needs_net = methods.iter().any(|m| m.needs_network());
     let net = if needs_net { Some(args.e2p.e2p()?) } else { None };
     let firenet = if methods.contains(&Method::FireNet) {
