@@ -68,30 +68,22 @@ pub fn run(args: &ExportArgs) -> anyhow::Result<()> {
     let out = args.out.clone().unwrap_or_else(|| args.dir.join("png"));
     let mut readers = Vec::new();
     for (name, d) in &sets {
-        let r = QUANTITIES.map(|q| StackReader::open(&d.join(format!("{q}.npy"))));
-        let [i, a, p] = r;
-        let r = [i?, a?, p?];
-        let shape = |r: &StackReader| (r.frames, r.h, r.w);
-        for (q, s) in QUANTITIES.iter().zip(&r).skip(1) {
+        // Each stack, checked against intensity.npy's (frames, rows, columns).
+        let mut first: Option<(usize, usize, usize)> = None;
+        let mut open = |q: &str| -> anyhow::Result<StackReader> {
+            let r = StackReader::open(&d.join(format!("{q}.npy")))?;
+            let shape = (r.frames, r.h, r.w);
+            let want = *first.get_or_insert(shape);
             anyhow::ensure!(
-                shape(s) == shape(&r[0]),
-                "{}: {q}.npy holds {:?} (frames, rows, columns), intensity.npy {:?}",
-                d.display(),
-                shape(s),
-                shape(&r[0])
+                shape == want,
+                "{}: {q}.npy holds {shape:?} (frames, rows, columns), intensity.npy {want:?}",
+                d.display()
             );
-        }
-        let weight = d.join("weight.npy");
-        let weight = if weight.is_file() {
-            let w = StackReader::open(&weight)?;
-            anyhow::ensure!(
-                shape(&w) == shape(&r[0]),
-                "{}: weight.npy holds {:?} (frames, rows, columns), intensity.npy {:?}",
-                d.display(),
-                shape(&w),
-                shape(&r[0])
-            );
-            Some(w)
+            Ok(r)
+        };
+        let r = [open("intensity")?, open("aolp")?, open("dolp")?];
+        let weight = if d.join("weight.npy").is_file() {
+            Some(open("weight")?)
         } else {
             None
         };
