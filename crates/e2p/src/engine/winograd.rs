@@ -381,7 +381,8 @@ impl Job<'_> {
     #[cfg(target_arch = "x86_64")]
     #[inline]
     fn prefetch_outputs<const N: usize>(&self, b: usize, out: *mut f32) {
-        let oc = (b * OCB..(b * OCB + OCB).min(self.p.out_c)).filter(|_| b * OCB < self.p.out_c);
+        // Empty past the last block.
+        let oc = b * OCB..(b * OCB + OCB).min(self.p.out_c);
         let ox0 = self.rect.x0 + 2 * LANES * self.v0;
         let ox1 = (ox0 + N * 2 * LANES).min(self.rect.x1);
         for o in oc {
