@@ -10,7 +10,6 @@ use super::reader_args::ReaderArgs;
 use crate::fuse::{run_grid, Fuser, GridState, Method};
 use anyhow::Context;
 use clap::Args;
-use indicatif::{ProgressBar, ProgressStyle};
 use polfuse_io::format::atomic::AtomicFile;
 use polfuse_io::format::npy::NpyWriter;
 use polfuse_io::format::Recording;
@@ -129,8 +128,7 @@ pub fn run(args: &FuseArgs) -> anyhow::Result<()> {
         b"index,t_us,events,tiles_computed,tiles_total\n",
     )?;
     let mut written = resume.map_or(0, |g| g.written);
-    let bar = ProgressBar::new_spinner();
-    bar.set_style(ProgressStyle::with_template("{spinner} {msg} [{elapsed}]").expect("template"));
+    let bar = super::spinner("");
     let started = Instant::now();
     let mut rec = Recording::new(reader);
     let run = run_grid(&mut rec, &mut fuser, every, args.seconds, resume, |r, fuser, state| {

@@ -2,11 +2,9 @@
 
 use super::reader_args::ReaderArgs;
 use clap::Args;
-use indicatif::{ProgressBar, ProgressStyle};
 use polfuse_io::summary::{summarize, Summary};
 use polfuse_io::{MosaicLayout, RecordingInfo, RecordingReader};
 use std::path::PathBuf;
-use std::time::Duration;
 
 /// Arguments of `polfuse info`.
 #[derive(Debug, Args)]
@@ -24,9 +22,7 @@ pub struct InfoArgs {
 /// Runs `polfuse info`.
 pub fn run(args: &InfoArgs) -> anyhow::Result<()> {
     let mut reader: Box<dyn RecordingReader> = args.reader.open(args.file.as_deref())?;
-    let bar = ProgressBar::new_spinner();
-    bar.set_style(ProgressStyle::with_template("{spinner} {msg} [{elapsed}]").expect("static template"));
-    bar.enable_steady_tick(Duration::from_millis(200));
+    let bar = super::spinner("");
     let mut items = 0u64;
     let summary = summarize(reader.as_mut(), |s| {
         items += 1;

@@ -7,7 +7,6 @@ use super::reader_args::ReaderArgs;
 use crate::reconstruct::Reconstructor;
 use anyhow::Context;
 use clap::{Args, ValueEnum};
-use indicatif::{ProgressBar, ProgressStyle};
 use polfuse_e2p::nets::firenet::PolarizationFireNet;
 use polfuse_io::format::atomic::AtomicFile;
 use polfuse_io::format::npy::NpyWriter;
@@ -119,8 +118,7 @@ pub fn run(args: &ReconstructArgs) -> anyhow::Result<()> {
         csv_len,
         b"index,t_start_us,t_end_us,events,tiles_computed,tiles_total\n",
     )?;
-    let bar = ProgressBar::new_spinner();
-    bar.set_style(ProgressStyle::with_template("{spinner} {msg} [{elapsed}]").expect("template"));
+    let bar = super::spinner("");
     let made_before = n;
     let mut windows = match resume_at {
         Some(at) => Windows::resume(&mut rec, args.window, &at)?,
