@@ -127,7 +127,7 @@ pub struct Calibrator {
     channel: Vec<u8>,
     /// Samples offered per channel and polarity, kept or not, and the reservoir's generator.
     offered: Vec<[u64; 2]>,
-    rng: u64,
+    rng: polfuse_io::testing::XorShift,
 }
 
 impl Calibrator {
@@ -153,7 +153,7 @@ impl Calibrator {
             pairs: 0,
             channel,
             offered: vec![[0; 2]; n],
-            rng: 0x9E37_79B9_7F4A_7C15,
+            rng: polfuse_io::testing::XorShift::new(1),
         }
     }
 
@@ -225,10 +225,7 @@ impl Calibrator {
                         seen as usize
                     } else {
                         // Algorithm R: the new sample replaces a random one with probability max/seen.
-                        self.rng ^= self.rng << 13;
-                        self.rng ^= self.rng >> 7;
-                        self.rng ^= self.rng << 17;
-                        match (self.rng % (seen + 1)) as usize {
+                        match self.rng.below(seen + 1) as usize {
                             j if j < o.max_samples => j,
                             _ => continue,
                         }
