@@ -45,11 +45,8 @@ fn main() -> anyhow::Result<()> {
     let (mosaic, conv) = (MosaicLayout::E2P, StokesConvention::default());
     let p = preset(&scene, 0, g)?;
     let cfg = SimConfig {
-        dvs: p.dvs,
-        aps: p.aps,
-        seed: 0,
         truth_every_us: Some(5000),
-        ..SimConfig::default()
+        ..p.sim_config(0)
     };
     let mut thresholds = Thresholds::uniform(0.2, 0.2);
     thresholds.domain.offset = offset;

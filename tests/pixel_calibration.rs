@@ -5,7 +5,7 @@
 use polfuse_fusion::calibration::{CalibrationOptions, Calibrator};
 use polfuse_io::{MosaicLayout, SensorGeometry};
 use polfuse_sim::dvs::DvsArray;
-use polfuse_sim::{preset, SimConfig, Simulator};
+use polfuse_sim::{preset, Simulator};
 
 fn correlation(a: &[f64], b: &[f64]) -> f64 {
     let n = a.len() as f64;
@@ -21,12 +21,7 @@ fn per_pixel_map_follows_the_simulated_mismatch() {
     let g = SensorGeometry::DAVIS346;
     let p = preset("fast-motion", 0, g).unwrap();
     let dvs = p.dvs;
-    let cfg = SimConfig {
-        dvs: p.dvs,
-        aps: p.aps,
-        seed: 0,
-        ..SimConfig::default()
-    };
+    let cfg = p.sim_config(0);
     let opts = CalibrationOptions {
         per_pixel: true,
         ..Default::default()

@@ -57,12 +57,9 @@ pub fn run(args: &SimulateArgs) -> anyhow::Result<()> {
     let g = SensorGeometry::DAVIS346;
     let p = preset(&args.scene, args.seed, g)?;
     let cfg = SimConfig {
-        dvs: p.dvs,
-        aps: p.aps,
-        seed: args.seed,
         extinction_ratio: args.extinction_ratio,
         truth_every_us: args.truth_every_ms.map(|ms| (ms * 1000.0).round() as i64),
-        ..SimConfig::default()
+        ..p.sim_config(args.seed)
     };
     let end = (args.seconds * 1e6).round() as i64;
     let mut sim = Simulator::new(p.scene.as_ref(), cfg)?;

@@ -101,12 +101,7 @@ pub fn calibrate(
 ) -> anyhow::Result<(Thresholds, Calibration)> {
     let g = polfuse_io::SensorGeometry::DAVIS346;
     let p = preset(scene, seed, g)?;
-    let cfg = SimConfig {
-        dvs: p.dvs,
-        aps: p.aps,
-        seed,
-        ..SimConfig::default()
-    };
+    let cfg = p.sim_config(seed);
     let mut cal = Calibrator::new(g, polfuse_io::MosaicLayout::E2P, opts);
     let mut sim = Simulator::new(p.scene.as_ref(), cfg)?;
     sim.run((seconds * 1e6).round() as i64, &mut |item| {
@@ -170,11 +165,8 @@ pub fn run_preset(
     let g = polfuse_io::SensorGeometry::DAVIS346;
     let scene = p.name.clone();
     let cfg = SimConfig {
-        dvs: p.dvs,
-        aps: p.aps,
-        seed,
         truth_every_us: Some(truth_every_us),
-        ..SimConfig::default()
+        ..p.sim_config(seed)
     };
     let mut sim = Simulator::new(p.scene.as_ref(), cfg)?;
     let every = network.as_ref().map(|n| n.every_us);

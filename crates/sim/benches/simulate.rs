@@ -4,7 +4,7 @@
 //! `cargo bench -p polfuse-sim --bench simulate [-- SECONDS]`
 
 use polfuse_io::{Item, SensorGeometry};
-use polfuse_sim::{preset, SimConfig, Simulator, PRESETS};
+use polfuse_sim::{preset, Simulator, PRESETS};
 use std::time::Instant;
 
 fn main() {
@@ -20,11 +20,7 @@ fn main() {
     );
     for (name, _) in PRESETS {
         let p = preset(name, 0, g).unwrap();
-        let cfg = SimConfig {
-            dvs: p.dvs,
-            aps: p.aps,
-            ..SimConfig::default()
-        };
+        let cfg = p.sim_config(0);
         let mut sim = Simulator::new(p.scene.as_ref(), cfg).unwrap();
         let mut events = 0u64;
         let t = Instant::now();

@@ -20,6 +20,18 @@ pub struct Preset {
     pub aps: ApsConfig,
 }
 
+impl Preset {
+    /// The simulator settings this preset is meant to be seen with, for sensor `seed` (the rest default).
+    pub fn sim_config(&self, seed: u64) -> crate::SimConfig {
+        crate::SimConfig {
+            dvs: self.dvs,
+            aps: self.aps,
+            seed,
+            ..crate::SimConfig::default()
+        }
+    }
+}
+
 /// Names and one-line descriptions of the procedural presets.
 pub const PRESETS: &[(&str, &str)] = &[
     ("static", "camera and scene still: only sensor noise changes"),
