@@ -121,19 +121,10 @@ pub fn run(args: &EvalArgs) -> anyhow::Result<()> {
             row("frames", r.frames);
             if let Some(c) = &r.calibration {
                 // The channel values in use; `*` marks a channel left at the default (too few samples).
-                let show = |pick: fn(&polfuse_fusion::calibration::ChannelCalibration) -> bool, k: usize, v: f64| {
-                    format!(
-                        "{v:.4}{}",
-                        if pick(&c.channels[k.min(c.channels.len() - 1)]) {
-                            ""
-                        } else {
-                            "*"
-                        }
-                    )
-                };
-                let t = &filter.thresholds.channels;
-                let on: Vec<String> = (0..4).map(|k| show(|ch| ch.on.is_some(), k, t[k].on)).collect();
-                let off: Vec<String> = (0..4).map(|k| show(|ch| ch.off.is_some(), k, t[k].off)).collect();
+                let mark = |calibrated: bool, v: f64| format!("{v:.4}{}", if calibrated { "" } else { "*" });
+                let chans = c.channels.iter().zip(&filter.thresholds.channels);
+                let on: Vec<String> = chans.clone().map(|(ch, t)| mark(ch.on.is_some(), t.on)).collect();
+                let off: Vec<String> = chans.map(|(ch, t)| mark(ch.off.is_some(), t.off)).collect();
                 let starred = on.iter().chain(&off).any(|v| v.ends_with('*'));
                 println!(
                     "(thresholds calibrated on the simulated frames and events{}: ON {} OFF {}{})",
