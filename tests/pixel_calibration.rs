@@ -128,6 +128,9 @@ fn truth_eval(thresholds: &str) -> serde_json::Value {
             "--seconds",
             "0.3",
             "--json",
+            // The deadband hides much of what wrong thresholds do to DoLP; this measures the thresholds.
+            "--polarization-deadband",
+            "0",
         ])
         .args(["--thresholds", thresholds])
         .output()

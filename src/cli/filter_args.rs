@@ -23,6 +23,11 @@ pub struct FilterArgs {
     /// Offset of the log domain ln(DN₈ + offset) − ln(exposure_ms).
     #[arg(long, default_value_t = 10.0)]
     pub log_offset: f64,
+    /// Deadband of the polarization readout, in contrast thresholds: a macro-pixel's event-driven
+    /// change of polarization smaller than this is read as quantisation noise and the frames'
+    /// polarization holds (0: off).
+    #[arg(long, default_value_t = 1.0, value_name = "K")]
+    pub polarization_deadband: f64,
 }
 
 impl FilterArgs {
@@ -61,6 +66,7 @@ impl FilterArgs {
             adaptive: (!self.no_adaptive_gain).then(AdaptiveGain::default),
             thresholds,
             mosaic,
+            polarization_deadband: self.polarization_deadband,
             ..CfConfig::default()
         };
         Ok((config, auto))

@@ -6,14 +6,15 @@ use crate::complementary_filter::ComplementaryFilter;
 use crate::error::{Error, Result};
 use polfuse_io::{Frame, MosaicLayout, PolarizationImage, SensorGeometry, StokesConvention};
 
-/// Polarization of the filter's estimate at time `t`; `scratch` is reused between calls.
+/// Polarization of the filter's estimate at time `t`, with the polarization deadband of its settings
+/// ([`ComplementaryFilter::readout_linear_deadband`]); `scratch` is reused between calls.
 pub fn filter_polarization(
     cf: &ComplementaryFilter,
     t: i64,
     convention: StokesConvention,
     scratch: &mut Vec<f32>,
 ) -> Result<PolarizationImage> {
-    cf.readout_linear_scaled(t, 1.0 / 255.0, scratch)?;
+    cf.readout_linear_deadband(t, 1.0 / 255.0, scratch)?;
     mosaic_polarization(scratch, cf.geometry(), cf.config().mosaic, convention)
 }
 

@@ -121,21 +121,30 @@ impl Readout {
 }
 
 /// A frame entering every pixel: propagate with the old L^F (or start at the new one on the first
-/// frame), then swap in the new L^F and α from the per-value tables.
+/// frame), then swap in the new L^F and α from the per-value tables. The frame part of the estimate
+/// (the anchor) is propagated the same way from the previous frame's time.
 pub(super) struct FrameSwap<'a> {
     pub(super) t: i64,
+    pub(super) t_previous: i64,
     pub(super) first: bool,
     pub(super) log: &'a [f32],
     pub(super) alpha: &'a [f32],
 }
 
 impl FrameSwap<'_> {
-    pub(super) fn run(&self, clock: &mut [Clock], level: &mut [Level], samples: &[u16]) {
+    pub(super) fn run(&self, clock: &mut [Clock], level: &mut [Level], anchor: &mut [f32], samples: &[u16]) {
         let top = self.log.len() - 1;
-        for ((c, p), &v) in clock.iter_mut().zip(level.iter_mut()).zip(samples) {
+        let dt = self.t.saturating_sub(self.t_previous).max(0) as f64;
+        for (((c, p), a), &v) in clock.iter_mut().zip(level.iter_mut()).zip(anchor).zip(samples) {
             let v = (v as usize).min(top);
             let new = self.log[v];
             p.l = if self.first { new as f64 } else { c.toward(p.l, self.t) };
+            *a = if self.first {
+                new
+            } else {
+                let beta = decay(c.alpha as f64 * dt);
+                (beta * *a as f64 + (1.0 - beta) * c.lf as f64) as f32
+            };
             c.t_last = self.t;
             c.lf = new;
             c.alpha = self.alpha[v];

@@ -17,6 +17,7 @@ use polfuse_io::format::snapshot::{SnapshotReader, SnapshotWriter};
 use polfuse_io::{EventBatch, Frame, MosaicLayout, SensorGeometry};
 use std::f64::consts::PI;
 
+mod deadband;
 mod kernels;
 
 pub use kernels::{decay, exp_fast};
@@ -71,6 +72,10 @@ pub struct CfConfig {
     pub mosaic: MosaicLayout,
     /// Below this |L̂ − L^F| a pixel counts as settled and leaves the incremental readout.
     pub settle_tolerance: f64,
+    /// The polarization readout's deadband, in contrast thresholds (0: off): a macro-pixel's
+    /// event-driven change of polarization smaller than this is taken as quantisation noise (see
+    /// [`ComplementaryFilter::readout_linear_deadband`]).
+    pub polarization_deadband: f64,
 }
 
 impl Default for CfConfig {
@@ -81,6 +86,7 @@ impl Default for CfConfig {
             thresholds: Thresholds::default(),
             mosaic: MosaicLayout::E2P,
             settle_tolerance: 1e-6,
+            polarization_deadband: 1.0,
         }
     }
 }
@@ -157,6 +163,12 @@ pub struct ComplementaryFilter {
     has_frame: bool,
     /// The log and α tables of the latest frame, kept for the next.
     frame_luts: (Vec<f32>, Vec<f32>),
+    /// Per pixel, the frame part of L̂ at the latest frame: what the estimate would be had no event
+    /// come since the first frame. The filter is linear, so L̂ minus this part carried to any time is
+    /// the events' part, which the polarization deadband acts on.
+    anchor: Vec<f32>,
+    /// Time of the latest frame, µs.
+    t_frame: i64,
     /// Pixels still settling after the last frame or readout (deduplicated).
     active: Vec<u32>,
     is_active: Vec<bool>,
@@ -175,6 +187,12 @@ impl ComplementaryFilter {
             return Err(Error::Setting(format!(
                 "alpha {} rad/s must be finite and >= 0",
                 config.alpha_rad_s
+            )));
+        }
+        if !(config.polarization_deadband.is_finite() && config.polarization_deadband >= 0.0) {
+            return Err(Error::Setting(format!(
+                "polarization deadband {} must be finite and >= 0",
+                config.polarization_deadband
             )));
         }
         config.thresholds.validate(geometry)?;
@@ -202,6 +220,8 @@ impl ComplementaryFilter {
             exposure_term: 0.0,
             has_frame: false,
             frame_luts: (Vec::new(), Vec::new()),
+            anchor: vec![0.0; geometry.pixels()],
+            t_frame: 0,
             active: Vec::new(),
             is_active: vec![false; geometry.pixels()],
             touched: Vec::new(),
@@ -368,11 +388,13 @@ impl ComplementaryFilter {
         }));
         let swap = FrameSwap {
             t,
+            t_previous: self.t_frame,
             first: !self.has_frame,
             log: &log,
             alpha: &gain_lut,
         };
-        swap.run(&mut self.clock, &mut self.level, &frame.pixels);
+        swap.run(&mut self.clock, &mut self.level, &mut self.anchor, &frame.pixels);
+        self.t_frame = t;
         self.frame_luts = (log, gain_lut);
         self.has_frame = true;
         self.t_latest = t;
@@ -392,6 +414,8 @@ impl ComplementaryFilter {
         w.f32s(&self.clock.iter().map(|c| c.alpha).collect::<Vec<_>>());
         w.f32s(&self.level.iter().map(|p| p.step[1]).collect::<Vec<_>>());
         w.f32s(&self.level.iter().map(|p| -p.step[0]).collect::<Vec<_>>());
+        w.f32s(&self.anchor);
+        w.i64(self.t_frame);
         w.i64(self.t_latest);
         w.f64(self.exposure_term);
         w.bool(self.has_frame);
@@ -405,7 +429,7 @@ impl ComplementaryFilter {
         r.expect_len("filter pixels", n, self.clock.len())?;
         let l = r.f64s()?;
         let t = r.i64s()?;
-        let f32s: Vec<Vec<f32>> = (0..4).map(|_| r.f32s()).collect::<polfuse_io::Result<_>>()?;
+        let f32s: Vec<Vec<f32>> = (0..5).map(|_| r.f32s()).collect::<polfuse_io::Result<_>>()?;
         for v in [l.len(), t.len()].into_iter().chain(f32s.iter().map(|v| v.len())) {
             r.expect_len("filter pixels", v, n)?;
         }
@@ -420,6 +444,8 @@ impl ComplementaryFilter {
                 step: [-f32s[3][k], f32s[2][k]],
             };
         }
+        self.anchor.copy_from_slice(&f32s[4]);
+        self.t_frame = r.i64()?;
         self.t_latest = r.i64()?;
         self.exposure_term = r.f64()?;
         self.has_frame = r.bool()?;

@@ -6,7 +6,7 @@
 use crate::error::{Error, Position, Result};
 use std::path::{Path, PathBuf};
 
-const MAGIC: &[u8; 16] = b"polfuse-snap-v1\n";
+const MAGIC: &[u8; 16] = b"polfuse-snap-v2\n";
 
 /// Builds a snapshot in memory.
 #[derive(Debug, Default)]
@@ -86,7 +86,7 @@ impl<'a> SnapshotReader<'a> {
             return Err(Error::corrupt(
                 path,
                 Position::Byte(0),
-                "a polfuse snapshot (version 1)",
+                "a polfuse snapshot (version 2)",
                 format!("{:?}", String::from_utf8_lossy(&bytes[..bytes.len().min(16)])),
             ));
         }
