@@ -234,23 +234,35 @@ fn main() {
         "  frame update 346x260: {:.0} µs (incl. the frame copy)",
         per_frame * 1e6
     );
-    // A polarization readout of the whole sensor, against the same readout pixel by pixel through
-    // log_at and LogDomain::dn8_of (libm exp), each followed by the same macro-pixel Stokes step.
+    // A polarization readout of the whole sensor (with the default deadband, and without it), against
+    // the readout without it pixel by pixel through log_at and LogDomain::dn8_of (libm exp), each
+    // followed by the same macro-pixel Stokes step.
     let mut head = cases[0].1.clone();
     let head = head.split_first(200_000);
-    let mut cf = ComplementaryFilter::new(g, CfConfig::default()).unwrap();
-    cf.frame(&Frame {
-        timestamp_us: head.t[0] - 1,
-        ..frame.clone()
-    })
-    .unwrap();
-    cf.events(&head).unwrap();
+    let primed = |deadband: f64| {
+        let cfg = CfConfig {
+            polarization_deadband: deadband,
+            ..CfConfig::default()
+        };
+        let mut cf = ComplementaryFilter::new(g, cfg).unwrap();
+        cf.frame(&Frame {
+            timestamp_us: head.t[0] - 1,
+            ..frame.clone()
+        })
+        .unwrap();
+        cf.events(&head).unwrap();
+        cf
+    };
+    let (cf, plain) = (primed(CfConfig::default().polarization_deadband), primed(0.0));
     let t = cf.time_us() + 10_000;
     let conv = polfuse_io::StokesConvention::E2p;
     let mut scratch = Vec::new();
-    let ours = time_best(&mut || {
-        black_box(polfuse_fusion::polarization_readout::filter_polarization(&cf, t, conv, &mut scratch).unwrap());
-    });
+    let mut readout = |cf: &ComplementaryFilter| {
+        time_best(&mut || {
+            black_box(polfuse_fusion::polarization_readout::filter_polarization(cf, t, conv, &mut scratch).unwrap());
+        })
+    };
+    let (ours, without) = (readout(&cf), readout(&plain));
     let domain = cf.config().thresholds.domain;
     let naive = time_best(&mut || {
         let lin: Vec<f32> = (0..g.pixels())
@@ -259,9 +271,11 @@ fn main() {
         black_box(polfuse_io::PolarizationImage::from_mosaic(&lin, g, MosaicLayout::E2P, conv).unwrap());
     });
     println!(
-        "  polarization readout 346x260: {:.0} µs, per pixel with libm {:.0} µs, time ratio {:.2}",
+        "  polarization readout 346x260: {:.0} µs with the deadband, {:.0} µs without, per pixel with libm (without) {:.0} µs; time ratios {:.2} and {:.2}",
         ours * 1e6,
+        without * 1e6,
         naive * 1e6,
-        ours / naive
+        ours / naive,
+        without / naive
     );
 }

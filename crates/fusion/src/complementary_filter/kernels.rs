@@ -135,6 +135,7 @@ impl FrameSwap<'_> {
     pub(super) fn run(&self, clock: &mut [Clock], level: &mut [Level], anchor: &mut [f32], samples: &[u16]) {
         let top = self.log.len() - 1;
         let dt = self.t.saturating_sub(self.t_previous).max(0) as f64;
+        let mut memo = (f32::NAN, 0.0);
         for (((c, p), a), &v) in clock.iter_mut().zip(level.iter_mut()).zip(anchor).zip(samples) {
             let v = (v as usize).min(top);
             let new = self.log[v];
@@ -142,8 +143,12 @@ impl FrameSwap<'_> {
             *a = if self.first {
                 new
             } else {
-                let beta = decay(c.alpha as f64 * dt);
-                (beta * *a as f64 + (1.0 - beta) * c.lf as f64) as f32
+                // Most pixels hold the same α (all but those near the ends of the range under the
+                // adaptive gain), so the decay over the frame interval is mostly the one just computed.
+                if c.alpha != memo.0 {
+                    memo = (c.alpha, decay(c.alpha as f64 * dt));
+                }
+                (memo.1 * *a as f64 + (1.0 - memo.1) * c.lf as f64) as f32
             };
             c.t_last = self.t;
             c.lf = new;
