@@ -1,5 +1,5 @@
 //! Which sensor imperfection costs the complementary filter how much: one preset scored against exact
-//! truth (`polfuse eval --protocol truth`, nominal thresholds) with the simulator's DVS model as it is,
+//! truth (`polfuse eval --protocol truth`, nominal thresholds, no polarization deadband) with the simulator's DVS model as it is,
 //! ideal, and with one imperfection removed at a time; and the sensor as it is with each pixel's own
 //! thresholds given to the filter (what a perfect per-pixel calibration could give).
 //!
@@ -40,8 +40,11 @@ fn main() -> anyhow::Result<()> {
                 })
                 .collect();
         }
+        // The filter's own estimate: the readout's polarization deadband would hide part of what each
+        // imperfection costs.
         let cf = CfConfig {
             thresholds,
+            polarization_deadband: 0.0,
             ..CfConfig::default()
         };
         let r = run_preset(p, seconds, 0, &cf, 5000, None)?;

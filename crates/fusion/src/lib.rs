@@ -5,7 +5,8 @@ event-driven estimate (E2P) with a frame-anchored one.
 
 Main types:
 - [`ComplementaryFilter`] with [`CfConfig`] and [`AdaptiveGain`]: exact asynchronous per-event update,
-  frames entered at mid-exposure, full and incremental readouts.
+  frames entered at mid-exposure, full and incremental readouts, and the polarization readout's
+  deadband on the events' part of each macro-pixel's polarization.
 - [`LogDomain`]: frame samples to log irradiance (ln(DN₈ + offset) − ln(exposure_ms)) and back.
 - [`Thresholds`]: ON/OFF contrast thresholds per polarizer channel or per pixel, and their JSON file.
 - [`calibration::Calibrator`]: threshold estimation per channel from frame pairs and events, and

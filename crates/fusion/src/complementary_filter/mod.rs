@@ -6,7 +6,9 @@
 //! at its exposure midpoint in the paper's order: events up to it first, then every pixel is propagated
 //! with the old L^F, then L^F is replaced by the new log frame (L̂ does not jump) and α(p) recomputed from
 //! the adaptive gain. The first frame initialises L̂ = L^F. With no frames (the events-only high-pass
-//! variant) L^F stays 0 and α is the high-pass cutoff.
+//! variant) L^F stays 0 and α is the high-pass cutoff. Beside L̂ each pixel carries its frame part (the
+//! same ODE without events, updated only at frames), which the polarization readout's deadband needs
+//! (`deadband.rs`).
 //!
 //! Time is integer µs; L̂ is kept in f64 so that hours of pure integration do not drift. Time going
 //! backwards is an error, never a silent reset.
