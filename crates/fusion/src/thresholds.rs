@@ -47,10 +47,11 @@ impl Thresholds {
 
     /// Checks that every value is finite and positive, and the map size.
     pub fn validate(&self, geometry: SensorGeometry) -> Result<()> {
-        let bad = |v: f64| !(v.is_finite() && v > 0.0);
+        // The filter holds its steps in f32: a value that is 0 or infinite there is no threshold.
+        let bad = |v: f64| !((v as f32).is_finite() && v as f32 > 0.0);
         if self.channels.iter().any(|c| bad(c.on) || bad(c.off)) {
             return Err(Error::Setting(format!(
-                "thresholds must be finite and positive: {:?}",
+                "thresholds must be finite and positive (in f32): {:?}",
                 self.channels
             )));
         }

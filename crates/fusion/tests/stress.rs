@@ -1,6 +1,7 @@
 //! Numerical stress tests of the complementary filter: extreme frames, a million events on one pixel,
 //! gaps of hours, time going backwards, thresholds near zero, and property tests that intensity, AoLP
-//! and DoLP stay finite with DoLP in [0, 1].
+//! and DoLP stay finite with DoLP in [0, 1], with and without the polarization deadband, between
+//! frames and right after one.
 
 use polfuse_fusion::polarization_readout::{filter_polarization, frame_polarization};
 use polfuse_fusion::{CfConfig, ComplementaryFilter, Error, Thresholds};
@@ -183,7 +184,7 @@ fn thresholds_near_zero_and_invalid_ones() {
         .collect();
     cf.events(&b).unwrap();
     assert_sane(&cf, 20_000);
-    for bad in [0.0, -0.1, f64::NAN, f64::INFINITY] {
+    for bad in [0.0, -0.1, f64::NAN, f64::INFINITY, 1e39, 1e-50] {
         let cfg = CfConfig {
             thresholds: Thresholds::uniform(bad, 0.2),
             ..Default::default()
@@ -198,6 +199,13 @@ fn thresholds_near_zero_and_invalid_ones() {
         }
     )
     .is_err());
+    for bad in [-1.0, f64::NAN, f64::INFINITY] {
+        let cfg = CfConfig {
+            polarization_deadband: bad,
+            ..Default::default()
+        };
+        assert!(ComplementaryFilter::new(G, cfg).is_err(), "deadband {bad}");
+    }
 }
 
 proptest! {
@@ -207,15 +215,23 @@ proptest! {
         dn in prop::collection::vec(0u16..=255, 48),
         dn2 in prop::collection::vec(0u16..=255, 48),
         ev in prop::collection::vec((0u16..8, 0u16..6, any::<bool>(), 0i64..5_000_000), 0..400),
-        c in 0.001f64..2.0, alpha in 0.0f64..1000.0, adaptive in any::<bool>()) {
-        let cfg = CfConfig { alpha_rad_s: alpha, adaptive: adaptive.then(Default::default), thresholds: Thresholds::uniform(c, c * 0.7), ..Default::default() };
+        c in 0.001f64..2.0, alpha in 0.0f64..1000.0, adaptive in any::<bool>(), deadband in 0.0f64..4.0) {
+        let cfg = CfConfig {
+            alpha_rad_s: alpha,
+            adaptive: adaptive.then(Default::default),
+            thresholds: Thresholds::uniform(c, c * 0.7),
+            polarization_deadband: deadband,
+            ..Default::default()
+        };
         let mut cf = filter(cfg);
         cf.frame(&Frame::new(8, 6, 8, 0, 1000, dn).unwrap()).unwrap();
         let mut ev = ev;
         ev.sort_by_key(|e| e.3);
         let b: EventBatch = ev.iter().map(|&(x, y, p, t)| Event { t: 1000 + t, x, y, polarity: p }).collect();
         cf.events(&b).unwrap();
+        assert_sane(&cf, 5_500_000);
         cf.frame(&Frame::new(8, 6, 8, 6_000_000, 6_001_000, dn2).unwrap()).unwrap();
+        assert_sane(&cf, 6_000_500);
         assert_sane(&cf, 7_000_000);
     }
 }

@@ -117,7 +117,8 @@ impl Deadband<'_> {
                 let common = (e[0] + e[1] + e[2] + e[3]) / 4.0;
                 let diff = e.map(|x| x - common);
                 let norm = diff.iter().map(|d| d * d).sum::<f64>().sqrt();
-                let keep = if norm > tau { (norm - tau) / norm } else { 0.0 };
+                // 1 − τ/‖d‖ rather than (‖d‖ − τ)/‖d‖, which would be NaN for an infinite length.
+                let keep = if norm > tau { 1.0 - tau / norm } else { 0.0 };
                 for (&q, d) in px.iter().zip(diff) {
                     frame_part[q] += common + keep * d;
                 }
