@@ -65,6 +65,10 @@ const FAST: [&str; 4] = ["--thresholds", "auto", "--alpha", "20"];
 fn filter_beats_frames_in_fast_motion() {
     let v = eval_with("fast-motion", &FAST);
     assert!(v["samples"].as_u64().unwrap() > 50);
+    // The result records the settings that produced it.
+    assert_eq!(v["filter"]["alpha_rad_s"].as_f64(), Some(20.0), "{v}");
+    assert_eq!(v["filter"]["polarization_deadband"].as_f64(), Some(1.0), "{v}");
+    assert!(v["calibration"].is_object(), "{v}");
     for k in KEYS {
         assert!(metric(&v, "cf", k) < metric(&v, "frames", k), "{k}: {v}");
     }

@@ -119,6 +119,18 @@ pub fn run(args: &EvalArgs) -> anyhow::Result<()> {
             };
             row("cf", r.cf);
             row("frames", r.frames);
+            let f = &r.filter;
+            println!(
+                "(filter: α {:.3} rad/s{}, polarization deadband {}{})",
+                f.alpha_rad_s,
+                if f.adaptive_gain { " with the adaptive gain" } else { "" },
+                f.polarization_deadband,
+                if r.calibration.is_some() {
+                    String::new()
+                } else {
+                    format!(", thresholds ON {:?} OFF {:?}", f.thresholds_on, f.thresholds_off)
+                }
+            );
             if let Some(c) = &r.calibration {
                 // The channel values in use; `*` marks a channel left at the default (too few samples).
                 let mark = |calibrated: bool, v: f64| format!("{v:.4}{}", if calibrated { "" } else { "*" });

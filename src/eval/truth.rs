@@ -30,6 +30,8 @@ pub struct TruthResult {
     pub seed: u64,
     pub samples: usize,
     pub events: u64,
+    /// The filter's settings, so that a result says what produced it.
+    pub filter: FilterSettings,
     pub cf: Errors,
     pub frames: Errors,
     /// Compute time per second of recording, ms, of each method scored (the arbiter's includes the
@@ -42,6 +44,35 @@ pub struct TruthResult {
     /// The calibration the filter's thresholds came from, when they were calibrated ([`calibrate`]).
     #[serde(skip_serializing_if = "Option::is_none")]
     pub calibration: Option<Calibration>,
+}
+
+/// What a truth result records of the filter's settings.
+#[derive(Debug, Clone, Serialize)]
+pub struct FilterSettings {
+    pub alpha_rad_s: f64,
+    pub adaptive_gain: bool,
+    /// The channels' ON and OFF thresholds, in the log domain of `log_offset`.
+    pub thresholds_on: [f64; 4],
+    pub thresholds_off: [f64; 4],
+    /// Whether every pixel has its own pair (a calibration map).
+    pub per_pixel_thresholds: bool,
+    pub log_offset: f64,
+    /// In contrast thresholds; 0 is off.
+    pub polarization_deadband: f64,
+}
+
+impl From<&CfConfig> for FilterSettings {
+    fn from(c: &CfConfig) -> Self {
+        Self {
+            alpha_rad_s: c.alpha_rad_s,
+            adaptive_gain: c.adaptive.is_some(),
+            thresholds_on: c.thresholds.channels.map(|t| t.on),
+            thresholds_off: c.thresholds.channels.map(|t| t.off),
+            per_pixel_thresholds: !c.thresholds.per_pixel.is_empty(),
+            log_offset: c.thresholds.domain.offset,
+            polarization_deadband: c.polarization_deadband,
+        }
+    }
 }
 
 /// The scores at the network's steps.
@@ -244,6 +275,7 @@ pub fn run_preset(
         seed,
         samples,
         events,
+        filter: filter.into(),
         frames: all[0].mean(),
         cf: all[1].mean(),
         compute_ms_per_s,
