@@ -1,6 +1,7 @@
 //! The complementary filter on the real DAVIS346 street recording, with the held-out-frame protocol of
 //! cf.md, through the command line: default and calibrated settings beat the zero-order hold by the
-//! required margin, and the reference setting reproduces the verified numbers of cf.md.
+//! required margin, so does the fast-motion setting of `tests/cf_sim.rs`, and the reference setting
+//! reproduces the verified numbers of cf.md.
 
 use std::path::PathBuf;
 use std::process::Command;
@@ -52,6 +53,17 @@ fn calibrated_settings_beat_the_zero_order_hold() {
     assert!(v["ratio"].as_f64().unwrap() < 0.6, "{v}");
     let on = v["thresholds_on"][0].as_f64().unwrap();
     assert!((0.2..0.4).contains(&on), "calibrated ON threshold {on}");
+}
+
+/// The setting under which the filter also beats the frames in simulated fast motion
+/// (`tests/cf_sim.rs`): one setting meets every criterion.
+#[test]
+fn the_fast_motion_setting_beats_the_zero_order_hold() {
+    let Some(v) = eval(&["--thresholds", "auto", "--alpha", "15"]) else {
+        return;
+    };
+    assert!(v["ratio"].as_f64().unwrap() < 0.6, "{v}");
+    assert_eq!(v["alpha_rad_s"].as_f64(), Some(15.0), "{v}");
 }
 
 #[test]

@@ -2,7 +2,7 @@
 //! `polfuse eval --protocol truth`. With the simulator's nominal contrast threshold (0.2) and the
 //! default crossover: on the HDR preset it beats the frame-only baseline on intensity, AoLP and DoLP;
 //! on the static preset it is no worse than the frames. With thresholds calibrated on the simulated
-//! frames and events and a crossover for fast motion (α = 20 rad/s), it beats the frames on all three
+//! frames and events and a crossover for fast motion (α = 15 rad/s), it beats the frames on all three
 //! in fast motion, and still on HDR and static.
 
 use std::process::Command;
@@ -59,14 +59,15 @@ fn filter_is_no_worse_than_frames_on_a_static_scene() {
 
 /// The fast-motion settings: calibrated thresholds (`auto`: from the simulated frames and events, never
 /// the truth) and a crossover that follows the motion; the polarization deadband is on by default.
-const FAST: [&str; 4] = ["--thresholds", "auto", "--alpha", "20"];
+/// The same settings meet the real-data criterion (`tests/cf_real.rs`).
+const FAST: [&str; 4] = ["--thresholds", "auto", "--alpha", "15"];
 
 #[test]
 fn filter_beats_frames_in_fast_motion() {
     let v = eval_with("fast-motion", &FAST);
     assert!(v["samples"].as_u64().unwrap() > 50);
     // The result records the settings that produced it.
-    assert_eq!(v["filter"]["alpha_rad_s"].as_f64(), Some(20.0), "{v}");
+    assert_eq!(v["filter"]["alpha_rad_s"].as_f64(), Some(15.0), "{v}");
     assert_eq!(v["filter"]["polarization_deadband"].as_f64(), Some(1.0), "{v}");
     assert!(v["calibration"].is_object(), "{v}");
     for k in KEYS {
