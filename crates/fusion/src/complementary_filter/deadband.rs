@@ -123,6 +123,12 @@ impl Deadband<'_> {
                     frame_part[q] += common + keep * d;
                 }
             }
+            if w % 2 == 1 {
+                // The last column belongs to no macro-pixel: its estimate is the whole of L̂.
+                for q in [w - 1, n - 1] {
+                    frame_part[q] += events_part[q];
+                }
+            }
             for (o, &l) in out[base..base + n].iter_mut().zip(&frame_part) {
                 *o = ((exp_fast(l + self.exposure) - self.offset).max(0.0) * self.scale) as f32;
             }
@@ -246,6 +252,26 @@ mod tests {
                 assert!(held[0] > held[1] && held[1] == held[2], "{held:?}");
             }
         }
+    }
+
+    /// A sensor of odd width and height: the last column and row belong to no macro-pixel and read as
+    /// without the deadband, events included.
+    #[test]
+    fn pixels_outside_the_macro_pixels_read_as_without_the_deadband() {
+        let g = SensorGeometry { width: 5, height: 3 };
+        let mut cf = filter(g, 6.0, false, 1.0, 0.2, 0.2);
+        cf.frame(&Frame::new(5, 3, 8, 0, 10, vec![120; 15]).unwrap()).unwrap();
+        cf.events(&events(10, &[(4, 0), (4, 1), (4, 1), (0, 2), (2, 2), (4, 2), (0, 0)]))
+            .unwrap();
+        let (plain, held) = both(&cf, 20);
+        for q in [4, 9, 10, 11, 12, 13, 14] {
+            assert!((plain[q] - held[q]).abs() < 1e-4, "pixel {q}: {plain:?} vs {held:?}");
+        }
+        // Inside, the one event at (0, 0) is a change of polarization under the deadband: held.
+        assert!(
+            (held[0] - held[1]).abs() < 1e-4 && plain[0] > plain[1] + 1.0,
+            "{plain:?} vs {held:?}"
+        );
     }
 
     /// Where the frame is clipped the adaptive gain trusts it less, and the deadband narrows in the same
