@@ -9,7 +9,7 @@
 //! w = 1 − e^(−a / (a₀·max(q, 0.05))),
 //!
 //! where a is the macro-pixel's recent event activity (events in its 2×2 pixels, each decaying with the
-//! time constant `memory_us`: O(1) per event, nothing per idle pixel), a₀ is `events_scale`, and q ∈ [0,1]
+//! time constant `memory_us`: O(1) per event, nothing per idle pixel), a₀ is `events_scale`, and q ∈ \[0, 1\]
 //! is the frame quality: 1 for well-exposed pixels, falling linearly to 0 within `exposure_margin` of
 //! saturation (of the brightest of the four channels) or of black (of their mean: a single dark channel
 //! is what a strongly polarized region looks like, not a bad exposure). Static regions (a = 0) always

@@ -1,5 +1,5 @@
 //! 2-D convolution (cross-correlation, as `nn.Conv2d`), with stride and asymmetric zero padding
-//! (left, right, top, bottom), as im2col + `gemm`: out[o, p] = bias[o] + Σ_k W[o, k]·col[k, p].
+//! (left, right, top, bottom), as im2col + `gemm`: `out[o, p] = bias[o] + Σ_k W[o, k]·col[k, p]`.
 //! 1x1 stride-1 convolutions skip im2col; larger stride-1 kernels run the direct AVX-512 kernel of
 //! `direct` where the CPU has it.
 

@@ -5,7 +5,7 @@
 //! (oy, ox) then reads input (oy + ky, ox + kx) of that buffer with no bounds test, so a vector of 16
 //! outputs along a row is one unaligned load per (channel, ky, kx). The micro-kernel holds up to 3 such
 //! vectors for 8 output channels in 24 accumulators and multiplies each loaded vector with 8 broadcast
-//! weights, from weights packed as [block][in channel][ky][kx][8]. The last vector of a row is stored
+//! weights, from weights packed as `[block][in channel][ky][kx][8]`. The last vector of a row is stored
 //! masked; a residual tensor and an activation are applied on the way out. Work is split over groups of
 //! output vectors with rayon.
 //!

@@ -233,7 +233,7 @@ pub struct Builder {
 }
 
 impl Builder {
-    /// Starts a buffer with its identifier; the root offset is patched by [`Builder::set_root`].
+    /// Starts a buffer with its identifier; the root offset is patched by [`Builder::finish`].
     pub fn new(size_prefixed: bool, identifier: &[u8; 4], capacity: usize) -> Self {
         let mut buf = Vec::with_capacity(capacity + 64);
         if size_prefixed {
