@@ -1,7 +1,10 @@
 //! Scoring against exact ground truth on simulated data: the complementary filter and the frame-only
 //! baseline (polarization of the latest frame) are compared with the simulator's truth every
 //! `truth_every_us` after the first frame (not at the extra samples the simulator gives at frame times,
-//! where the frames would be favoured); with a network, E2P and the
+//! where the frames would be favoured). The grid itself knows nothing of the frames, but on the presets
+//! (frames at 20 + 40k ms) the default 5 ms grid includes every frame time, 1 sample in 8, where the
+//! frame baseline holds a fresh frame that the filter has not yet absorbed; this favours the frames a
+//! little and is kept so that figures stay comparable. With a network, E2P and the
 //! arbiter are scored at the samples where E2P steps, beside the filter and the frames at those samples. Metrics follow `metrics.md`:
 //! intensity as mean |ln(I + 1/255) − ln(I_gt + 1/255)| (full-scale units, robust across HDR), AoLP as the
 //! DoLP-weighted circular π-periodic mean absolute error in degrees, DoLP as mean absolute error.
