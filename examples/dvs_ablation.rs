@@ -1,7 +1,8 @@
 //! Which sensor imperfection costs the complementary filter how much: one preset scored against exact
-//! truth (`polfuse eval --protocol truth`, nominal thresholds, no polarization deadband) with the simulator's DVS model as it is,
-//! ideal, and with one imperfection removed at a time; and the sensor as it is with each pixel's own
-//! thresholds given to the filter (what a perfect per-pixel calibration could give).
+//! truth (`polfuse eval --protocol truth`, nominal thresholds, no polarization deadband) with the
+//! simulator's DVS model as it is, ideal, and with one imperfection removed at a time; and the sensor
+//! as it is with each pixel's own thresholds given to the filter (what a perfect per-pixel calibration
+//! could give).
 //!
 //! `cargo run --release --example dvs_ablation -- [SCENE] [SECONDS]` (default fast-motion, 0.5 s).
 
