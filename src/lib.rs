@@ -15,5 +15,6 @@ pub mod eval;
 pub mod fuse;
 pub mod reconstruct;
 pub mod sample;
+pub mod settings;
 
 pub use polfuse_io as io;

@@ -98,11 +98,35 @@ fn all_methods_on_the_embedded_sample() {
 fn a_single_method_runs_alone() {
     let dir = tempfile::tempdir().unwrap();
     let out = dir.path().join("cf");
-    run_ok(&["fuse", "--seconds", "0.3", "--method", "cf"], &out);
+    run_ok(
+        &[
+            "fuse",
+            "--seconds",
+            "0.3",
+            "--method",
+            "cf",
+            "--thresholds",
+            "auto",
+            "--alpha",
+            "15",
+        ],
+        &out,
+    );
     assert!(out.join("cf/dolp.npy").is_file());
     for other in ["frames", "e2p", "arbiter"] {
         assert!(!out.join(other).exists(), "{other} was not asked for");
     }
+    // settings.json says what made the stacks: the thresholds as calibrated, not the flag.
+    let s: serde_json::Value = serde_json::from_slice(&std::fs::read(out.join("settings.json")).unwrap()).unwrap();
+    assert_eq!(s["command"], "fuse", "{s}");
+    assert_eq!(s["methods"], serde_json::json!(["cf"]), "{s}");
+    assert_eq!(s["every_us"], 50_000, "{s}");
+    assert_eq!(s["input"]["width"], 346, "{s}");
+    assert_eq!(s["filter"]["alpha_rad_s"], 15.0, "{s}");
+    assert_eq!(s["filter"]["polarization_deadband"], 1.0, "{s}");
+    let on = s["filter"]["thresholds_on"][0].as_f64().unwrap();
+    assert!(on > 0.0 && on != 0.25, "calibrated ON threshold {on} in {s}");
+    assert!(s["e2p"].is_null() && s["arbiter"].is_null(), "{s}");
 }
 
 #[test]

@@ -36,6 +36,12 @@ fn e2p_on_the_embedded_sample_dense_and_sparse() {
     assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
     let (n, i_dense) = check(&dense);
     assert_eq!(n, 6, "0.3 s of 50 ms windows");
+    let s: serde_json::Value = serde_json::from_slice(&std::fs::read(dense.join("settings.json")).unwrap()).unwrap();
+    assert_eq!(
+        (&s["command"], &s["method"], &s["window"], &s["network"]["weights"]),
+        (&"reconstruct".into(), &"e2p".into(), &"50ms".into(), &"shipped".into()),
+        "{s}"
+    );
     // The shipped weights reconstruct something: intensity varies across the image.
     let mean = i_dense.iter().sum::<f64>() / i_dense.len() as f64;
     assert!(i_dense.iter().any(|v| (v - mean).abs() > 0.05));

@@ -23,8 +23,8 @@ pub struct FuseArgs {
     /// Recording (default: the embedded sample).
     pub file: Option<PathBuf>,
     /// Output folder: METHOD/intensity.npy, METHOD/aolp.npy (radians), METHOD/dolp.npy (F x H/2 x W/2
-    /// float32) for each method, arbiter/weight.npy (E2P's weight) with the arbiter, and readouts.csv;
-    /// each file written atomically.
+    /// float32) for each method, arbiter/weight.npy (E2P's weight) with the arbiter, readouts.csv and
+    /// settings.json (what made them, calibrated thresholds included); each file written atomically.
     #[arg(long, short)]
     pub out: PathBuf,
     /// Methods, comma-separated: frames, cf, e2p, arbiter, firenet (with --firenet-weights).
@@ -74,6 +74,7 @@ pub fn run(args: &FuseArgs) -> anyhow::Result<()> {
     } else {
         None
     };
+    let cf_settings = cf.clone();
     let mut fuser = Fuser::new(g, info.mosaic, &methods, cf, net, firenet, args.arbiter.config())
         .with_context(|| info.path.display().to_string())?;
     let (mw, mh) = (g.width as usize / 2, g.height as usize / 2);
@@ -104,6 +105,23 @@ pub fn run(args: &FuseArgs) -> anyhow::Result<()> {
         resume = Some(state);
     }
     let after = resume.map(|g| g.written as u64);
+    std::fs::create_dir_all(&args.out).with_context(|| format!("cannot create {}", args.out.display()))?;
+    let wants = |m: &[Method]| methods.iter().any(|x| m.contains(x));
+    crate::settings::write(
+        &args.out,
+        &serde_json::json!({
+            "polfuse": crate::settings::VERSION,
+            "command": "fuse",
+            "input": crate::settings::InputSettings::from(&info),
+            "methods": methods.iter().map(|m| m.name()).collect::<Vec<_>>(),
+            "every_us": every,
+            "seconds": args.seconds,
+            "filter": wants(&[Method::Cf, Method::Arbiter]).then(|| crate::settings::FilterSettings::from(&cf_settings)),
+            "arbiter": wants(&[Method::Arbiter]).then(|| crate::settings::ArbiterSettings::from(&args.arbiter.config())),
+            "e2p": wants(&[Method::E2p, Method::Arbiter]).then(|| crate::settings::NetworkSettings::from(&args.e2p)),
+            "firenet_weights": args.firenet.firenet_weights.as_ref().map(|p| p.display().to_string()),
+        }),
+    )?;
     let mut stacks = Vec::new();
     for m in &methods {
         let dir = args.out.join(m.name());

@@ -28,8 +28,8 @@ pub enum Method {
 pub struct ReconstructArgs {
     /// Recording (default: the embedded sample).
     pub file: Option<PathBuf>,
-    /// Output folder: intensity.npy, aolp.npy (radians), dolp.npy (F x H/2 x W/2 float32) and
-    /// windows.csv, each written atomically.
+    /// Output folder: intensity.npy, aolp.npy (radians), dolp.npy (F x H/2 x W/2 float32),
+    /// windows.csv and settings.json (what made them), each written atomically.
     #[arg(long, short)]
     pub out: PathBuf,
     #[arg(long, value_enum, default_value_t = Method::E2p)]
@@ -76,6 +76,19 @@ pub fn run(args: &ReconstructArgs) -> anyhow::Result<()> {
         }
     };
     std::fs::create_dir_all(&args.out).with_context(|| format!("cannot create {}", args.out.display()))?;
+    crate::settings::write(
+        &args.out,
+        &serde_json::json!({
+            "polfuse": crate::settings::VERSION,
+            "command": "reconstruct",
+            "input": crate::settings::InputSettings::from(&info),
+            "method": format!("{:?}", args.method).to_lowercase(),
+            "window": args.window.to_string(),
+            "reset_every": args.reset_every,
+            "seconds": args.seconds,
+            "network": crate::settings::NetworkSettings::from(&args.e2p),
+        }),
+    )?;
     let (mw, mh) = (g.width as usize / 2, g.height as usize / 2);
     let checkpoint = Checkpoint::new(
         &args.checkpoint,

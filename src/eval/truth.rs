@@ -10,6 +10,7 @@
 //! DoLP-weighted circular π-periodic mean absolute error in degrees, DoLP as mean absolute error.
 
 use crate::fuse::{Fuser, Method};
+pub use crate::settings::FilterSettings;
 use polfuse_fusion::calibration::{Calibration, CalibrationOptions, Calibrator};
 use polfuse_fusion::{CfConfig, Thresholds};
 use polfuse_io::{Item, PolarizationImage};
@@ -47,35 +48,6 @@ pub struct TruthResult {
     /// The calibration the filter's thresholds came from, when they were calibrated ([`calibrate`]).
     #[serde(skip_serializing_if = "Option::is_none")]
     pub calibration: Option<Calibration>,
-}
-
-/// What a truth result records of the filter's settings.
-#[derive(Debug, Clone, Serialize)]
-pub struct FilterSettings {
-    pub alpha_rad_s: f64,
-    pub adaptive_gain: bool,
-    /// The channels' ON and OFF thresholds, in the log domain of `log_offset`.
-    pub thresholds_on: [f64; 4],
-    pub thresholds_off: [f64; 4],
-    /// Whether every pixel has its own pair (a calibration map).
-    pub per_pixel_thresholds: bool,
-    pub log_offset: f64,
-    /// In contrast thresholds; 0 is off.
-    pub polarization_deadband: f64,
-}
-
-impl From<&CfConfig> for FilterSettings {
-    fn from(c: &CfConfig) -> Self {
-        Self {
-            alpha_rad_s: c.alpha_rad_s,
-            adaptive_gain: c.adaptive.is_some(),
-            thresholds_on: c.thresholds.channels.map(|t| t.on),
-            thresholds_off: c.thresholds.channels.map(|t| t.off),
-            per_pixel_thresholds: !c.thresholds.per_pixel.is_empty(),
-            log_offset: c.thresholds.domain.offset,
-            polarization_deadband: c.polarization_deadband,
-        }
-    }
 }
 
 /// The scores at the network's steps.

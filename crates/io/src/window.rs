@@ -38,7 +38,7 @@ impl std::str::FromStr for WindowSpec {
                 .filter(|&v| v > 0)
         };
         if let Some(v) = num("ms") {
-            return Ok(WindowSpec::Duration(v * 1000));
+            return v.checked_mul(1000).map(WindowSpec::Duration).ok_or_else(bad);
         }
         if let Some(v) = num("us") {
             return Ok(WindowSpec::Duration(v));
@@ -47,6 +47,44 @@ impl std::str::FromStr for WindowSpec {
             return Ok(WindowSpec::EventCount(v as usize));
         }
         Err(bad())
+    }
+}
+
+/// The form [`WindowSpec`]'s parser reads back: `between-frames`, `<N>ms` for whole milliseconds,
+/// else `<N>us`, and `<N>ev`.
+impl std::fmt::Display for WindowSpec {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match *self {
+            WindowSpec::Duration(us) if us % 1000 == 0 => write!(f, "{}ms", us / 1000),
+            WindowSpec::Duration(us) => write!(f, "{us}us"),
+            WindowSpec::EventCount(n) => write!(f, "{n}ev"),
+            WindowSpec::BetweenFrames => f.write_str("between-frames"),
+        }
+    }
+}
+
+#[cfg(test)]
+mod spec_tests {
+    use super::WindowSpec;
+
+    #[test]
+    fn a_spec_reads_back_what_it_writes() {
+        for s in ["50ms", "1500us", "20000ev", "between-frames", "1us"] {
+            let w: WindowSpec = s.parse().unwrap();
+            assert_eq!(w.to_string(), s);
+            assert_eq!(w.to_string().parse::<WindowSpec>().unwrap(), w);
+        }
+        assert_eq!("frames".parse::<WindowSpec>().unwrap().to_string(), "between-frames");
+        assert_eq!("2000us".parse::<WindowSpec>().unwrap().to_string(), "2ms");
+    }
+
+    #[test]
+    fn a_duration_too_long_for_microseconds_is_an_error() {
+        let e = format!("{}ms", i64::MAX / 10).parse::<WindowSpec>().unwrap_err();
+        assert!(e.to_string().contains("expected between-frames"), "{e}");
+        for bad in ["0ms", "-5ms", "ms", "5 ms", "5s", ""] {
+            assert!(bad.parse::<WindowSpec>().is_err(), "{bad}");
+        }
     }
 }
 

@@ -1,0 +1,110 @@
+//! What an output records of the settings that produced it: `settings.json` beside the stacks of
+//! `polfuse fuse` and `polfuse reconstruct`, and the `filter` record of a truth result. A folder of
+//! .npy stacks does not say which thresholds, crossover or weights made it; this does.
+
+use crate::cli::e2p_args::E2pArgs;
+use polfuse_fusion::{ArbiterConfig, CfConfig};
+use serde::Serialize;
+use std::path::Path;
+
+/// The complementary filter's settings, thresholds as used (calibrated ones included).
+#[derive(Debug, Clone, Serialize)]
+pub struct FilterSettings {
+    pub alpha_rad_s: f64,
+    pub adaptive_gain: bool,
+    /// The channels' ON and OFF thresholds, in the log domain of `log_offset`.
+    pub thresholds_on: [f64; 4],
+    pub thresholds_off: [f64; 4],
+    /// Whether every pixel has its own pair (a calibration map).
+    pub per_pixel_thresholds: bool,
+    pub log_offset: f64,
+    /// In contrast thresholds; 0 is off.
+    pub polarization_deadband: f64,
+}
+
+impl From<&CfConfig> for FilterSettings {
+    fn from(c: &CfConfig) -> Self {
+        Self {
+            alpha_rad_s: c.alpha_rad_s,
+            adaptive_gain: c.adaptive.is_some(),
+            thresholds_on: c.thresholds.channels.map(|t| t.on),
+            thresholds_off: c.thresholds.channels.map(|t| t.off),
+            per_pixel_thresholds: !c.thresholds.per_pixel.is_empty(),
+            log_offset: c.thresholds.domain.offset,
+            polarization_deadband: c.polarization_deadband,
+        }
+    }
+}
+
+/// The arbiter's settings.
+#[derive(Debug, Clone, Serialize)]
+pub struct ArbiterSettings {
+    pub memory_us: i64,
+    pub events_scale: f64,
+    pub exposure_margin: f64,
+}
+
+impl From<&ArbiterConfig> for ArbiterSettings {
+    fn from(c: &ArbiterConfig) -> Self {
+        Self {
+            memory_us: c.memory_us,
+            events_scale: c.events_scale,
+            exposure_margin: c.exposure_margin,
+        }
+    }
+}
+
+/// A network's weights and sparse execution.
+#[derive(Debug, Clone, Serialize)]
+pub struct NetworkSettings {
+    /// The weights file, or `shipped` for the embedded E2P weights.
+    pub weights: String,
+    pub tolerance: f32,
+    pub input_tolerance: f32,
+    pub halo: usize,
+}
+
+impl From<&E2pArgs> for NetworkSettings {
+    fn from(a: &E2pArgs) -> Self {
+        Self {
+            weights: a
+                .weights
+                .as_ref()
+                .map_or_else(|| "shipped".to_string(), |p| p.display().to_string()),
+            tolerance: a.tolerance,
+            input_tolerance: a.input_tolerance,
+            halo: a.halo,
+        }
+    }
+}
+
+/// The recording an output was made from.
+#[derive(Debug, Clone, Serialize)]
+pub struct InputSettings {
+    pub path: String,
+    pub width: u16,
+    pub height: u16,
+    pub mosaic: String,
+}
+
+impl From<&polfuse_io::RecordingInfo> for InputSettings {
+    fn from(i: &polfuse_io::RecordingInfo) -> Self {
+        Self {
+            path: i.path.display().to_string(),
+            width: i.geometry.width,
+            height: i.geometry.height,
+            mosaic: i.mosaic.to_string(),
+        }
+    }
+}
+
+/// The polfuse version that writes a settings record.
+pub const VERSION: &str = env!("CARGO_PKG_VERSION");
+
+/// Writes `settings` as `dir/settings.json`, atomically.
+pub fn write(dir: &Path, settings: &impl Serialize) -> anyhow::Result<()> {
+    let mut text = serde_json::to_string_pretty(settings)?;
+    text.push('\n');
+    polfuse_io::format::atomic::write_atomic(&dir.join("settings.json"), text.as_bytes())?;
+    Ok(())
+}
