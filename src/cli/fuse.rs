@@ -74,7 +74,11 @@ pub fn run(args: &FuseArgs) -> anyhow::Result<()> {
     } else {
         None
     };
-    let cf_settings = cf.clone();
+    // What settings.json records of the filter (taken before the fuser owns it).
+    let filter_settings = methods
+        .iter()
+        .any(|m| m.needs_filter())
+        .then(|| crate::settings::FilterSettings::from(&cf));
     let mut fuser = Fuser::new(g, info.mosaic, &methods, cf, net, firenet, args.arbiter.config())
         .with_context(|| info.path.display().to_string())?;
     let (mw, mh) = (g.width as usize / 2, g.height as usize / 2);
@@ -106,7 +110,6 @@ pub fn run(args: &FuseArgs) -> anyhow::Result<()> {
     }
     let after = resume.map(|g| g.written as u64);
     std::fs::create_dir_all(&args.out).with_context(|| format!("cannot create {}", args.out.display()))?;
-    let wants = |m: &[Method]| methods.iter().any(|x| m.contains(x));
     crate::settings::write(
         &args.out,
         &serde_json::json!({
@@ -116,9 +119,9 @@ pub fn run(args: &FuseArgs) -> anyhow::Result<()> {
             "methods": methods.iter().map(|m| m.name()).collect::<Vec<_>>(),
             "every_us": every,
             "seconds": args.seconds,
-            "filter": wants(&[Method::Cf, Method::Arbiter]).then(|| crate::settings::FilterSettings::from(&cf_settings)),
-            "arbiter": wants(&[Method::Arbiter]).then(|| crate::settings::ArbiterSettings::from(&args.arbiter.config())),
-            "e2p": wants(&[Method::E2p, Method::Arbiter]).then(|| crate::settings::NetworkSettings::from(&args.e2p)),
+            "filter": filter_settings,
+            "arbiter": methods.contains(&Method::Arbiter).then(|| crate::settings::ArbiterSettings::from(&args.arbiter.config())),
+            "e2p": needs_net.then(|| crate::settings::NetworkSettings::from(&args.e2p)),
             "firenet_weights": args.firenet.firenet_weights.as_ref().map(|p| p.display().to_string()),
         }),
     )?;

@@ -67,6 +67,11 @@ impl Method {
     pub fn needs_network(self) -> bool {
         matches!(self, Method::E2p | Method::Arbiter)
     }
+
+    /// Whether the method needs the complementary filter.
+    pub fn needs_filter(self) -> bool {
+        matches!(self, Method::Cf | Method::Arbiter)
+    }
 }
 
 impl fmt::Display for Method {
@@ -176,7 +181,7 @@ impl Fuser {
             geometry,
             mosaic,
             methods: methods.to_vec(),
-            cf: if wants(&[Method::Cf, Method::Arbiter]) {
+            cf: if methods.iter().any(|m| m.needs_filter()) {
                 Some(ComplementaryFilter::new(geometry, cf)?)
             } else {
                 None
