@@ -80,11 +80,11 @@ impl From<&E2pArgs> for NetworkSettings {
 
 /// The recording an output was made from.
 #[derive(Debug, Clone, Serialize)]
-pub struct InputSettings {
-    pub path: String,
-    pub width: u16,
-    pub height: u16,
-    pub mosaic: String,
+struct InputSettings {
+    path: String,
+    width: u16,
+    height: u16,
+    mosaic: String,
 }
 
 impl From<&polfuse_io::RecordingInfo> for InputSettings {
@@ -98,12 +98,24 @@ impl From<&polfuse_io::RecordingInfo> for InputSettings {
     }
 }
 
-/// The polfuse version that writes a settings record.
-pub const VERSION: &str = env!("CARGO_PKG_VERSION");
-
-/// Writes `settings` as `dir/settings.json`, atomically.
-pub fn write(dir: &Path, settings: &impl Serialize) -> anyhow::Result<()> {
-    let mut text = serde_json::to_string_pretty(settings)?;
+/// Writes `dir/settings.json`, atomically: the polfuse version, `command`, the recording `input` was
+/// read from, and the command's own `fields` (a JSON object).
+pub fn write(
+    dir: &Path,
+    command: &str,
+    input: &polfuse_io::RecordingInfo,
+    fields: serde_json::Value,
+) -> anyhow::Result<()> {
+    let mut record = serde_json::json!({
+        "polfuse": env!("CARGO_PKG_VERSION"),
+        "command": command,
+        "input": InputSettings::from(input),
+    });
+    let (Some(all), serde_json::Value::Object(own)) = (record.as_object_mut(), fields) else {
+        anyhow::bail!("a {command} settings record takes an object of fields");
+    };
+    all.extend(own);
+    let mut text = serde_json::to_string_pretty(&record)?;
     text.push('\n');
     polfuse_io::format::atomic::write_atomic(&dir.join("settings.json"), text.as_bytes())?;
     Ok(())

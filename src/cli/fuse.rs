@@ -112,10 +112,9 @@ pub fn run(args: &FuseArgs) -> anyhow::Result<()> {
     std::fs::create_dir_all(&args.out).with_context(|| format!("cannot create {}", args.out.display()))?;
     crate::settings::write(
         &args.out,
-        &serde_json::json!({
-            "polfuse": crate::settings::VERSION,
-            "command": "fuse",
-            "input": crate::settings::InputSettings::from(&info),
+        "fuse",
+        &info,
+        serde_json::json!({
             "methods": methods.iter().map(|m| m.name()).collect::<Vec<_>>(),
             "every_us": every,
             "seconds": args.seconds,

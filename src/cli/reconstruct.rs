@@ -78,10 +78,9 @@ pub fn run(args: &ReconstructArgs) -> anyhow::Result<()> {
     std::fs::create_dir_all(&args.out).with_context(|| format!("cannot create {}", args.out.display()))?;
     crate::settings::write(
         &args.out,
-        &serde_json::json!({
-            "polfuse": crate::settings::VERSION,
-            "command": "reconstruct",
-            "input": crate::settings::InputSettings::from(&info),
+        "reconstruct",
+        &info,
+        serde_json::json!({
             "method": format!("{:?}", args.method).to_lowercase(),
             "window": args.window.to_string(),
             "reset_every": args.reset_every,
