@@ -18,7 +18,8 @@ pub struct FilterSettings {
     /// Whether every pixel has its own pair (a calibration map).
     pub per_pixel_thresholds: bool,
     pub log_offset: f64,
-    /// In contrast thresholds; 0 is off.
+    /// In contrast thresholds; 0 is off. It acts on the polarization readout only, not on the log
+    /// estimates that the hold-out protocol scores.
     pub polarization_deadband: f64,
 }
 

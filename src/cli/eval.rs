@@ -196,7 +196,10 @@ pub fn run(args: &EvalArgs) -> anyhow::Result<()> {
         println!("cf error    {:.4} (mean |Δ ln| on changed pixels)", r.cf_error);
         println!("zoh error   {:.4}", r.zoh_error);
         println!("ratio       {:.3} (cf / zoh)", r.ratio);
-        println!("thresholds  on {:?} off {:?}", r.thresholds_on, r.thresholds_off);
+        println!(
+            "thresholds  on {:?} off {:?}",
+            r.filter.thresholds_on, r.filter.thresholds_off
+        );
     }
     Ok(())
 }

@@ -41,11 +41,9 @@ pub struct HoldoutResult {
     pub frames_fed: usize,
     pub mean_changed_pixels: f64,
     pub events: u64,
-    pub thresholds_on: [f64; 4],
-    pub thresholds_off: [f64; 4],
-    pub alpha_rad_s: f64,
-    pub adaptive_gain: bool,
-    pub log_offset: f64,
+    /// The filter's settings as run, calibrated thresholds included (top-level keys of the JSON).
+    #[serde(flatten)]
+    pub filter: crate::settings::FilterSettings,
     #[serde(skip_serializing_if = "Option::is_none")]
     pub calibration: Option<Calibration>,
 }
@@ -130,7 +128,6 @@ pub fn run(
         "no held-out frame had changed pixels (frames: {k}); nothing to score"
     );
     let (cf_error, zoh_error) = (cf_sum / evaluated as f64, zoh_sum / evaluated as f64);
-    let t = &config.thresholds;
     Ok(HoldoutResult {
         cf_error,
         zoh_error,
@@ -139,11 +136,7 @@ pub fn run(
         frames_fed: fed,
         mean_changed_pixels: changed_sum as f64 / evaluated as f64,
         events,
-        thresholds_on: t.channels.map(|c| c.on),
-        thresholds_off: t.channels.map(|c| c.off),
-        alpha_rad_s: config.alpha_rad_s,
-        adaptive_gain: config.adaptive.is_some(),
-        log_offset: domain.offset,
+        filter: (&config).into(),
         calibration,
     })
 }
