@@ -10,7 +10,7 @@
 //! DoLP-weighted circular π-periodic mean absolute error in degrees, DoLP as mean absolute error.
 
 use crate::fuse::{Fuser, Method};
-pub use crate::settings::FilterSettings;
+use crate::settings::FilterSettings;
 use polfuse_fusion::calibration::{Calibration, CalibrationOptions, Calibrator};
 use polfuse_fusion::{CfConfig, Thresholds};
 use polfuse_io::{Item, PolarizationImage};
