@@ -41,7 +41,8 @@ impl From<&CfConfig> for FilterSettings {
 #[derive(Debug, Clone, Serialize)]
 pub struct ArbiterSettings {
     pub memory_us: i64,
-    pub events_scale: f64,
+    pub tile: usize,
+    pub forget: f64,
     pub exposure_margin: f64,
 }
 
@@ -49,7 +50,8 @@ impl From<&ArbiterConfig> for ArbiterSettings {
     fn from(c: &ArbiterConfig) -> Self {
         Self {
             memory_us: c.memory_us,
-            events_scale: c.events_scale,
+            tile: c.tile,
+            forget: c.forget,
             exposure_margin: c.exposure_margin,
         }
     }

@@ -81,17 +81,35 @@ fn all_methods_on_the_embedded_sample() {
         frames_changed <= n / 2 + 1 && cf_changed == n,
         "frames {frames_changed}, cf {cf_changed} of {n}"
     );
-    // The arbiter lies between E2P and the filter: in Stokes space it is a convex blend, so its
-    // intensity never leaves [min, max] of the two (up to f32 rounding).
-    let (cf, e2p, arb) = (&stacks[1].0, &stacks[2].0, &stacks[3].0);
+    // Every candidate's weight, one map per readout each, convex at every macro-pixel; E2P's is the
+    // one weight.npy holds.
+    let planes: Vec<Vec<f64>> = ["frames", "cf", "e2p"]
+        .iter()
+        .map(|c| {
+            let (shape, v) = read_npy(&out.join(format!("arbiter/weight_{c}.npy")));
+            assert_eq!(shape, vec![times.len(), 130, 173], "{c}");
+            v
+        })
+        .collect();
+    assert_eq!(planes[2], w, "weight.npy is E2P's weight");
+    for (k, ((a, b), c)) in planes[0].iter().zip(&planes[1]).zip(&planes[2]).enumerate() {
+        let sum = a + b + c;
+        assert!((sum - 1.0).abs() < 1e-4, "{k}: weights sum to {sum}");
+    }
+    // The arbiter's intensity is a blend of the frames' and the filter's (the networks' intensity is
+    // an encoding, never blended), in the log domain, so it never leaves [min, max] of the two (up to
+    // f32 rounding).
+    let (fr, cf, arb) = (&stacks[0].0, &stacks[1].0, &stacks[3].0);
     for k in 0..cf.len() {
-        let (lo, hi) = (cf[k].min(e2p[k]), cf[k].max(e2p[k]));
+        let (lo, hi) = (cf[k].min(fr[k]), cf[k].max(fr[k]));
         assert!(
             arb[k] >= lo - 1e-5 && arb[k] <= hi + 1e-5,
             "{k}: {} not in [{lo}, {hi}]",
             arb[k]
         );
     }
+    let s: serde_json::Value = serde_json::from_slice(&std::fs::read(out.join("settings.json")).unwrap()).unwrap();
+    assert_eq!(s["arbiter"]["tile"], 8, "{s}");
 }
 
 #[test]

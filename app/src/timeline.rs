@@ -127,6 +127,7 @@ impl Timeline {
                 events,
                 tiles: (0, 0),
                 arbiter_weights: weights.as_ref().map(|s| s.frame(k).to_vec()),
+                candidate_weights: None,
             });
         }
         Ok(t)
@@ -145,6 +146,7 @@ mod tests {
             events: 0,
             tiles: (0, 0),
             arbiter_weights: None,
+            candidate_weights: None,
         }
     }
 

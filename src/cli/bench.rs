@@ -43,6 +43,9 @@ struct Row {
     #[serde(flatten)]
     errors: Errors,
     compute_ms_per_s: f64,
+    /// The arbiter's own work (without the filter and the network it needs), ms per second.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    own_ms_per_s: Option<f64>,
 }
 
 /// Runs `polfuse bench`.
@@ -76,6 +79,9 @@ pub fn run(args: &BenchArgs) -> anyhow::Result<()> {
                 method: method.into(),
                 errors,
                 compute_ms_per_s: r.compute_ms_per_s.get(method).copied().unwrap_or(f64::NAN),
+                own_ms_per_s: (method == "arbiter")
+                    .then(|| r.compute_ms_per_s.get("arbiter_own").copied())
+                    .flatten(),
             });
         }
         bar.inc(1);
@@ -90,18 +96,20 @@ pub fn run(args: &BenchArgs) -> anyhow::Result<()> {
         args.seconds, args.seed, args.every_ms
     );
     println!(
-        "{:<18} {:<8} {:>16} {:>14} {:>10} {:>16}",
-        "scene", "method", "intensity |Δln|", "AoLP (w) deg", "DoLP MAE", "compute ms / s"
+        "{:<18} {:<8} {:>16} {:>14} {:>10} {:>16} {:>12}",
+        "scene", "method", "intensity |Δln|", "AoLP (w) deg", "DoLP MAE", "compute ms / s", "own ms / s"
     );
     for r in &rows {
+        let own = r.own_ms_per_s.map_or(String::new(), |v| format!("{v:.1}"));
         println!(
-            "{:<18} {:<8} {:>16.4} {:>14.2} {:>10.4} {:>16.1}",
+            "{:<18} {:<8} {:>16.4} {:>14.2} {:>10.4} {:>16.1} {:>12}",
             r.scene,
             r.method,
             r.errors.intensity_log_mae,
             r.errors.aolp_weighted_mae_deg,
             r.errors.dolp_mae,
-            r.compute_ms_per_s
+            r.compute_ms_per_s,
+            own
         );
     }
     Ok(())

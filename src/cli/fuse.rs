@@ -136,11 +136,17 @@ pub fn run(args: &FuseArgs) -> anyhow::Result<()> {
     if let Some(g) = resume {
         eprintln!("resuming after readout {} ({:.3} s)", g.written, g.at as f64 * 1e-6);
     }
-    // The arbiter's weights, beside its estimate.
+    // The arbiter's weights, beside its estimate: E2P's (weight.npy, what the viewer shows) and every
+    // candidate's (weight_frames.npy, weight_cf.npy, weight_e2p.npy, weight_firenet.npy).
     let mut weight_stack = methods
         .contains(&Method::Arbiter)
         .then(|| NpyWriter::resumable(&args.out.join("arbiter/weight.npy"), mh, mw, after))
         .transpose()?;
+    let mut candidate_stacks = Vec::new();
+    for c in fuser.arbiter_candidates() {
+        let path = args.out.join(format!("arbiter/weight_{}.npy", c.name()));
+        candidate_stacks.push(NpyWriter::resumable(&path, mh, mw, after)?);
+    }
     // Rows are appended as they come (a checkpoint records the length), not rewritten at each one.
     let mut csv = AtomicFile::resumable(
         &args.out.join("readouts.csv"),
@@ -160,12 +166,21 @@ pub fn run(args: &FuseArgs) -> anyhow::Result<()> {
         if let (Some(s), Some(w)) = (&mut weight_stack, &r.arbiter_weights) {
             s.push(w)?;
         }
+        if let Some(w) = &r.candidate_weights {
+            for (s, plane) in candidate_stacks.iter_mut().zip(w.chunks_exact(mw * mh)) {
+                s.push(plane)?;
+            }
+        }
         csv.write_all(format!("{},{},{},{},{}\n", r.index, r.t_us, r.events, r.tiles.0, r.tiles.1).as_bytes())?;
         written = state.written;
         bar.set_message(format!("{} readouts, up to {:.2} s", r.index + 1, r.t_us as f64 * 1e-6));
         bar.tick();
         if checkpoint.due(state.written) {
-            for s in stacks.iter_mut().chain(weight_stack.as_mut()) {
+            for s in stacks
+                .iter_mut()
+                .chain(weight_stack.as_mut())
+                .chain(candidate_stacks.iter_mut())
+            {
                 s.sync()?;
             }
             let mut w = checkpoint.writer();
@@ -180,7 +195,7 @@ pub fn run(args: &FuseArgs) -> anyhow::Result<()> {
     bar.finish_and_clear();
     // Whatever happened, the readouts made so far are good: keep them.
     if written > 0 {
-        for s in stacks.into_iter().chain(weight_stack) {
+        for s in stacks.into_iter().chain(weight_stack).chain(candidate_stacks) {
             s.finish()?;
         }
         csv.commit()?;

@@ -6,6 +6,7 @@ use indicatif::{ProgressBar, ProgressStyle};
 use polfuse_io::format::aedat4::{Aedat4Writer, WriterOptions};
 use polfuse_io::format::e2pd::E2pdWriter;
 use polfuse_io::{Item, MosaicLayout, SensorGeometry};
+use polfuse_sim::presets::RANDOM_FAMILIES;
 use polfuse_sim::{preset, SimConfig, Simulator, PRESETS};
 use std::path::PathBuf;
 
@@ -40,7 +41,7 @@ pub struct SimulateArgs {
 /// Runs `polfuse simulate`.
 pub fn run(args: &SimulateArgs) -> anyhow::Result<()> {
     if args.list {
-        for (name, d) in PRESETS {
+        for (name, d) in PRESETS.iter().chain(RANDOM_FAMILIES) {
             println!("{name:<18} {d}");
         }
         println!(

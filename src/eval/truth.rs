@@ -39,7 +39,7 @@ pub struct TruthResult {
     pub cf: Errors,
     pub frames: Errors,
     /// Compute time per second of recording, ms, of each method scored (the arbiter's includes the
-    /// filter and the network it needs).
+    /// filter and the network it needs; `arbiter_own` is its own work alone).
     pub compute_ms_per_s: std::collections::BTreeMap<String, f64>,
     /// With a network: the truth samples at its steps, and E2P and the arbiter scored there (with the
     /// filter and the frames at the same samples, for a fair comparison).
@@ -240,10 +240,14 @@ pub fn run_preset(
     let samples = all[1].n;
     anyhow::ensure!(samples > 0, "no truth sample after the first frame; simulate longer");
     let costs = fuser.costs();
-    let compute_ms_per_s = methods
+    let mut compute_ms_per_s: std::collections::BTreeMap<String, f64> = methods
         .iter()
         .map(|&m| (m.name().to_string(), costs.of(m).as_secs_f64() * 1e3 / seconds))
         .collect();
+    if methods.contains(&Method::Arbiter) {
+        // Its own work alone: scoring the candidates at each frame and blending at each readout.
+        compute_ms_per_s.insert("arbiter_own".into(), costs.arbiter.as_secs_f64() * 1e3 / seconds);
+    }
     Ok(TruthResult {
         scene,
         seconds,

@@ -3,8 +3,9 @@
 //! - `frames`: the latest APS frame (what a plain polarization camera gives);
 //! - `cf`: the complementary filter on the raw mosaic;
 //! - `e2p`: E2P on the events since the previous readout (one recurrent step per readout);
-//! - `arbiter`: E2P blended with the filter by the [`Arbiter`] (static, well-exposed regions fall back
-//!   to the filter, moving or badly exposed ones follow E2P);
+//! - `arbiter`: the frames, the filter, E2P (and FireNet when it runs) blended per macro-pixel by the
+//!   [`Arbiter`], with weights from each one's measured error against every new frame, per region and
+//!   regime of motion (still regions take the frame side, whatever E2P forgets);
 //! - `firenet`: the Polarization FireNet baseline on the same windows as E2P (needs its weights).
 //!
 //! Work a method does not need is skipped: without `cf` or `arbiter` no filter runs, without `e2p` or
@@ -15,7 +16,7 @@ use crate::reconstruct::Reconstructor;
 use polfuse_e2p::nets::e2p::E2p;
 use polfuse_e2p::nets::firenet::PolarizationFireNet;
 use polfuse_fusion::polarization_readout::{filter_polarization, frame_polarization};
-use polfuse_fusion::{Arbiter, ArbiterConfig, CfConfig, ComplementaryFilter};
+use polfuse_fusion::{Arbiter, ArbiterConfig, Candidate, CfConfig, ComplementaryFilter};
 use polfuse_io::{EventBatch, Frame, PolarizationImage, SensorGeometry, StokesConvention};
 use std::fmt;
 use std::str::FromStr;
@@ -101,7 +102,8 @@ pub struct Costs {
     pub network: Duration,
     /// Polarization FireNet: its four channel sequences.
     pub firenet: Duration,
-    /// The arbiter's own work: activity traces, frame quality, blending.
+    /// The arbiter's own work: activity traces, scoring the candidates at each frame (the filter's
+    /// readout there included), blending.
     pub arbiter: Duration,
 }
 
@@ -149,8 +151,11 @@ pub struct Readout {
     /// Events in the network's window, and its tiles computed / in all (0, 0 without a network).
     pub events: usize,
     pub tiles: (usize, usize),
-    /// With the arbiter: E2P's weight per macro-pixel (0 = the filter's estimate, 1 = E2P's).
+    /// With the arbiter: E2P's polarization weight per macro-pixel (0 = none of E2P, 1 = E2P alone).
     pub arbiter_weights: Option<Vec<f32>>,
+    /// With the arbiter: every candidate's polarization weight per macro-pixel, in the order of
+    /// [`Fuser::arbiter_candidates`] (candidate-major planes of the macro grid).
+    pub candidate_weights: Option<Vec<f32>>,
 }
 
 impl Fuser {
@@ -195,7 +200,11 @@ impl Fuser {
             firenet_out: None,
             frames_out: None,
             arbiter: if wants(&[Method::Arbiter]) {
-                Some(Arbiter::new(geometry, arbiter)?)
+                let mut c = vec![Candidate::Frames, Candidate::Filter, Candidate::E2p];
+                if needs_firenet {
+                    c.push(Candidate::FireNet);
+                }
+                Some(Arbiter::new(geometry, mosaic, &c, arbiter)?)
             } else {
                 None
             },
@@ -216,6 +225,42 @@ impl Fuser {
     /// Time spent so far, per part.
     pub fn costs(&self) -> Costs {
         self.costs
+    }
+
+    /// The arbiter's candidates, in the order of [`Readout::candidate_weights`] (empty without it).
+    pub fn arbiter_candidates(&self) -> &[Candidate] {
+        self.arbiter.as_ref().map_or(&[], |a| a.candidates())
+    }
+
+    /// The frame baseline of the latest frame, computed once per frame.
+    fn frames_image(&mut self) -> anyhow::Result<Option<&PolarizationImage>> {
+        let Some(f) = &self.latest else { return Ok(None) };
+        if self.frames_out.as_ref().is_none_or(|(ts, _)| *ts != f.timestamp_us) {
+            let started = Instant::now();
+            let img = frame_polarization(f, self.mosaic, StokesConvention::E2p)?;
+            self.costs.frames += started.elapsed();
+            self.frames_out = Some((f.timestamp_us, img));
+        }
+        Ok(self.frames_out.as_ref().map(|(_, img)| img))
+    }
+
+    /// The candidates' estimates in the arbiter's order: frames, filter, E2P (, FireNet).
+    fn estimates<'a>(
+        frames: Option<&'a PolarizationImage>,
+        cf: Option<&'a PolarizationImage>,
+        e2p: Option<&'a PolarizationImage>,
+        firenet: Option<&'a PolarizationImage>,
+        candidates: &[Candidate],
+    ) -> Vec<Option<&'a PolarizationImage>> {
+        candidates
+            .iter()
+            .map(|c| match c {
+                Candidate::Frames => frames,
+                Candidate::Filter => cf,
+                Candidate::E2p => e2p,
+                Candidate::FireNet => firenet,
+            })
+            .collect()
     }
 
     /// Whether any requested method needs frames.
@@ -247,15 +292,34 @@ impl Fuser {
 
     /// A frame, after the events up to its timestamp.
     pub fn frame(&mut self, f: Frame) -> anyhow::Result<()> {
+        if self.arbiter.is_some() {
+            // The evidence: every candidate at this frame's time, before any has seen it.
+            let frames = self.frames_image()?.cloned();
+            let started = Instant::now();
+            let cf_image = match &self.cf {
+                Some(cf) if cf.has_frame() => Some(filter_polarization(
+                    cf,
+                    f.timestamp_us,
+                    StokesConvention::E2p,
+                    &mut self.scratch,
+                )?),
+                _ => None,
+            };
+            let a = self.arbiter.as_mut().expect("checked");
+            let est = Self::estimates(
+                frames.as_ref(),
+                cf_image.as_ref(),
+                self.e2p_out.as_ref(),
+                self.firenet_out.as_ref(),
+                a.candidates(),
+            );
+            a.observe(&f, &est)?;
+            self.costs.arbiter += started.elapsed();
+        }
         if let Some(cf) = &mut self.cf {
             let t = Instant::now();
             cf.frame(&f)?;
             self.costs.filter += t.elapsed();
-        }
-        if let Some(a) = &mut self.arbiter {
-            let t = Instant::now();
-            a.frame(&f)?;
-            self.costs.arbiter += t.elapsed();
         }
         self.latest = Some(f);
         Ok(())
@@ -292,6 +356,7 @@ impl Fuser {
                 events,
                 tiles,
                 arbiter_weights: None,
+                candidate_weights: None,
             });
         }
         let started = Instant::now();
@@ -302,22 +367,21 @@ impl Fuser {
         self.costs.filter += started.elapsed();
         let (mw, mh) = self.geometry.macro_size();
         let mut images = Vec::with_capacity(self.methods.len());
-        let mut arbiter_weights = None;
+        let (mut arbiter_weights, mut candidate_weights) = (None, None);
+        let frames_image = if self
+            .methods
+            .iter()
+            .any(|m| matches!(m, Method::Frames | Method::Arbiter))
+        {
+            self.frames_image()?.cloned()
+        } else {
+            None
+        };
         for &m in &self.methods {
             let img = match m {
-                Method::Frames => {
-                    let Some(f) = &self.latest else {
-                        anyhow::bail!("frames: no frame before {t} µs")
-                    };
-                    // Computed once per frame, however many readouts fall before the next one.
-                    if self.frames_out.as_ref().is_none_or(|(ts, _)| *ts != f.timestamp_us) {
-                        let started = Instant::now();
-                        let img = frame_polarization(f, self.mosaic, StokesConvention::E2p)?;
-                        self.costs.frames += started.elapsed();
-                        self.frames_out = Some((f.timestamp_us, img));
-                    }
-                    self.frames_out.as_ref().expect("just set").1.clone()
-                }
+                Method::Frames => frames_image
+                    .clone()
+                    .ok_or_else(|| anyhow::anyhow!("frames: no frame before {t} µs"))?,
                 Method::Cf => cf_image
                     .clone()
                     .ok_or_else(|| anyhow::anyhow!("cf: no frame before {t} µs"))?,
@@ -327,23 +391,28 @@ impl Fuser {
                     .clone()
                     .unwrap_or_else(|| PolarizationImage::zeros(mw, mh)),
                 Method::Arbiter => {
-                    let frame_side = cf_image
-                        .as_ref()
-                        .ok_or_else(|| anyhow::anyhow!("arbiter: no frame before {t} µs"))?;
-                    match (&self.arbiter, &self.e2p_out) {
-                        (Some(a), Some(e)) => {
-                            let started = Instant::now();
-                            let mut out = PolarizationImage::zeros(mw, mh);
-                            a.blend(t, e, frame_side, &mut self.weights, &mut out)?;
-                            self.costs.arbiter += started.elapsed();
-                            arbiter_weights = Some(self.weights.clone());
-                            out
-                        }
-                        _ => {
-                            arbiter_weights = Some(vec![0.0; mw * mh]);
-                            frame_side.clone()
-                        }
-                    }
+                    let a = self.arbiter.as_ref().expect("the arbiter runs when asked for");
+                    anyhow::ensure!(cf_image.is_some(), "arbiter: no frame before {t} µs");
+                    let est = Self::estimates(
+                        frames_image.as_ref(),
+                        cf_image.as_ref(),
+                        self.e2p_out.as_ref(),
+                        self.firenet_out.as_ref(),
+                        a.candidates(),
+                    );
+                    let started = Instant::now();
+                    let mut out = PolarizationImage::zeros(mw, mh);
+                    a.blend(t, &est, &mut self.weights, &mut out)?;
+                    self.costs.arbiter += started.elapsed();
+                    let e2p = a
+                        .candidates()
+                        .iter()
+                        .position(|&c| c == Candidate::E2p)
+                        .expect("E2P is a candidate");
+                    let n = mw * mh;
+                    arbiter_weights = Some(self.weights[e2p * n..(e2p + 1) * n].to_vec());
+                    candidate_weights = Some(self.weights.clone());
+                    out
                 }
             };
             images.push((m, img));
@@ -355,6 +424,7 @@ impl Fuser {
             events,
             tiles,
             arbiter_weights,
+            candidate_weights,
         })
     }
 }
@@ -418,40 +488,43 @@ mod tests {
         cf.frame(&f).unwrap();
         let want_cf = filter_polarization(&cf, 2000, StokesConvention::E2p, &mut Vec::new()).unwrap();
         assert_eq!(r.images[1].1, want_cf);
-        // No event anywhere on a well-exposed frame: the arbiter keeps the filter's estimate exactly.
-        let (a, c) = (&r.images[2].1, &r.images[1].1);
+        // No evidence yet and no event: the arbiter's prior blends the frames and the filter, so every
+        // macro-pixel lies between the two.
+        let (a, fr, c) = (&r.images[2].1, &r.images[0].1, &r.images[1].1);
         for k in 0..a.intensity.len() {
-            assert!(
-                (a.intensity[k] - c.intensity[k]).abs() < 1e-5 && (a.dolp[k] - c.dolp[k]).abs() < 1e-5,
-                "{k}"
-            );
+            let (lo, hi) = (fr.intensity[k].min(c.intensity[k]), fr.intensity[k].max(c.intensity[k]));
+            assert!(a.intensity[k] >= lo - 1e-5 && a.intensity[k] <= hi + 1e-5, "{k}");
         }
+        let w = r.candidate_weights.as_ref().unwrap();
+        let n = a.intensity.len();
+        assert_eq!(w.len(), 3 * n, "frames, filter, E2P");
+        assert!((0..n).all(|k| (w[k] + w[n + k] + w[2 * n + k] - 1.0).abs() < 1e-5));
     }
 
     #[test]
-    fn events_move_the_arbiter_toward_e2p_only_where_they_fall() {
-        let mut fz = fuser(&[Method::Cf, Method::E2p, Method::Arbiter]);
-        fz.frame(frame(1000, |_| 120)).unwrap();
-        fz.events(&burst(2000, 10, 10, 200)).unwrap();
-        let r = fz.readout(3000, true).unwrap();
-        assert_eq!(r.events, 200);
-        let (cf, e2p, arb) = (&r.images[0].1, &r.images[1].1, &r.images[2].1);
-        let hit = 5 * 32 + 5; // macro-pixel of (10, 10)
-        let far = 20 * 32 + 28;
-        assert!(
-            (arb.dolp[hit] - e2p.dolp[hit]).abs() < 1e-3 && (arb.aolp[hit] - e2p.aolp[hit]).abs() < 1e-3,
-            "the burst's cell takes E2P's polarization"
+    fn the_arbiter_scores_its_candidates_at_every_frame() {
+        let mut fz = fuser(&[Method::Frames, Method::Cf, Method::E2p, Method::Arbiter]);
+        assert_eq!(
+            fz.arbiter_candidates(),
+            [Candidate::Frames, Candidate::Filter, Candidate::E2p]
         );
-        assert!(
-            (arb.intensity[hit] - cf.intensity[hit]).abs() < 1e-6,
-            "and the filter's intensity"
-        );
-        assert!(
-            (arb.intensity[far] - cf.intensity[far]).abs() < 1e-6,
-            "a quiet cell keeps the filter"
-        );
+        // A still, well-exposed scene: after a few frames the shipped E2P, which knows nothing of it,
+        // has lost its weight to the frames and the filter.
+        let pattern = |i: usize| (60 + (i * 7) % 120) as u16;
+        for n in 0..8 {
+            let t = 20_000 + 40_000 * n;
+            fz.frame(frame(t, pattern)).unwrap();
+            let r = fz.readout(t + 20_000, true).unwrap();
+            if n == 7 {
+                let e2p = r.arbiter_weights.unwrap();
+                let mean = e2p.iter().sum::<f32>() / e2p.len() as f32;
+                assert!(mean < 0.05, "E2P keeps weight {mean} on a still scene");
+            }
+        }
         // The window was consumed: the next step sees no events.
-        assert_eq!(fz.readout(4000, true).unwrap().events, 0);
+        fz.events(&burst(400_000, 10, 10, 200)).unwrap();
+        assert_eq!(fz.readout(401_000, true).unwrap().events, 200);
+        assert_eq!(fz.readout(402_000, true).unwrap().events, 0);
     }
 
     #[test]

@@ -11,8 +11,10 @@ Main types:
 - [`Thresholds`]: ON/OFF contrast thresholds per polarizer channel or per pixel, and their JSON file.
 - [`calibration::Calibrator`]: threshold estimation per channel from frame pairs and events, and
   optionally per pixel (each pixel's samples shrunk toward its channel, [`calibration::pixel`]).
-- [`Arbiter`] with [`ArbiterConfig`]: per-macro-pixel blend weights from recent event activity and
-  frame exposure quality, blending in Stokes space.
+- [`Arbiter`] with [`ArbiterConfig`]: blends the candidates (frames, filter, E2P, FireNet) per
+  macro-pixel with weights from their measured errors against each new frame, per region and motion
+  regime ([`arbiter::reliability`]), with the frames' own noise measured from the frames
+  ([`arbiter::noise`]); the log intensity and normalized Stokes vector are blended convexly.
 - [`polarization_readout`]: polarization (intensity, AoLP, DoLP) from the filter or straight from a frame.
 */
 
@@ -24,7 +26,7 @@ pub mod log_domain;
 pub mod polarization_readout;
 pub mod thresholds;
 
-pub use arbiter::{Arbiter, ArbiterConfig};
+pub use arbiter::{Arbiter, ArbiterConfig, Candidate};
 pub use complementary_filter::{AdaptiveGain, CfConfig, ComplementaryFilter};
 pub use error::{Error, Result};
 pub use log_domain::LogDomain;

@@ -6,7 +6,7 @@ with Fresnel physics in [`scene::procedural`], real polarization mosaics in [`sc
 [`Simulator`] samples it adaptively, drives the per-pixel [`dvs`] model (interpolated event times, noise,
 mismatch) and the [`aps`] frame model (exposure integration, noise, 10-bit, saturation), and streams
 events, frames and [`truth`] in time order to a sink. [`presets`] names the deterministic scenes used by
-tests, benchmarks and training. Physics in [`physics`]. See `simulation.md`.
+tests and benchmarks, and [`random`] draws scenes and sensors from a seed for training. Physics in [`physics`]. See `simulation.md`.
 */
 
 pub mod aps;
@@ -14,6 +14,7 @@ pub mod dvs;
 pub mod error;
 pub mod physics;
 pub mod presets;
+pub mod random;
 pub mod rng;
 pub mod scene;
 pub mod simulator;

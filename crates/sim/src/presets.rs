@@ -56,6 +56,22 @@ pub const PRESETS: &[(&str, &str)] = &[
         "still camera over a static street-like background with passing cars (like the real fixture)",
     ),
     ("low-light", "the mixed scene at 2 % light with strong shot noise"),
+    (
+        "static-then-move",
+        "the static scene, still for 1.5 s (sensor noise only, 0.5 Hz per pixel), then a fast pan with roll",
+    ),
+];
+
+/// Randomised families (not in [`PRESETS`]: each seed is a different scene and sensor, for training).
+pub const RANDOM_FAMILIES: &[(&str, &str)] = &[
+    (
+        "random",
+        "procedural scene, camera, light and sensor all drawn from the seed",
+    ),
+    (
+        "random-image:PATH",
+        "a real polarization mosaic under a camera, light and sensor drawn from the seed",
+    ),
 ];
 
 fn background(seed: u64, base: f64) -> Texture {
@@ -192,6 +208,26 @@ pub fn preset(name: &str, seed: u64, g: SensorGeometry) -> Result<Preset> {
     let (w, h) = (g.width as f64, g.height as f64);
     let mut dvs = DvsConfig::default();
     let mut aps = ApsConfig::default();
+    if name == "random" {
+        let (scene, dvs, aps) = crate::random::procedural(g, seed);
+        return Ok(Preset {
+            name: name.into(),
+            description: RANDOM_FAMILIES[0].1,
+            scene: Box::new(scene),
+            dvs,
+            aps,
+        });
+    }
+    if let Some(path) = name.strip_prefix("random-image:") {
+        let (scene, dvs, aps) = crate::random::image(Path::new(path), g, seed)?;
+        return Ok(Preset {
+            name: name.into(),
+            description: RANDOM_FAMILIES[1].1,
+            scene: Box::new(scene),
+            dvs,
+            aps,
+        });
+    }
     if let Some(path) = name.strip_prefix("image:") {
         let mut s = ImageScene::from_mosaic_png(Path::new(path), MosaicLayout::E2P, 2)?;
         let (tw, th) = s.texture_size();
@@ -225,6 +261,14 @@ pub fn preset(name: &str, seed: u64, g: SensorGeometry) -> Result<Preset> {
             s.camera.shake_px = 3.0;
             s.camera.shake_hz = 8.0;
             aps.exposure_us = 10_000;
+            s
+        }
+        "static-then-move" => {
+            let mut s = still_life(g, seed, true, &mut rng);
+            s.camera.start_s = 1.5;
+            s.camera.pan_px_s = (300.0, 60.0);
+            s.camera.roll_rad_s = 0.6;
+            dvs.shot_noise_hz = 0.5;
             s
         }
         "hdr" => {

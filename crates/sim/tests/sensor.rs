@@ -360,3 +360,22 @@ fn car_bodies_are_polarized_dielectrics() {
     assert!(gt.dolp[3 * 32 + 16] > 0.1, "edge DoLP {}", gt.dolp[3 * 32 + 16]);
     assert!(gt.dolp[12 * 32 + 16] < 0.05, "centre DoLP {}", gt.dolp[12 * 32 + 16]);
 }
+
+#[test]
+fn static_then_move_is_still_then_fast() {
+    let g = SensorGeometry::DAVIS346;
+    let p = preset("static-then-move", 2, g).unwrap();
+    let (ev, frames, truth) = run(p.scene.as_ref(), p.sim_config(2), 1_700_000);
+    let rate = |t0: i64, t1: i64| ev.t.iter().filter(|&&t| t >= t0 && t < t1).count() as f64 / ((t1 - t0) as f64 * 1e-6);
+    // Still: 0.5 Hz of noise per pixel (about 45,000 events per second), nothing else.
+    let still = rate(0, 1_450_000);
+    assert!((2e4..8e4).contains(&still), "{still} events/s while still");
+    // Then a pan of 300 px/s with roll: many times more.
+    let moving = rate(1_520_000, 1_700_000);
+    assert!(moving > 20.0 * still, "{moving} events/s moving against {still} still");
+    // The truth does not change while still, and does once the camera moves.
+    let at = |t: i64| truth.iter().find(|x| x.timestamp_us >= t).unwrap();
+    assert_eq!(at(100_000).image, at(1_400_000).image);
+    assert_ne!(at(1_400_000).image, at(1_650_000).image);
+    assert!(frames.len() >= 40);
+}

@@ -101,15 +101,15 @@ impl Scene for ImageScene {
         self.camera.to_image_stokes(self.sample(sx, sy), t)
     }
 
-    fn changing(&self, _t0: f64, _t1: f64) -> Option<Vec<Rect>> {
-        if self.camera.is_still() {
+    fn changing(&self, t0: f64, t1: f64) -> Option<Vec<Rect>> {
+        if self.camera.is_still_during(t0, t1) {
             Some(Vec::new())
         } else {
             None
         }
     }
 
-    fn max_speed(&self, _t: f64) -> f64 {
-        self.camera.max_speed(0.5 * self.size.0.hypot(self.size.1))
+    fn max_speed(&self, t: f64) -> f64 {
+        self.camera.speed_at(t, 0.5 * self.size.0.hypot(self.size.1))
     }
 }

@@ -61,6 +61,8 @@ pub struct Camera {
     pub shake_hz: f64,
     /// Centre of rotation in the image.
     pub center: (f64, f64),
+    /// The camera is still until this time (s), then moves as above (pan, roll and shake from then on).
+    pub start_s: f64,
 }
 
 /// sin and cos of the shake's phase 2π·hz·t. Every pixel of a simulation step asks at the same t, so
@@ -86,13 +88,24 @@ impl Camera {
         self.pan_px_s == (0.0, 0.0) && self.roll_rad_s == 0.0 && self.shake_px == 0.0
     }
 
+    /// True when the camera does not move during [t0, t1] (s).
+    pub fn is_still_during(&self, _t0: f64, t1: f64) -> bool {
+        self.is_still() || t1 <= self.start_s
+    }
+
+    /// Time since the motion started, s (0 before).
+    fn motion_time(&self, t: f64) -> f64 {
+        (t - self.start_s).max(0.0)
+    }
+
     /// Roll angle at `t`.
     pub fn roll(&self, t: f64) -> f64 {
-        self.roll_rad_s * t
+        self.roll_rad_s * self.motion_time(t)
     }
 
     /// Scene point seen at image point (x, y).
     pub fn to_scene(&self, x: f64, y: f64, t: f64) -> (f64, f64) {
+        let t = self.motion_time(t);
         let (mut sx, mut sy) = (x + self.pan_px_s.0 * t, y + self.pan_px_s.1 * t);
         if self.roll_rad_s == 0.0 {
             if self.shake_px != 0.0 {
@@ -122,9 +135,19 @@ impl Camera {
             + 2.0 * std::f64::consts::PI * self.shake_hz * self.shake_px
     }
 
+    /// Image speed bound around time `t`, px/s: 0 while the camera stays still for the next 50 ms
+    /// (longer than any simulation step or exposure), so that no step spans the start of the motion.
+    pub fn speed_at(&self, t: f64, radius: f64) -> f64 {
+        if t + 0.05 < self.start_s {
+            0.0
+        } else {
+            self.max_speed(radius)
+        }
+    }
+
     /// A scene-frame Stokes vector as seen through the rolled camera (AoLP shifts by −roll).
     pub fn to_image_stokes(&self, s: Stokes, t: f64) -> Stokes {
-        if self.roll_rad_s == 0.0 {
+        if self.roll_rad_s == 0.0 || t <= self.start_s {
             return s;
         }
         let (sn, cs) = (-2.0 * self.roll(t)).sin_cos();

@@ -325,7 +325,7 @@ impl Scene for ProceduralScene {
     }
 
     fn changing(&self, t0: f64, t1: f64) -> Option<Vec<Rect>> {
-        if !self.camera.is_still() {
+        if !self.camera.is_still_during(t0, t1) {
             return None;
         }
         Some(
@@ -337,7 +337,7 @@ impl Scene for ProceduralScene {
         )
     }
 
-    fn max_speed(&self, _t: f64) -> f64 {
+    fn max_speed(&self, t: f64) -> f64 {
         let objects = self
             .objects
             .iter()
@@ -354,6 +354,6 @@ impl Scene for ProceduralScene {
                 _ => 0.0,
             })
             .fold(0.0, f64::max);
-        objects.max(spin) + self.camera.max_speed(0.5 * self.size.0.hypot(self.size.1))
+        objects.max(spin) + self.camera.speed_at(t, 0.5 * self.size.0.hypot(self.size.1))
     }
 }
