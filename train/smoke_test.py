@@ -18,12 +18,13 @@ import subprocess
 import sys
 import tempfile
 
+import h5py
 import numpy as np
 import torch
 
 sys.path.insert(0, os.path.dirname(__file__))
 from e2p_torch import E2P, load_safetensors  # noqa: E402
-from train_e2p import load  # noqa: E402
+from train_e2p import voxel  # noqa: E402
 
 HERE = os.path.dirname(os.path.abspath(__file__))
 
@@ -75,12 +76,17 @@ def main():
         net = E2P()
         net.load_state_dict(load_safetensors(weights), strict=True)
         net.eval()
-        x, _ = load(h5)
+        # The engine's between-frames windows: the events before the first frame, then frame to frame.
+        with h5py.File(h5, "r") as f:
+            ev, idx = f["events"][:], f["frame_idx"][:]
+            w, h = (int(v) for v in f.attrs["sensor_resolution"])
+        bounds = [0] + list(idx)
+        x = [voxel(ev[a:b], 5, h, w) for a, b in zip(bounds[:-1], bounds[1:])]
         worst = 0.0
         with torch.no_grad():
             for k in range(min(len(x), len(ri))):
                 o = net(torch.from_numpy(x[k][None]))
-                ti = o["i"][0, 0].numpy()
+                ti = np.maximum(o["i"][0, 0].numpy(), 0)  # the engine's readout clamps intensity at 0
                 td = np.clip(o["d"][0, 0].numpy(), 0, 1)
                 ta = np.pi * (o["a"][0, 0].numpy() - 0.5)
                 da = np.abs((ra[k] - ta + np.pi / 2) % np.pi - np.pi / 2)

@@ -203,6 +203,7 @@ def main():
     dev = torch.device(a.device)
     os.makedirs(a.run, exist_ok=True)
     ck = os.path.join(a.run, "checkpoint.pt")
+    torch.manual_seed(a.seed)  # before the network is built: its initialisation draws from it
     net = E2P().to(dev)
     opt = torch.optim.Adam(net.parameters(), lr=a.lr, amsgrad=True)
     if a.resume and os.path.exists(ck):
@@ -222,7 +223,6 @@ def main():
         pool = [(k, make_shard(a, k)) for k in st["pool"]]
         print(f"resumed at iteration {it} from {ck}", flush=True)
     else:
-        torch.manual_seed(a.seed)
         rng = np.random.default_rng(a.seed)
         if a.init:
             from e2p_torch import load_safetensors

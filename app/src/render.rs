@@ -35,7 +35,7 @@ pub fn render(img: &PolarizationImage, s: &Settings) -> [Vec<u8>; 3] {
     ]
 }
 
-/// The arbiter's E2P weight (0 to 1) through HOT: black where the filter decides, white where E2P does.
+/// The arbiter's E2P weight (0 to 1) through HOT: black where the frames and the filter decide, white where E2P does.
 pub fn render_weights(w: &[f32]) -> Vec<u8> {
     let lut = polfuse_io::display::hot();
     w.iter()

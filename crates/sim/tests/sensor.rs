@@ -366,7 +366,8 @@ fn static_then_move_is_still_then_fast() {
     let g = SensorGeometry::DAVIS346;
     let p = preset("static-then-move", 2, g).unwrap();
     let (ev, frames, truth) = run(p.scene.as_ref(), p.sim_config(2), 1_700_000);
-    let rate = |t0: i64, t1: i64| ev.t.iter().filter(|&&t| t >= t0 && t < t1).count() as f64 / ((t1 - t0) as f64 * 1e-6);
+    let rate =
+        |t0: i64, t1: i64| ev.t.iter().filter(|&&t| t >= t0 && t < t1).count() as f64 / ((t1 - t0) as f64 * 1e-6);
     // Still: 0.5 Hz of noise per pixel (about 45,000 events per second), nothing else.
     let still = rate(0, 1_450_000);
     assert!((2e4..8e4).contains(&still), "{still} events/s while still");

@@ -1,37 +1,36 @@
-//! The arbiter: a per-macro-pixel blend of the candidates (the frame baseline, the complementary
-//! filter, E2P, Polarization FireNet) weighted by how reliable each has measurably been, in that region
-//! and in that regime of motion.
+//! The arbiter: a per-macro-pixel blend of the candidates (the frame baseline, the complementary filter,
+//! E2P, Polarization FireNet) weighted by how reliable each has measurably been, in that region and in that
+//! regime of motion.
 //!
-//! **The evidence.** Every new frame is a measurement no candidate has seen. Before the filter absorbs
-//! it, the fuser reads every candidate at the frame's time (the frame baseline is then the previous
-//! frame, the networks their latest output) and [`Arbiter::observe`] compares each with the new frame
-//! on its well-exposed macro-pixels: residuals of the log intensity ln(I + 1/255) and of the normalized
-//! Stokes vector (S1, S2)/S0. Their products are accumulated per cell (a tile of `tile` × `tile`
-//! macro-pixels × a bin of recent event activity) with the new frame's own noise variance, which every
-//! residual shares: [`reliability`] turns them into each candidate's error covariance, shrunk toward
-//! the sensor-wide bin and a prior where evidence is thin, and that into minimum-variance convex weights.
-//! The frame noise is measured too, from pixels that did not change between two frames ([`noise`]).
+//! **The evidence.** Every new frame is a measurement no candidate has seen. Before the filter absorbs it,
+//! the fuser reads every candidate at the frame's time (the frame baseline is then the previous frame, the
+//! networks their latest output) and [`Arbiter::observe`] compares each with the new frame on its
+//! well-exposed macro-pixels: residuals of the log intensity ln(I + 1/255) and of the normalized Stokes
+//! vector (S1, S2)/S0. Their products are accumulated per cell (a tile of `tile` × `tile` macro-pixels × a
+//! bin of recent event activity) with the new frame's own noise variance, which every residual shares:
+//! [`reliability`] turns them into the candidates' error second moments, shrunk toward the sensor-wide bin
+//! and a prior where evidence is thin, and those into minimum-variance convex weights. The frame noise is
+//! measured too, from pixels that did not change between two frames ([`noise`]).
 //!
-//! **The regimes.** A macro-pixel's activity a is its events, each decaying with `memory_us`; bin b
-//! holds log2(max(a, 1)) ≈ b (linear between bins), so that a lone event, what sensor noise gives,
-//! counts for nothing. Sensor noise alone (0.5 Hz per pixel) keeps a near 0.04 with the default
-//! memory, and two noise events within a few milliseconds in one macro-pixel are rare: still regions
-//! stay in the first bin, where the residuals show the frames (or the filter's average of them) to be
-//! right, whatever the noise events. Regions that move land in
-//! higher bins, where the residuals show which candidate follows motion.
+//! **The regimes.** A macro-pixel's activity a is its events, each decaying with `memory_us`; bin b holds
+//! log2(max(a, 1)) ≈ b (linear between bins), so that a lone event, what sensor noise gives, counts for
+//! nothing. Sensor noise alone (0.5 Hz per pixel) keeps a near 0.04 with the default memory, and two noise
+//! events within a few milliseconds in one macro-pixel are rare: still regions stay in the first bin, where
+//! the residuals show the frames (or the filter's average of them) to be right, whatever the noise events.
+//! Regions that move land in higher bins, where the residuals show which candidate follows motion.
 //!
-//! **The blend.** At a readout each macro-pixel takes its cell's weights (per quantity): the log
-//! intensity and the normalized Stokes vector are blended as Σ w_k x_k, a convex combination, so DoLP
-//! stays in [0, 1] and angles are never averaged. Where the latest frame is clipped, or so dark that
-//! its own noise in a quantity exceeds twice that quantity's residual clip (a dark frame is only noisy,
-//! and its noise is measured: above that it could not be scored; a dark macro-pixel can still measure
-//! its intensity when its polarization is lost), the frame baseline is left out of that quantity, and with no evidence for anyone there the filter alone is read (its adaptive
-//! gain follows the events where the frame clips). The networks never enter the intensity blend: their
-//! intensity is an encoding clipped to [0, 1] of full scale, normalised as their training truth was,
-//! not a radiometric level. Each macro-pixel's frame-baseline precision is corrected from the cell's
-//! mean frame noise to its own (dark macro-pixels are noisier). A macro-pixel whose weights are all on
-//! one candidate copies it. Before any evidence the prior trusts the frames where still and the filter
-//! elsewhere.
+//! **The blend.** At a readout each macro-pixel takes its cell's weights (per quantity): the log intensity
+//! and the normalized Stokes vector are blended as Σ w_k x_k, a convex combination, so DoLP stays in [0, 1]
+//! and angles are never averaged. Where the latest frame is clipped, or so dark that its own noise in a
+//! quantity exceeds twice that quantity's residual clip (a dark frame is only noisy, and its noise is
+//! measured: above that it could not be scored; a dark macro-pixel can still measure its intensity when its
+//! polarization is lost), the frame baseline is left out of that quantity, and with no evidence for anyone
+//! there the filter alone is read (its adaptive gain follows the events where the frame clips). The
+//! networks never enter the intensity blend: their intensity is an encoding clipped to [0, 1] of full
+//! scale, normalised as their training truth was, not a radiometric level. Each macro-pixel's
+//! frame-baseline precision is corrected from the cell's mean frame noise to its own (dark macro-pixels are
+//! noisier). A macro-pixel whose weights are all on one candidate copies it. Before any evidence the prior
+//! trusts the frames where still and the filter elsewhere.
 
 // Candidate and quantity indices address several small arrays at once (weights, moments, images).
 #![allow(clippy::needless_range_loop)]

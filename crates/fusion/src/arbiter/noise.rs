@@ -1,14 +1,15 @@
-//! The frames' own noise, measured from the frames: a photon-transfer table of the variance of one
-//! pixel's value as a function of its level, and from it the variance of a macro-pixel's log intensity
-//! and normalized Stokes vector by error propagation.
+//! The frames' own noise, measured from the frames: a photon-transfer table of the variance of one pixel's
+//! value as a function of its level, and from it the variance of a macro-pixel's log intensity and
+//! normalized Stokes vector by error propagation.
 //!
-//! Two frames of a pixel that saw no event in its macro-pixel between them (and the same exposure)
-//! differ by noise alone, so half their squared difference estimates the variance at their mean level
-//! (the photon-transfer method). A pixel can change by up to a contrast threshold without an event,
-//! so differences are winsorised at 3σ of the current estimate (a Gaussian's variance so estimated is
-//! 3 % low; a real sensor noisier than the prior still raises it, pair by pair). The table keeps an exponentially forgetting mean per level bin, so a
-//! sensor whose gain we do not know is measured rather than assumed; until a bin has data it holds a
-//! prior (18 e⁻ read noise and 10⁴ e⁻ at full scale, the simulator's APS defaults, plus quantisation).
+//! Two frames of a pixel that saw no event in its macro-pixel between them (and the same exposure) differ
+//! by noise alone, so half their squared difference estimates the variance at their mean level (the
+//! photon-transfer method). A pixel can change by up to a contrast threshold without an event, so
+//! differences are winsorised at 3σ of the current estimate (a Gaussian's variance so estimated is 3 % low;
+//! a real sensor noisier than the prior still raises it, pair by pair). The table keeps an exponentially
+//! forgetting mean per level bin, so a sensor whose gain we do not know is measured rather than assumed;
+//! until a bin has data it holds a prior (18 e⁻ read noise and 10⁴ e⁻ at full scale, the simulator's APS
+//! defaults, plus quantisation).
 
 use polfuse_io::format::snapshot::{SnapshotReader, SnapshotWriter};
 
