@@ -17,7 +17,11 @@
 //! nothing. Sensor noise alone (0.5 Hz per pixel) keeps a near 0.04 with the default memory, and two noise
 //! events within a few milliseconds in one macro-pixel are rare: still regions stay in the first bin, where
 //! the residuals show the frames (or the filter's average of them) to be right, whatever the noise events.
-//! Regions that move land in higher bins, where the residuals show which candidate follows motion.
+//! Regions that move land in higher bins, where the residuals show which candidate follows motion. The
+//! polarization's evidence is further sorted by the DoLP class of the latest frame (below or above
+//! [`reliability::DOLP_CLASS`]): the AoLP error counts where the light is polarized, and there the
+//! candidates rank otherwise than on the weakly polarized rest (on slow pans the filter's AoLP beats the
+//! frames' on polarized objects while the frames' DoLP wins on the background).
 //!
 //! **The blend.** At a readout each macro-pixel takes its cell's weights (per quantity): the log intensity
 //! and the normalized Stokes vector are blended as Σ w_k x_k, a convex combination, so DoLP stays in [0, 1]
@@ -44,7 +48,7 @@ use crate::error::{Error, Result};
 use noise::NoiseTable;
 use polfuse_io::format::snapshot::{SnapshotReader, SnapshotWriter};
 use polfuse_io::{EventBatch, Frame, MosaicLayout, PolarizationImage, PolarizerAngle, SensorGeometry, Stokes};
-use reliability::{Moments, Reliability, BINS, MAX_CANDIDATES, QUANTITIES};
+use reliability::{Moments, Reliability, BINS, DOLP_CLASS, MAX_CANDIDATES, QUANTITIES, REGIMES};
 
 /// What the arbiter can blend.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
@@ -159,6 +163,8 @@ pub struct Arbiter {
     /// What the latest frame measures at each macro-pixel: bit 0 its log intensity, bit 1 its
     /// normalized Stokes vector.
     exposed: Vec<u8>,
+    /// The latest frame's DoLP class per macro-pixel (0 below [`DOLP_CLASS`], 1 above).
+    dolp_class: Vec<u8>,
     /// The latest frame's noise variance per macro-pixel: log intensity, normalized Stokes.
     frame_noise: [Vec<f32>; QUANTITIES],
     noise: NoiseTable,
@@ -227,6 +233,7 @@ impl Arbiter {
             since_frame: vec![0; mw * mh],
             exposed: vec![0; mw * mh],
             frame_noise: [vec![0.0; mw * mh], vec![0.0; mw * mh]],
+            dolp_class: vec![0; mw * mh],
             noise: NoiseTable::default(),
             rel,
             global,
@@ -378,6 +385,13 @@ impl Arbiter {
                 self.exposed[m] = good;
                 self.frame_noise[0][m] = var_l as f32;
                 self.frame_noise[1][m] = var_s as f32;
+                let s0 = ch[0] + ch[2];
+                let dolp = if s0 > 0.0 {
+                    (ch[0] - ch[2]).hypot(ch[1] - ch[3]) / s0
+                } else {
+                    0.0
+                };
+                self.dolp_class[m] = (dolp >= DOLP_CLASS) as u8;
                 // The evidence from one macro-pixel in four (even row and column): each tile still
                 // gives 16 samples a frame, at a quarter of the cost.
                 if good == 0 || !complete || (u | v) & 1 != 0 {
@@ -392,6 +406,7 @@ impl Arbiter {
                 );
                 let y_l = (s.intensity() as f32 + EPS).ln();
                 let y_s = [(s.s1 / s.s0) as f32, (s.s2 / s.s0) as f32];
+                let class = self.dolp_class[m] as usize * BINS;
                 let mut rl = [[0.0f32; 2]; MAX_CANDIDATES];
                 let mut rs = [[0.0f32; 2]; MAX_CANDIDATES];
                 for (c, img) in estimates.iter().enumerate() {
@@ -408,11 +423,12 @@ impl Arbiter {
                     if b >= BINS || wt <= 0.0 {
                         continue;
                     }
+                    // The DoLP class sorts the polarization's evidence only; the intensity's is one.
                     if good & 1 != 0 {
                         self.rel.fresh(tile, b, 0).push(&rl, k, var_l, wt);
                     }
                     if good & 2 != 0 {
-                        self.rel.fresh(tile, b, 1).push(&rs, k, var_s, wt);
+                        self.rel.fresh(tile, class + b, 1).push(&rs, k, var_s, wt);
                     }
                 }
             }
@@ -437,7 +453,7 @@ impl Arbiter {
         let k = self.candidates.len();
         let frames = self.candidates.iter().position(|&c| c == Candidate::Frames);
         let n_tiles = self.tiles_w * self.geometry.macro_size().1.div_ceil(self.config.tile);
-        let mut all = vec![CellWeights::default(); n_tiles * BINS];
+        let mut all = vec![CellWeights::default(); n_tiles * REGIMES];
         let mut without = all.clone();
         let mut present = [false; MAX_CANDIDATES];
         present[..k].fill(true);
@@ -467,8 +483,8 @@ impl Arbiter {
             absent_l = absent;
         }
         for t in 0..n_tiles {
-            for b in 0..BINS {
-                let u = used[t * BINS + b];
+            for b in 0..REGIMES {
+                let u = used[t * REGIMES + b];
                 if u == 0 {
                     continue;
                 }
@@ -477,16 +493,16 @@ impl Arbiter {
                     let fr = frames.map(|f| (f, phi, noise));
                     if u & 1 != 0 {
                         let mask = if q == 0 { &present_l } else { &present };
-                        all[t * BINS + b].w[q] = reliability::weights(&c, k, mask, fr);
+                        all[t * REGIMES + b].w[q] = reliability::weights(&c, k, mask, fr);
                         if let Some(f) = frames {
                             let m_ff = c[f * MAX_CANDIDATES + f];
                             let motion = (m_ff - 2.0 * noise).max(0.0) * phi.min(1.0);
-                            all[t * BINS + b].frames[q] = (noise as f32, motion as f32);
+                            all[t * REGIMES + b].frames[q] = (noise as f32, motion as f32);
                         }
                     }
                     if u & 2 != 0 {
                         let mask = if q == 0 { &absent_l } else { &absent };
-                        without[t * BINS + b].w[q] = reliability::weights(&c, k, mask, None);
+                        without[t * REGIMES + b].w[q] = reliability::weights(&c, k, mask, None);
                     }
                 }
             }
@@ -530,7 +546,7 @@ impl Arbiter {
         };
         // Bin positions first, to compute the weights of the cells in use only.
         let n_tiles = self.tiles_w * mh.div_ceil(self.config.tile);
-        let mut used = vec![0u8; n_tiles * BINS];
+        let mut used = vec![0u8; n_tiles * REGIMES];
         let positions: Vec<f32> = (0..n).map(|m| self.bin_position(m, t)).collect();
         for (m, &pos) in positions.iter().enumerate() {
             let b0 = (pos as usize).min(BINS - 1);
@@ -538,9 +554,11 @@ impl Arbiter {
             let e = if self.t_frame.is_none() { 3 } else { self.exposed[m] };
             // 1: a quantity reads the table with the frame baseline, 2: one reads it without.
             let bit = (e != 0) as u8 | ((e != 3) as u8) << 1;
-            let tile = self.tile_of(m);
-            used[tile * BINS + b0] |= bit;
-            used[tile * BINS + b1] |= bit;
+            let base = self.tile_of(m) * REGIMES;
+            let cell = base + self.dolp_class[m] as usize * BINS;
+            for c in [base + b0, base + b1, cell + b0, cell + b1] {
+                used[c] |= bit;
+            }
         }
         let (all, without) = self.cell_weights(phi, &used);
         let frames = self.candidates.iter().position(|&c| c == Candidate::Frames);
@@ -553,7 +571,9 @@ impl Arbiter {
             let mut w = [[0.0f32; MAX_CANDIDATES]; QUANTITIES];
             for q in 0..QUANTITIES {
                 let table = if e >> q & 1 != 0 { &all } else { &without };
-                let (c0, c1) = (&table[tile * BINS + b0], &table[tile * BINS + b1]);
+                // The intensity's statistics are the DoLP class 0 cells (they hold all its evidence).
+                let cell = tile * REGIMES + if q == 1 { self.dolp_class[m] as usize * BINS } else { 0 };
+                let (c0, c1) = (&table[cell + b0], &table[cell + b1]);
                 let mut sum = 0.0;
                 for c in 0..k {
                     let v = if estimates[c].is_some() {
@@ -636,6 +656,7 @@ impl Arbiter {
         w.bytes(&self.exposed);
         w.f32s(&self.frame_noise[0]);
         w.f32s(&self.frame_noise[1]);
+        w.bytes(&self.dolp_class);
         self.noise.save(w);
         self.rel.save(w);
         match &self.previous {
@@ -658,7 +679,16 @@ impl Arbiter {
         let (a, t, s) = (r.f32s()?, r.i64s()?, r.u16s()?);
         let e = r.bytes()?.to_vec();
         let fnoise = [r.f32s()?, r.f32s()?];
-        for len in [a.len(), t.len(), s.len(), e.len(), fnoise[0].len(), fnoise[1].len()] {
+        let class = r.bytes()?.to_vec();
+        for len in [
+            a.len(),
+            t.len(),
+            s.len(),
+            e.len(),
+            fnoise[0].len(),
+            fnoise[1].len(),
+            class.len(),
+        ] {
             r.expect_len("arbiter cells", len, n)?;
         }
         self.noise.restore(r)?;
@@ -678,6 +708,7 @@ impl Arbiter {
         (self.activity, self.t_last, self.since_frame) = (a, t, s);
         self.exposed = e;
         self.frame_noise = fnoise;
+        self.dolp_class = class;
         self.global = self.rel.global();
         Ok(())
     }

@@ -1,7 +1,7 @@
 //! Running error statistics of the candidates, per region and motion regime, and the blend weights
 //! they imply.
 //!
-//! For each cell (a tile of macro-pixels × an activity bin) and each quantity (log intensity, or the
+//! For each cell (a tile of macro-pixels × a regime: an activity bin and a DoLP class) and each quantity (log intensity, or the
 //! normalized Stokes vector) the cell keeps exponentially forgetting sums over the frames of
 //! r_i·r_j (the residuals of candidates i and j against the new frame, dot products for vectors), of
 //! σ² (the new frame's own noise variance) and of the sample count. Every candidate's residual contains
@@ -32,8 +32,15 @@ use polfuse_io::format::snapshot::{SnapshotReader, SnapshotWriter};
 
 /// Most candidates an arbiter blends.
 pub const MAX_CANDIDATES: usize = 4;
-/// Activity bins: bin b holds activity a with log2(1 + a) near b (a in decayed events per macro-pixel).
+/// Activity bins: bin b holds activity a with log2(max(a, 1)) near b (a in decayed events per
+/// macro-pixel).
 pub const BINS: usize = 8;
+/// DoLP classes of the latest frame: below and above [`DOLP_CLASS`] (the AoLP error counts where the
+/// light is polarized, and there the candidates rank otherwise than on the weakly polarized rest).
+pub const CLASSES: usize = 2;
+pub const DOLP_CLASS: f32 = 0.15;
+/// Regimes of a tile: activity bin b of DoLP class c is regime c·BINS + b.
+pub const REGIMES: usize = BINS * CLASSES;
 /// Weight of the prior (and of the sensor-wide bin) in samples.
 pub const PRIOR_COUNT: f64 = 32.0;
 /// Quantities: 0 = log intensity, 1 = normalized Stokes.
@@ -106,10 +113,11 @@ impl Reliability {
         filter: Option<usize>,
     ) -> Self {
         assert!((1..=MAX_CANDIDATES).contains(&k));
-        let mut prior = vec![Moments::default(); BINS * QUANTITIES];
-        for b in 0..BINS {
+        let mut prior = vec![Moments::default(); REGIMES * QUANTITIES];
+        for r in 0..REGIMES {
+            let b = r % BINS;
             for (q, &v) in prior_var.iter().enumerate() {
-                let m = &mut prior[b * QUANTITIES + q];
+                let m = &mut prior[r * QUANTITIES + q];
                 for i in 0..k {
                     // Frames: good where still, worse with activity; the filter: steady; the
                     // networks (anything else): four times the filter's.
@@ -128,8 +136,8 @@ impl Reliability {
         Self {
             k,
             tiles,
-            cells: vec![Moments::default(); tiles * BINS * QUANTITIES],
-            fresh: vec![Moments::default(); tiles * BINS * QUANTITIES],
+            cells: vec![Moments::default(); tiles * REGIMES * QUANTITIES],
+            fresh: vec![Moments::default(); tiles * REGIMES * QUANTITIES],
             prior,
             forget,
         }
@@ -141,7 +149,7 @@ impl Reliability {
 
     #[inline]
     fn at(tile: usize, bin: usize, q: usize) -> usize {
-        (tile * BINS + bin) * QUANTITIES + q
+        (tile * REGIMES + bin) * QUANTITIES + q
     }
 
     /// This frame's sums, to fill with [`Moments::push`] before [`Reliability::commit`].
@@ -188,9 +196,9 @@ impl Reliability {
 
     /// The sensor-wide sums per bin and quantity (the cells summed over tiles).
     pub fn global(&self) -> Vec<Moments> {
-        let mut g = vec![Moments::default(); BINS * QUANTITIES];
+        let mut g = vec![Moments::default(); REGIMES * QUANTITIES];
         for t in 0..self.tiles {
-            for b in 0..BINS {
+            for b in 0..REGIMES {
                 for q in 0..QUANTITIES {
                     g[b * QUANTITIES + q].add(&self.cells[Self::at(t, b, q)], 1.0);
                 }

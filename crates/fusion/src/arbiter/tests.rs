@@ -170,7 +170,9 @@ fn an_oracle_takes_the_weight_where_the_scene_moves() {
         }
     }
     let oracle = mean_weight(&w, 2);
-    assert!(oracle > 0.8, "the oracle's weight is {oracle}");
+    // Most of the weight within ten frames (each DoLP class of a tile learns from its own samples,
+    // about half of them here), and more than half of the filter's error gone.
+    assert!(oracle > 0.6, "the oracle's weight is {oracle}");
     assert!(
         err.0 < 0.5 * err.1,
         "blend DoLP error {} against the filter's {}",
