@@ -8,6 +8,7 @@ use polfuse::eval::truth::{self, Errors, NetworkSetup};
 use polfuse_e2p::checkpoint::{load_bytes, StateDict};
 use polfuse_e2p::nets::e2p::E2p;
 use polfuse_fusion::{ArbiterConfig, CfConfig, Thresholds};
+use polfuse_io::testing::XorShift;
 use std::path::Path;
 
 fn shipped() -> StateDict {
@@ -17,15 +18,12 @@ fn shipped() -> StateDict {
 /// The shipped architecture with PyTorch's default initialisation (uniform in ±1/√fan_in).
 fn random_init(seed: u64) -> StateDict {
     let mut sd = shipped();
-    let mut x = seed.wrapping_mul(0x9E37_79B9_7F4A_7C15) | 1;
+    let mut rng = XorShift::new(seed);
     for (_, t) in &mut sd.tensors {
         let fan_in: usize = t.shape.iter().skip(1).product::<usize>().max(1);
         let bound = 1.0 / (fan_in as f32).sqrt();
         for v in &mut t.data {
-            x ^= x << 13;
-            x ^= x >> 7;
-            x ^= x << 17;
-            *v = ((x >> 40) as f32 / (1u64 << 24) as f32 * 2.0 - 1.0) * bound;
+            *v = ((rng.next_u64() >> 40) as f32 / (1u64 << 24) as f32 * 2.0 - 1.0) * bound;
         }
     }
     sd

@@ -208,25 +208,21 @@ pub fn preset(name: &str, seed: u64, g: SensorGeometry) -> Result<Preset> {
     let (w, h) = (g.width as f64, g.height as f64);
     let mut dvs = DvsConfig::default();
     let mut aps = ApsConfig::default();
+    // The randomised families: everything, the sensor included, comes from the seed.
+    let drawn = |scene: Box<dyn Scene>, (dvs, aps): (DvsConfig, ApsConfig), description| Preset {
+        name: name.into(),
+        description,
+        scene,
+        dvs,
+        aps,
+    };
     if name == "random" {
         let (scene, dvs, aps) = crate::random::procedural(g, seed);
-        return Ok(Preset {
-            name: name.into(),
-            description: RANDOM_FAMILIES[0].1,
-            scene: Box::new(scene),
-            dvs,
-            aps,
-        });
+        return Ok(drawn(Box::new(scene), (dvs, aps), RANDOM_FAMILIES[0].1));
     }
     if let Some(path) = name.strip_prefix("random-image:") {
         let (scene, dvs, aps) = crate::random::image(Path::new(path), g, seed)?;
-        return Ok(Preset {
-            name: name.into(),
-            description: RANDOM_FAMILIES[1].1,
-            scene: Box::new(scene),
-            dvs,
-            aps,
-        });
+        return Ok(drawn(Box::new(scene), (dvs, aps), RANDOM_FAMILIES[1].1));
     }
     if let Some(path) = name.strip_prefix("image:") {
         let mut s = ImageScene::from_mosaic_png(Path::new(path), MosaicLayout::E2P, 2)?;

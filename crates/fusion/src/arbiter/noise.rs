@@ -125,16 +125,11 @@ mod tests {
     fn pairs_of_a_known_noise_replace_the_prior() {
         let mut t = NoiseTable::default();
         // A sensor ten times noisier than the prior at level 0.5: σ = 0.02.
-        let mut x = 12345u64;
+        let mut x = polfuse_io::testing::XorShift::new(12345);
         let mut gauss = || {
             // Sum of 12 uniforms − 6: unit variance.
             (0..12)
-                .map(|_| {
-                    x ^= x << 13;
-                    x ^= x >> 7;
-                    x ^= x << 17;
-                    (x >> 11) as f64 / (1u64 << 53) as f64
-                })
+                .map(|_| (x.next_u64() >> 11) as f64 / (1u64 << 53) as f64)
                 .sum::<f64>()
                 - 6.0
         };

@@ -8,14 +8,16 @@ const G: SensorGeometry = SensorGeometry { width: 64, height: 48 };
 const MW: usize = 32;
 const MH: usize = 24;
 
-struct Rng(u64);
+/// The project's generator, with uniform and (sum-of-twelve) Gaussian draws.
+struct Rng(polfuse_io::testing::XorShift);
 
 impl Rng {
+    fn new(seed: u64) -> Self {
+        Self(polfuse_io::testing::XorShift::new(seed))
+    }
+
     fn uniform(&mut self) -> f32 {
-        self.0 ^= self.0 << 13;
-        self.0 ^= self.0 >> 7;
-        self.0 ^= self.0 << 17;
-        (self.0 >> 40) as f32 / (1u64 << 24) as f32
+        (self.0.next_u64() >> 40) as f32 / (1u64 << 24) as f32
     }
 
     fn gauss(&mut self) -> f32 {
@@ -103,7 +105,7 @@ const CANDIDATES: [Candidate; 3] = [Candidate::Frames, Candidate::Filter, Candid
 #[test]
 fn a_noise_network_loses_its_weight_within_a_few_frames_of_a_still_scene() {
     let mut a = Arbiter::new(G, MosaicLayout::E2P, &CANDIDATES, ArbiterConfig::default()).unwrap();
-    let mut rng = Rng(3);
+    let mut rng = Rng::new(3);
     let truth = scene(0.0);
     let mut prev: Option<PolarizationImage> = None;
     let (mut w, mut out) = (Vec::new(), PolarizationImage::zeros(0, 0));
@@ -137,7 +139,7 @@ fn a_noise_network_loses_its_weight_within_a_few_frames_of_a_still_scene() {
 #[test]
 fn an_oracle_takes_the_weight_where_the_scene_moves() {
     let mut a = Arbiter::new(G, MosaicLayout::E2P, &CANDIDATES, ArbiterConfig::default()).unwrap();
-    let mut rng = Rng(5);
+    let mut rng = Rng::new(5);
     let mut prev: Option<PolarizationImage> = None;
     let (mut w, mut out) = (Vec::new(), PolarizationImage::zeros(0, 0));
     let mut err = (0.0f32, 0.0f32);
@@ -187,7 +189,7 @@ fn sensor_noise_events_leave_a_still_region_with_the_frame_side() {
     let mut a = Arbiter::new(G, MosaicLayout::E2P, &CANDIDATES, cfg.clone()).unwrap();
     // 0.5 Hz per pixel: 2 events per macro-pixel per second, spread over the sensor.
     let mut b = EventBatch::new();
-    let mut rng = Rng(11);
+    let mut rng = Rng::new(11);
     let n = (MW * MH) as f32 * 2.0;
     let mut t = 0i64;
     while t < 1_000_000 {
@@ -225,7 +227,7 @@ fn clipped_frames_leave_the_frame_baseline_out() {
 #[test]
 fn checkpoints_restore_the_same_blend() {
     let mut a = Arbiter::new(G, MosaicLayout::E2P, &CANDIDATES, ArbiterConfig::default()).unwrap();
-    let mut rng = Rng(9);
+    let mut rng = Rng::new(9);
     let mut prev = None;
     for n in 0..4i64 {
         let t = 20_000 + 40_000 * n;
@@ -358,7 +360,7 @@ proptest! {
     fn blends_are_convex_and_physical(i in extreme(), ang in extreme(), d in extreme(), dn in 0u16..256,
                                       n in 0usize..8, dt in 0i64..1_000_000, seed in 1u64..1000) {
         let mut a = Arbiter::new(G, MosaicLayout::E2P, &CANDIDATES, ArbiterConfig::default()).unwrap();
-        let mut rng = Rng(seed);
+        let mut rng = Rng::new(seed);
         let mut bad = PolarizationImage::zeros(MW, MH);
         bad.intensity.fill(i);
         bad.aolp.fill(ang);
