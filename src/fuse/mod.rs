@@ -293,8 +293,9 @@ impl Fuser {
     /// A frame, after the events up to its timestamp.
     pub fn frame(&mut self, f: Frame) -> anyhow::Result<()> {
         if self.arbiter.is_some() {
-            // The evidence: every candidate at this frame's time, before any has seen it.
-            let frames = self.frames_image()?.cloned();
+            // The evidence: every candidate at this frame's time, before any has seen it (the frame
+            // baseline from its cache, borrowed beside the arbiter rather than copied).
+            self.frames_image()?;
             let started = Instant::now();
             let cf_image = match &self.cf {
                 Some(cf) if cf.has_frame() => Some(filter_polarization(
@@ -307,7 +308,7 @@ impl Fuser {
             };
             let a = self.arbiter.as_mut().expect("checked");
             let est = Self::estimates(
-                frames.as_ref(),
+                self.frames_out.as_ref().map(|(_, img)| img),
                 cf_image.as_ref(),
                 self.e2p_out.as_ref(),
                 self.firenet_out.as_ref(),
