@@ -134,3 +134,69 @@ pub fn read_npy(path: &std::path::Path) -> (Vec<usize>, Vec<f64>) {
     };
     (shape, vals)
 }
+
+/// A Python interpreter that imports iniVation's `dv_processing`, for the AEDAT 4 interoperability
+/// tests: `POLFUSE_DV_PYTHON` when set (`.ci/run` points it at its virtual environment), else `python3`.
+/// None, with a note, when there is none; a failure when `POLFUSE_DV_PYTHON` or `CI` is set.
+pub fn dv_processing_python() -> Option<std::path::PathBuf> {
+    let asked = std::env::var_os("POLFUSE_DV_PYTHON");
+    let python = asked.clone().unwrap_or_else(|| "python3".into());
+    let ok = std::process::Command::new(&python)
+        .args(["-c", "import dv_processing"])
+        .output()
+        .is_ok_and(|o| o.status.success());
+    if ok {
+        return Some(python.into());
+    }
+    let msg = format!(
+        "{} cannot import dv_processing (pip install dv-processing, or set POLFUSE_DV_PYTHON)",
+        std::path::Path::new(&python).display()
+    );
+    if asked.is_some() || std::env::var_os("CI").is_some() {
+        panic!("{msg}: it was asked for (POLFUSE_DV_PYTHON or CI set)");
+    }
+    eprintln!("NOTE: {msg}: this interoperability test checks nothing on this machine");
+    None
+}
+
+/// Events and frames as `crates/io/tests/dv/dv_interop.py` dumps them: events `(t, x, y, polarity)`,
+/// frames `(timestamp, exposure µs, width, height, samples)`.
+pub type DvDump = (Vec<(i64, u16, u16, bool)>, Vec<(i64, i64, u16, u16, Vec<u16>)>);
+
+/// Reads a dump folder of `dv_interop.py` (`events.bin`, `frames.bin`; layout in the script).
+pub fn read_dv_dump(dir: &std::path::Path) -> DvDump {
+    let ev = std::fs::read(dir.join("events.bin")).expect("events.bin");
+    assert_eq!(ev.len() % 13, 0, "events.bin holds 13-byte records");
+    let events = ev
+        .chunks_exact(13)
+        .map(|r| {
+            let t = i64::from_le_bytes(r[0..8].try_into().expect("8 bytes"));
+            let x = i16::from_le_bytes([r[8], r[9]]) as u16;
+            let y = i16::from_le_bytes([r[10], r[11]]) as u16;
+            (t, x, y, r[12] != 0)
+        })
+        .collect();
+    let fr = std::fs::read(dir.join("frames.bin")).expect("frames.bin");
+    let mut frames = Vec::new();
+    let mut p = 0;
+    while p < fr.len() {
+        let i64_at = |q: usize| i64::from_le_bytes(fr[q..q + 8].try_into().expect("8 bytes"));
+        let i32_at = |q: usize| i32::from_le_bytes(fr[q..q + 4].try_into().expect("4 bytes"));
+        let (ts, exposure) = (i64_at(p), i64_at(p + 8));
+        let (w, h, bpp) = (
+            i32_at(p + 16) as usize,
+            i32_at(p + 20) as usize,
+            i32_at(p + 24) as usize,
+        );
+        p += 28;
+        let px = &fr[p..p + w * h * bpp];
+        let samples = if bpp == 1 {
+            px.iter().map(|&v| v as u16).collect()
+        } else {
+            px.chunks_exact(2).map(|b| u16::from_le_bytes([b[0], b[1]])).collect()
+        };
+        p += w * h * bpp;
+        frames.push((ts, exposure, w as u16, h as u16, samples));
+    }
+    (events, frames)
+}

@@ -16,6 +16,38 @@ fn opts() -> ReaderOptions {
     ReaderOptions::default()
 }
 
+/// A writer may store each stream whole, one after the other (dv-processing's does, in the caller's
+/// order): the packet table puts them back in time order, beyond any reorder window.
+#[test]
+fn aedat4_streams_stored_apart_read_in_time_order() {
+    let dir = tempfile::tempdir().unwrap();
+    let (ev, frames) = pattern(G, 1_600_000_000_000_000, 3_000_000, 60_000, 30, 8, 5_000, 2);
+    for c in [Compression::None, Compression::Zstd] {
+        let path = dir.path().join(format!("{c:?}.aedat4"));
+        let wo = WriterOptions {
+            compression: c,
+            events_per_packet: 1000,
+            ..Default::default()
+        };
+        let mut w = Aedat4Writer::create(&path, G, wo).unwrap();
+        w.write_events(&ev).unwrap();
+        for f in &frames {
+            w.write_frame(f).unwrap();
+        }
+        w.finish().unwrap();
+        let o = ReaderOptions {
+            max_frame_lag_us: 10_000,
+            max_batch_events: 777,
+            ..opts()
+        };
+        let items = read_all(polfuse_io::open(&path, &o).unwrap().as_mut()).unwrap();
+        common::assert_time_ordered(&items);
+        let (ev2, fr2, _) = common::collect(&items);
+        assert_eq!(ev2, ev, "{c:?}");
+        assert_eq!(fr2, frames, "{c:?}");
+    }
+}
+
 #[test]
 fn aedat4_round_trip_every_codec() {
     let dir = tempfile::tempdir().unwrap();

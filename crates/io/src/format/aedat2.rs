@@ -137,10 +137,11 @@ impl Aedat2Reader {
             source: chip,
             size_bytes: src.len(),
         };
+        let orderer = TimeOrderer::new(info.path.clone(), options.max_frame_lag_us, options.max_batch_events);
         Ok(Self {
             src,
             info,
-            orderer: TimeOrderer::new(options.max_frame_lag_us, options.max_batch_events),
+            orderer,
             frame: FrameAssembly {
                 reset: vec![0; n],
                 pixels: vec![0; n],

@@ -128,10 +128,11 @@ impl Aedat3Reader {
             source: device,
             size_bytes: src.len(),
         };
+        let orderer = TimeOrderer::new(info.path.clone(), options.max_frame_lag_us, options.max_batch_events);
         Ok(Self {
             src,
             info,
-            orderer: TimeOrderer::new(options.max_frame_lag_us, options.max_batch_events),
+            orderer,
             buf: Vec::new(),
             last_event_t: None,
             last_frame_t: None,

@@ -121,6 +121,15 @@ impl ReaderOptions {
 }
 
 /// A time-ordered source of events, frames and ground truth. See the module documentation for the call order.
+///
+/// The order every reader guarantees, whatever order the file stores its streams in: events come in
+/// non-decreasing time, and a frame or truth sample at time T (frames at mid-exposure) comes after
+/// every event before T and before every event at or after T. AEDAT 4 files with a complete packet
+/// table are read in the table's time order, with one packet of each stream in memory; readers of
+/// separately sorted sources (E2PD and event_cnn_minimal HDF5, RPG text) merge them; AEDAT 2.0, 3.1 and
+/// AEDAT 4 without a usable table hold events back for up to [`ReaderOptions::max_frame_lag_us`]. A
+/// frame stored further than that from its events is still delivered, out of place, and counted in one
+/// warning at the end.
 pub trait RecordingReader: Send {
     /// What the source is.
     fn info(&self) -> &RecordingInfo;

@@ -6,11 +6,15 @@
 //! frame is older than `max_lag_us` behind the newest input); events are released up to the oldest held
 //! frame, or up to `max_lag_us` behind the newest event when no frame is held. Memory is bounded by the
 //! event rate times `max_lag_us`.
+//!
+//! A frame that arrives after later events were already released is emitted anyway (never dropped)
+//! and counted; when the input ends the orderer warns once, with the count and the file.
 
 use crate::event::EventBatch;
 use crate::frame::Frame;
 use crate::recording::{Item, Truth};
 use std::collections::VecDeque;
+use std::path::PathBuf;
 
 /// Default lag bound: how far behind the newest event a frame may still arrive, µs.
 pub const DEFAULT_MAX_LAG_US: i64 = 500_000;
@@ -39,11 +43,13 @@ pub struct TimeOrderer {
     newest_event_t: Option<i64>,
     released_until: i64,
     late_frames: u64,
+    source: PathBuf,
+    reported: bool,
 }
 
 impl TimeOrderer {
-    /// An orderer releasing at most `max_batch` events per item.
-    pub fn new(max_lag_us: i64, max_batch: usize) -> Self {
+    /// An orderer for the file `source` (named in its warning) releasing at most `max_batch` events per item.
+    pub fn new(source: impl Into<PathBuf>, max_lag_us: i64, max_batch: usize) -> Self {
         Self {
             chunks: VecDeque::new(),
             held: VecDeque::new(),
@@ -52,6 +58,8 @@ impl TimeOrderer {
             newest_event_t: None,
             released_until: i64::MIN,
             late_frames: 0,
+            source: source.into(),
+            reported: false,
         }
     }
 
@@ -91,10 +99,6 @@ impl TimeOrderer {
     fn push_held(&mut self, h: Held) {
         if h.t() < self.released_until {
             self.late_frames += 1;
-            tracing::warn!(
-                t = h.t(),
-                "frame arrived after later events were released; emitted out of place"
-            );
         }
         // Keep held items sorted (stable for equal timestamps).
         let t = h.t();
@@ -104,6 +108,21 @@ impl TimeOrderer {
 
     /// Next releasable item. With `finished`, everything left is released.
     pub fn pop(&mut self, finished: bool) -> Option<Item> {
+        let item = self.next(finished);
+        if item.is_none() && finished && self.late_frames > 0 && !self.reported {
+            self.reported = true;
+            tracing::warn!(
+                "{}: {} frame(s) arrived after events later than them had been released (the file stores \
+                 its streams more than the {} ms reorder window apart); they were emitted out of place",
+                self.source.display(),
+                self.late_frames,
+                self.max_lag_us / 1000
+            );
+        }
+        item
+    }
+
+    fn next(&mut self, finished: bool) -> Option<Item> {
         let newest = self.newest_event_t.unwrap_or(i64::MIN);
         if let Some(front_t) = self.held.front().map(Held::t) {
             let releasable = finished || newest >= front_t || newest.saturating_sub(front_t) > self.max_lag_us;
@@ -221,7 +240,7 @@ mod tests {
 
     #[test]
     fn late_frame_is_placed_between_events() {
-        let mut o = TimeOrderer::new(1000, 1 << 20);
+        let mut o = TimeOrderer::new("t", 1000, 1 << 20);
         o.push_events(ev(&[1, 5, 10, 20]));
         o.push_frame(frame(7));
         o.push_events(ev(&[30]));
@@ -232,7 +251,7 @@ mod tests {
 
     #[test]
     fn events_wait_for_lag_without_frames() {
-        let mut o = TimeOrderer::new(100, 1 << 20);
+        let mut o = TimeOrderer::new("t", 100, 1 << 20);
         o.push_events(ev(&[0, 50, 120, 300]));
         assert_eq!(drain(&mut o, false), vec!["e[0, 50, 120]"]);
         assert_eq!(drain(&mut o, true), vec!["e[300]"]);
@@ -241,7 +260,7 @@ mod tests {
 
     #[test]
     fn frame_waits_for_an_event_at_or_after_it() {
-        let mut o = TimeOrderer::new(1000, 1 << 20);
+        let mut o = TimeOrderer::new("t", 1000, 1 << 20);
         o.push_events(ev(&[1, 2]));
         o.push_frame(frame(5));
         assert_eq!(drain(&mut o, false), vec!["e[1, 2]"]);
@@ -251,14 +270,14 @@ mod tests {
 
     #[test]
     fn batches_are_limited() {
-        let mut o = TimeOrderer::new(0, 2);
+        let mut o = TimeOrderer::new("t", 0, 2);
         o.push_events(ev(&[1, 2, 3, 4, 5]));
         assert_eq!(drain(&mut o, true), vec!["e[1, 2]", "e[3, 4]", "e[5]"]);
     }
 
     #[test]
     fn frame_later_than_released_events_is_counted() {
-        let mut o = TimeOrderer::new(10, 1 << 20);
+        let mut o = TimeOrderer::new("t", 10, 1 << 20);
         o.push_events(ev(&[0, 100]));
         assert_eq!(drain(&mut o, false), vec!["e[0]"]);
         o.push_frame(frame(-5));

@@ -194,11 +194,15 @@ impl ByteSource {
         Ok(())
     }
 
-    /// Moves to an absolute offset.
+    /// Moves to an absolute offset, keeping the buffered bytes when the offset lies among them (a reader
+    /// that visits packets out of file order then costs no more than one reading them in order).
     pub fn seek_to(&mut self, pos: u64) -> Result<()> {
-        self.inner
-            .seek(SeekFrom::Start(pos))
-            .map_err(|e| Error::io(&self.name, "seek", e))?;
+        let delta = i64::try_from(pos as i128 - self.pos as i128);
+        match delta {
+            Ok(d) => self.inner.seek_relative(d),
+            Err(_) => self.inner.seek(SeekFrom::Start(pos)).map(|_| ()),
+        }
+        .map_err(|e| Error::io(&self.name, "seek", e))?;
         self.pos = pos;
         Ok(())
     }

@@ -184,10 +184,41 @@ pub fn encode(c: Compression, input: &[u8]) -> Vec<u8> {
             e.write_all(input).expect("writing to a Vec cannot fail");
             e.finish().expect("writing to a Vec cannot fail")
         }
-        Compression::Zstd | Compression::ZstdHigh => {
-            ruzstd::encoding::compress_to_vec(input, ruzstd::encoding::CompressionLevel::Fastest)
-        }
+        Compression::Zstd | Compression::ZstdHigh => with_content_size(
+            ruzstd::encoding::compress_to_vec(input, ruzstd::encoding::CompressionLevel::Fastest),
+            input.len() as u64,
+        ),
     }
+}
+
+const ZSTD_MAGIC: [u8; 4] = [0x28, 0xB5, 0x2F, 0xFD];
+
+/// Writes the decoded size into a Zstandard frame header that lacks it (ruzstd's encoder leaves
+/// `Frame_Content_Size` out). DV's reader, like `ZSTD_decompress` with a buffer sized from
+/// `ZSTD_getFrameContentSize`, refuses frames of unknown content size ("unknown content size"). The
+/// blocks do not depend on the header, so only the descriptor byte changes and the field is inserted
+/// after the window descriptor and dictionary id (RFC 8878, section 3.1.1.1).
+fn with_content_size(mut frame: Vec<u8>, size: u64) -> Vec<u8> {
+    if frame.len() < 6 || frame[..4] != ZSTD_MAGIC {
+        return frame;
+    }
+    let fhd = frame[4];
+    let single_segment = fhd & 0x20 != 0;
+    if fhd >> 6 != 0 || single_segment {
+        return frame; // the size is already there
+    }
+    let dict_len = [0usize, 1, 2, 4][(fhd & 0x03) as usize];
+    let at = 4 + 1 + 1 + dict_len; // magic, descriptor, window descriptor, dictionary id
+    if frame.len() < at {
+        return frame;
+    }
+    let (flag, field): (u8, Vec<u8>) = match u32::try_from(size) {
+        Ok(s) => (2, s.to_le_bytes().to_vec()),
+        Err(_) => (3, size.to_le_bytes().to_vec()),
+    };
+    frame[4] = fhd | (flag << 6);
+    frame.splice(at..at, field);
+    frame
 }
 
 #[cfg(test)]
@@ -218,6 +249,25 @@ mod tests {
                 enc[k] ^= 1;
                 assert!(decode(Compression::Lz4, &enc, &mut out).is_err());
             }
+        }
+    }
+
+    /// The reference decoder (libzstd, through the `zstd` crate that `aedat` links) finds the content
+    /// size in every frame we write, and decodes it to the input, for sizes around each field width.
+    #[test]
+    fn zstd_frames_state_their_content_size_to_libzstd() {
+        for n in [0usize, 1, 255, 256, 65_791, 65_792, 300_000, 2_000_000] {
+            let data: Vec<u8> = (0..n).map(|i| ((i / 5) ^ (i >> 11)) as u8).collect();
+            let enc = encode(Compression::Zstd, &data);
+            assert_eq!(
+                zstd::zstd_safe::get_frame_content_size(&enc).unwrap(),
+                Some(n as u64),
+                "{n} bytes"
+            );
+            assert_eq!(zstd::bulk::decompress(&enc, n).unwrap(), data, "{n} bytes, libzstd");
+            let mut out = Vec::new();
+            let got = decode(Compression::Zstd, &enc, &mut out).unwrap();
+            assert_eq!(out[..got], data[..], "{n} bytes, ruzstd");
         }
     }
 

@@ -4,11 +4,16 @@
 //! size-prefixed flatbuffer each), then the compressed FTAB data table at `dataTablePosition`. Timestamps
 //! are absolute Unix µs. DV files are top-left; jAER-written files (`originalModuleName="jAER"`) are
 //! bottom-left with 16-bit (10-bit ADC) frames and get a row flip by default.
+//!
+//! Packets are read in time order across streams from the packet table when the file has a complete
+//! one ([`plan`]), else in file order through the reorder window of [`TimeOrderer`]. One event stream
+//! and one frame stream are read: the first of each that the infoNode declares.
 
 pub mod compression;
 pub mod flatbuffer;
 pub mod header;
 pub mod packet;
+pub mod plan;
 mod writer;
 
 pub use compression::Compression;
@@ -23,6 +28,7 @@ use crate::geometry::{MosaicLayout, Orientation, SensorGeometry};
 use crate::recording::{Item, RecordingInfo};
 use header::{StreamDesc, StreamKind};
 use packet::TableEntry;
+use plan::Plan;
 use std::path::{Path, PathBuf};
 
 /// Streaming AEDAT 4 reader.
@@ -35,6 +41,9 @@ pub struct Aedat4Reader {
     data_table_pos: Option<u64>,
     gray16_bits: u8,
     frames: bool,
+    event_stream: Option<i32>,
+    frame_stream: Option<i32>,
+    plan: Option<Plan>,
     orderer: TimeOrderer,
     max_lag_us: i64,
     max_batch: usize,
@@ -155,16 +164,21 @@ impl Aedat4Reader {
             source,
             size_bytes: src.len(),
         };
-        Ok(Self {
+        let first = |kind: StreamKind| io.streams.iter().find(|s| s.kind == kind).map(|s| s.id);
+        let orderer = TimeOrderer::new(info.path.clone(), options.max_frame_lag_us, options.max_batch_events);
+        let mut reader = Self {
             src,
             info,
             compression: io.compression,
+            event_stream: first(StreamKind::Events),
+            frame_stream: first(StreamKind::Frames),
             streams: io.streams,
             packets_start,
             data_table_pos: io.data_table_pos,
             gray16_bits,
             frames: options.frames,
-            orderer: TimeOrderer::new(options.max_frame_lag_us, options.max_batch_events),
+            plan: None,
+            orderer,
             max_lag_us: options.max_frame_lag_us,
             max_batch: options.max_batch_events.max(1),
             last_event_t: None,
@@ -176,7 +190,66 @@ impl Aedat4Reader {
             decoded_len: 0,
             finished: false,
             error: None,
-        })
+        };
+        reader.plan_from_table()?;
+        Ok(reader)
+    }
+
+    /// Reads the packet table and, when it is complete, reads the packets in its time order from now on.
+    /// A file without a table (a recording cut short) is read in file order; one whose table is damaged
+    /// or incomplete too, with a warning that says why.
+    fn plan_from_table(&mut self) -> Result<()> {
+        let table = match self.read_data_table() {
+            None => {
+                tracing::debug!(
+                    "{}: no packet table; packets are read in file order",
+                    self.info.path.display()
+                );
+                return Ok(());
+            }
+            Some(Err(e)) => {
+                tracing::warn!("{e}; packets are read in file order");
+                return self.src.seek_to(self.packets_start);
+            }
+            Some(Ok(t)) => t,
+        };
+        self.src.seek_to(self.packets_start)?;
+        match Plan::new(
+            &table,
+            self.packets_start,
+            self.end_of_packets(),
+            self.event_stream,
+            self.frame_stream,
+        ) {
+            Ok(p) => self.plan = Some(p),
+            Err(e) => tracing::warn!(
+                "{}: the packet table does not describe the file (expected {e}); packets are read in file order",
+                self.info.path.display()
+            ),
+        }
+        self.index = Some(table);
+        Ok(())
+    }
+
+    /// Reads the next packet the plan names; false when the plan is done.
+    fn read_planned(&mut self) -> Result<bool> {
+        let newest = self.orderer.newest_event_t();
+        let Some(entry) = self.plan.as_mut().and_then(|p| p.next(self.frames, newest)) else {
+            return Ok(false);
+        };
+        let at = entry.byte_offset - 8;
+        self.src.seek_to(at)?;
+        match self.read_packet()? {
+            Some((pos, sid, kind)) if sid == entry.stream_id => self.process_packet(pos, kind)?,
+            found => {
+                return Err(self.corrupt(
+                    at,
+                    format!("a packet of stream {} as the packet table says", entry.stream_id),
+                    found.map_or("the end of the packets".into(), |(_, sid, _)| format!("stream {sid}")),
+                ))
+            }
+        }
+        Ok(true)
     }
 
     /// The last decoded payload.
@@ -259,14 +332,14 @@ impl Aedat4Reader {
             .find(|s| s.id == stream_id)
             .map_or(StreamKind::Other, |s| s.kind);
         let wanted = match kind {
-            StreamKind::Events => true,
-            StreamKind::Frames => self.frames,
+            StreamKind::Events => Some(stream_id) == self.event_stream,
+            StreamKind::Frames => self.frames && Some(stream_id) == self.frame_stream,
             _ => false,
         };
         if !wanted {
             self.src.skip(size as u64, "a packet payload")?;
             self.decoded_len = 0;
-            return Ok(Some((pos, stream_id, kind)));
+            return Ok(Some((pos, stream_id, StreamKind::Other)));
         }
         let mut raw = std::mem::take(&mut self.raw);
         self.src.read_into(&mut raw, size as u64, "a packet payload")?;
@@ -406,8 +479,12 @@ impl RecordingReader for Aedat4Reader {
 
     fn next_item(&mut self) -> Result<Option<Item>> {
         loop {
-            if let Some(item) = self.orderer.pop(self.finished) {
-                return Ok(Some(item));
+            let newest = self.orderer.newest_event_t();
+            let frame_due = !self.finished && self.plan.as_ref().is_some_and(|p| p.frame_due(self.frames, newest));
+            if !frame_due {
+                if let Some(item) = self.orderer.pop(self.finished) {
+                    return Ok(Some(item));
+                }
             }
             if self.finished {
                 return match self.error.take() {
@@ -415,13 +492,17 @@ impl RecordingReader for Aedat4Reader {
                     None => Ok(None),
                 };
             }
-            let step = match self.read_packet() {
-                Ok(Some((pos, _, kind))) => self.process_packet(pos, kind),
-                Ok(None) => {
-                    self.finished = true;
-                    Ok(())
+            let step = if self.plan.is_some() {
+                self.read_planned().map(|more| self.finished = !more)
+            } else {
+                match self.read_packet() {
+                    Ok(Some((pos, _, kind))) => self.process_packet(pos, kind),
+                    Ok(None) => {
+                        self.finished = true;
+                        Ok(())
+                    }
+                    Err(e) => Err(e),
                 }
-                Err(e) => Err(e),
             };
             if let Err(e) = step {
                 self.finished = true;
@@ -431,26 +512,21 @@ impl RecordingReader for Aedat4Reader {
     }
 
     fn seek(&mut self, t_us: i64) -> Result<()> {
-        let ix = self.index()?;
-        let kinds = |sid: i32| {
-            self.streams
-                .iter()
-                .find(|s| s.id == sid)
-                .map_or(StreamKind::Other, |s| s.kind)
-        };
-        let ev = ix
-            .iter()
-            .filter(|e| kinds(e.stream_id) == StreamKind::Events && e.t_end >= t_us)
-            .map(|e| e.byte_offset.saturating_sub(8))
-            .min();
-        let fr = ix
-            .iter()
-            .filter(|e| kinds(e.stream_id) == StreamKind::Frames && e.t_end >= t_us)
-            .map(|e| e.byte_offset.saturating_sub(8))
-            .min();
-        let target = ev.into_iter().chain(fr).min().unwrap_or(self.end_of_packets());
-        self.src.seek_to(target)?;
-        self.orderer = TimeOrderer::new(self.max_lag_us, self.max_batch);
+        if let Some(p) = self.plan.as_mut() {
+            p.seek(t_us);
+        } else {
+            let ix = self.index()?;
+            let first_at = |sid: Option<i32>| {
+                ix.iter()
+                    .filter(|e| Some(e.stream_id) == sid && e.t_end >= t_us)
+                    .map(|e| e.byte_offset.saturating_sub(8))
+                    .min()
+            };
+            let (ev, fr) = (first_at(self.event_stream), first_at(self.frame_stream));
+            let target = ev.into_iter().chain(fr).min().unwrap_or(self.end_of_packets());
+            self.src.seek_to(target)?;
+        }
+        self.orderer = TimeOrderer::new(self.info.path.clone(), self.max_lag_us, self.max_batch);
         self.last_event_t = None;
         self.last_frame_t = None;
         self.min_t = Some(t_us);
