@@ -30,6 +30,7 @@ fn main() {
     );
     let mut state = E2pState::default();
     net.step(&x, &mut state, None).unwrap();
+    let cpu0 = cpu_seconds();
     let mut times: Vec<f64> = (0..7)
         .map(|_| {
             let t = Instant::now();
@@ -37,12 +38,28 @@ fn main() {
             t.elapsed().as_secs_f64()
         })
         .collect();
+    let cpu = cpu0.zip(cpu_seconds()).map(|(a, b)| (b - a) / 7.0);
     times.sort_by(|a, b| a.partial_cmp(b).unwrap());
     let med = times[3];
     println!(
-        "E2P V16 dense step 260x346 on {} threads: {:.1} ms median ({:.0} GFLOP/s at 21.3 GFLOP)",
+        "E2P V16 dense step 260x346 on {} threads, kernel {:?}: {:.1} ms median ({:.0} GFLOP/s at 21.3 GFLOP)",
         rayon::current_num_threads(),
+        polfuse_e2p::engine::direct::kernel(),
         med * 1e3,
         21.3 / med
     );
+    // On a shared virtual machine, time stolen by other guests inflates the wall time; the process's CPU
+    // time (all threads, 10 ms ticks) does not count it.
+    if let Some(c) = cpu {
+        println!("  CPU time {:.1} ms per step (all threads)", c * 1e3);
+    }
+}
+
+/// User + system CPU time of this process from /proc/self/stat (Linux; 100 ticks per second).
+fn cpu_seconds() -> Option<f64> {
+    let s = std::fs::read_to_string("/proc/self/stat").ok()?;
+    let rest = &s[s.rfind(')')? + 2..];
+    let f: Vec<&str> = rest.split_whitespace().collect();
+    let ticks: f64 = f.get(11)?.parse::<f64>().ok()? + f.get(12)?.parse::<f64>().ok()?;
+    Some(ticks / 100.0)
 }

@@ -2,7 +2,9 @@
 //! vectors. The vector exp reduces x = n·ln 2 + r with |r| ≤ ln 2 / 2, evaluates a degree-6 polynomial
 //! for e^r (relative error below 2e-7 on that range) and scales by 2^n with `vscalefps`, which gives 0
 //! and +inf at the ends of the range instead of wrapping. sigmoid(x) = 1 / (1 + e^−x) and
-//! tanh(x) = sign(x)·(1 − 2 / (e^{2|x|} + 1)) then have absolute errors of a few 1e-8.
+//! tanh(x) = sign(x)·(1 − 2 / (e^{2|x|} + 1)) then have absolute errors of a few 1e-8. The AVX2 versions
+//! (8 lanes) use the same reduction and polynomial, clamp x to [−87, 88] and build 2^n in the exponent
+//! bits; below −87 e^x is then 1.6e-38 instead of less, which changes neither sigmoid nor tanh.
 
 #[cfg(target_arch = "x86_64")]
 use std::arch::x86_64::*;
@@ -23,10 +25,18 @@ impl Act {
             return;
         }
         #[cfg(target_arch = "x86_64")]
-        if super::direct::kernel() == super::direct::Kernel::Avx512 {
-            // SAFETY: AVX-512F is present.
-            unsafe { apply_avx512(self, x) };
-            return;
+        match super::direct::kernel() {
+            super::direct::Kernel::Avx512 => {
+                // SAFETY: AVX-512F is present.
+                unsafe { apply_avx512(self, x) };
+                return;
+            }
+            super::direct::Kernel::Avx2 => {
+                // SAFETY: AVX2 and FMA are present.
+                unsafe { apply_avx2(self, x) };
+                return;
+            }
+            super::direct::Kernel::Portable => {}
         }
         {
             let f: fn(f32) -> f32 = match self {
@@ -58,6 +68,73 @@ impl Act {
             Act::Sigmoid => sigmoid(x),
             Act::Tanh => tanh(x),
         }
+    }
+}
+
+/// The activation of one AVX2 vector.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2,fma")]
+#[inline]
+pub(crate) fn vec256(act: Act, x: __m256) -> __m256 {
+    match act {
+        Act::None => x,
+        Act::Relu => _mm256_max_ps(x, _mm256_setzero_ps()),
+        Act::Sigmoid => {
+            let one = _mm256_set1_ps(1.0);
+            _mm256_div_ps(one, _mm256_add_ps(one, exp256(_mm256_sub_ps(_mm256_setzero_ps(), x))))
+        }
+        Act::Tanh => {
+            let sign = _mm256_set1_ps(-0.0);
+            let ax = _mm256_andnot_ps(sign, x);
+            let e = exp256(_mm256_add_ps(ax, ax));
+            let one = _mm256_set1_ps(1.0);
+            let t = _mm256_sub_ps(one, _mm256_div_ps(_mm256_set1_ps(2.0), _mm256_add_ps(e, one)));
+            _mm256_or_ps(t, _mm256_and_ps(sign, x))
+        }
+    }
+}
+
+/// e^x for every lane of an AVX2 vector, x clamped to [−87, 88].
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2,fma")]
+#[inline]
+pub(crate) fn exp256(x: __m256) -> __m256 {
+    let x = _mm256_max_ps(_mm256_min_ps(x, _mm256_set1_ps(88.0)), _mm256_set1_ps(-87.0));
+    let n = _mm256_round_ps::<{ _MM_FROUND_TO_NEAREST_INT | _MM_FROUND_NO_EXC }>(_mm256_mul_ps(
+        x,
+        _mm256_set1_ps(std::f32::consts::LOG2_E),
+    ));
+    let r = _mm256_fnmadd_ps(n, _mm256_set1_ps(0.693_145_75), x);
+    let r = _mm256_fnmadd_ps(n, _mm256_set1_ps(1.428_606_8e-6), r);
+    let mut p = _mm256_set1_ps(1.0 / 720.0);
+    for c in [1.0 / 120.0, 1.0 / 24.0, 1.0 / 6.0, 0.5, 1.0, 1.0] {
+        p = _mm256_fmadd_ps(p, r, _mm256_set1_ps(c));
+    }
+    // 2^n for n in [−126, 127], in the exponent field.
+    let bits = _mm256_slli_epi32::<23>(_mm256_add_epi32(_mm256_cvtps_epi32(n), _mm256_set1_epi32(127)));
+    _mm256_mul_ps(p, _mm256_castsi256_ps(bits))
+}
+
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2,fma")]
+unsafe fn apply_avx2(act: Act, x: &mut [f32]) {
+    let mut chunks = x.chunks_exact_mut(8);
+    for c in &mut chunks {
+        // SAFETY: c has 8 elements.
+        unsafe {
+            let v = _mm256_loadu_ps(c.as_ptr());
+            _mm256_storeu_ps(c.as_mut_ptr(), vec256(act, v));
+        }
+    }
+    for v in chunks.into_remainder() {
+        let mut buf = [0.0f32; 8];
+        buf[0] = *v;
+        // SAFETY: buf has 8 elements.
+        unsafe {
+            let y = vec256(act, _mm256_loadu_ps(buf.as_ptr()));
+            _mm256_storeu_ps(buf.as_mut_ptr(), y);
+        }
+        *v = buf[0];
     }
 }
 
@@ -125,6 +202,46 @@ fn tanh(x: __m512) -> __m512 {
 #[cfg(all(test, target_arch = "x86_64"))]
 mod tests {
     use super::*;
+
+    #[test]
+    fn avx2_activations_match_libm() {
+        if !(std::is_x86_feature_detected!("avx2") && std::is_x86_feature_detected!("fma")) {
+            eprintln!("NOTE: no AVX2 here; nothing to check");
+            return;
+        }
+        let xs: Vec<f32> = (-200_000..=200_000)
+            .map(|i| i as f32 * 1e-3)
+            .chain([f32::MAX, -f32::MAX, 87.5, -87.5, 1e-30, -1e-30])
+            .collect();
+        for (act, f, tol) in [
+            (
+                Act::Sigmoid,
+                (|v: f64| 1.0 / (1.0 + (-v).exp())) as fn(f64) -> f64,
+                1e-7,
+            ),
+            (Act::Tanh, f64::tanh, 2e-7),
+            (Act::Relu, |v: f64| v.max(0.0), 0.0),
+        ] {
+            let mut y = xs.clone();
+            // SAFETY: AVX2 and FMA checked above.
+            unsafe { apply_avx2(act, &mut y) };
+            for (&x, &y) in xs.iter().zip(&y) {
+                let want = f(x as f64);
+                assert!((y as f64 - want).abs() <= tol, "{act:?}({x}) = {y}, want {want}");
+            }
+        }
+        let v: Vec<f32> = (-870..=880).map(|i| i as f32 * 0.1).collect();
+        for &x in &v {
+            // SAFETY: AVX2 and FMA checked above.
+            let e = unsafe {
+                let mut out = [0.0f32; 8];
+                _mm256_storeu_ps(out.as_mut_ptr(), exp256(_mm256_set1_ps(x)));
+                out[0]
+            };
+            let want = (x as f64).exp();
+            assert!(((e as f64 - want) / want).abs() < 4e-7, "exp({x}) = {e}, want {want}");
+        }
+    }
 
     #[test]
     fn vector_activations_match_libm() {

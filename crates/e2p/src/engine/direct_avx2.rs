@@ -1,10 +1,11 @@
 //! The direct convolution's micro-kernel for CPUs with AVX2 and FMA but no AVX-512: the same padded
 //! buffers, packed weights and 16-pixel output vectors as `direct`, each vector done as two halves of
 //! 8 lanes with 8 output channels in 8 accumulators (16 ymm registers in all). The activation is
-//! applied to the stored values with the scalar code of `Act::apply`.
+//! applied in registers before the store (`act::vec256`).
 
 #![cfg(target_arch = "x86_64")]
 
+use super::act::vec256;
 use super::direct::{Geo, Packed, OCB};
 use std::arch::x86_64::*;
 
@@ -68,8 +69,7 @@ unsafe fn half_block(
             }
             // SAFETY: (o, oy, x0..x0 + n) is inside the output; lanes past n are not written.
             unsafe {
-                _mm256_maskstore_ps(out.add(at), mask, y);
-                g.act.apply(std::slice::from_raw_parts_mut(out.add(at), n));
+                _mm256_maskstore_ps(out.add(at), mask, vec256(g.act, y));
             }
         }
     }

@@ -15,8 +15,8 @@
 //! Measured on 2 AVX-512 threads: a 64->64 gate at 130x173 takes 4.1 ms instead of 6.1 with the direct
 //! kernel, and a dense 260x346 E2P step about 110 ms instead of 146 (`POLFUSE_WINOGRAD=0|1 cargo bench
 //! -p polfuse-e2p --bench e2p_step`, same machine, one after the other); reading the input directly
-//! instead of from a padded copy saves about 4 % more. With the AVX2 kernel (`POLFUSE_KERNEL=avx2`) a
-//! step takes about 210 ms instead of 265.
+//! instead of from a padded copy saves about 4 % more. The AVX2 kernel (`POLFUSE_KERNEL=avx2`, module
+//! `avx2`) has its own blocking of the sums (see there).
 //!
 //! The input transform reads the input tensors directly, with masked loads at the borders (zero
 //! padding without a padded copy). It prefetches each task's rows of the input channel four ahead, and

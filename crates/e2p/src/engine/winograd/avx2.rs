@@ -1,9 +1,10 @@
 //! The Winograd task for CPUs with AVX2 and FMA but no AVX-512: the same tiles, layouts and transforms
 //! as the parent module, each 16-tile vector held as two halves of 8 lanes. The sums over input
-//! channels take two halves (16 tiles) by four output channels in 8 accumulators, so that 16 ymm
-//! registers suffice; the activation is applied to the stored values with the scalar code of
-//! `Act::apply`, as the direct AVX2 kernel does.
+//! channels take two halves (16 tiles) by six output channels, then all halves by the last two, in
+//! at most 12 accumulators (`sums6`, `sums2`), so that nothing spills from the 16 ymm registers; the activation is applied in registers before the store, as the direct AVX2
+//! kernel does.
 
+use super::super::act::vec256;
 use super::{column_mask, v_stride, Job, LANES, NT, OCB, PREFETCH_CH, XI};
 use std::arch::x86_64::*;
 
@@ -99,34 +100,84 @@ pub(super) unsafe fn run<const N: usize>(job: &Job, v: &mut [f32], m: &mut [f32]
         for b in 0..blocks {
             let u = unsafe { job.wino.as_ptr().add((b * XI + xi) * in_c * OCB) };
             let mb = unsafe { m.as_mut_ptr().add((b * XI + xi) * OCB * NT * LANES) };
+            // Output channels 0..6 for each 16-tile vector, then 6..8 for all of them at once.
             for n in 0..N {
-                for jh in 0..2 {
-                    let mut acc = [[_mm256_setzero_ps(); 4]; 2];
-                    for i in 0..in_c {
-                        let at = unsafe { vx.add((i * NT + n) * LANES) };
-                        let x = unsafe { [_mm256_loadu_ps(at), _mm256_loadu_ps(at.add(8))] };
-                        for j in 0..4 {
-                            let wj = _mm256_set1_ps(unsafe { *u.add(i * OCB + 4 * jh + j) });
-                            for half in 0..2 {
-                                acc[half][j] = _mm256_fmadd_ps(x[half], wj, acc[half][j]);
-                            }
-                        }
-                    }
-                    for j in 0..4 {
-                        for half in 0..2 {
-                            let at = ((4 * jh + j) * NT + n) * LANES + 8 * half;
-                            // SAFETY: inside m.
-                            unsafe { _mm256_storeu_ps(mb.add(at), acc[half][j]) };
-                        }
-                    }
-                }
+                // SAFETY: halves 2n, 2n + 1 are inside this task's tile vectors.
+                unsafe { sums6(vx, u, mb, 2 * n, in_c) };
             }
+            // SAFETY: as above.
+            unsafe { sums2::<N>(vx, u, mb, in_c) };
         }
     }
     for b in 0..blocks {
         job.prefetch_outputs::<N>(b + 1, out);
         // SAFETY: as for run.
         unsafe { output::<N>(job, &m[b * XI * OCB * NT * LANES..], b, out) };
+    }
+}
+
+/// M = Σᵢ U·V for output channels 0..6 of a block and the halves `h0`, `h0 + 1` (16 tiles): 12
+/// accumulators, 2 inputs and the broadcast weight in 15 ymm registers, so that nothing is spilled
+/// (three halves by four channels need all 16, and the compiler then keeps an accumulator on the
+/// stack, which chains each input channel's sums through memory).
+///
+/// # Safety
+/// AVX2 and FMA; `vx`, `u` and `mb` point at one ξ's inputs, weights and sums of a block.
+#[allow(clippy::needless_range_loop)]
+#[target_feature(enable = "avx2,fma")]
+#[inline]
+unsafe fn sums6(vx: *const f32, u: *const f32, mb: *mut f32, h0: usize, in_c: usize) {
+    let mut acc = [[_mm256_setzero_ps(); 6]; 2];
+    for i in 0..in_c {
+        // SAFETY: V[ξ][i] holds NT·16 values; halves h0, h0 + 1 are among them.
+        let at = unsafe { vx.add(i * NT * LANES + 8 * h0) };
+        let x = unsafe { [_mm256_loadu_ps(at), _mm256_loadu_ps(at.add(8))] };
+        for j in 0..6 {
+            // SAFETY: U[b][ξ][i] holds OCB weights.
+            let wj = unsafe { _mm256_broadcast_ss(&*u.add(i * OCB + j)) };
+            for h in 0..2 {
+                acc[h][j] = _mm256_fmadd_ps(x[h], wj, acc[h][j]);
+            }
+        }
+    }
+    for j in 0..6 {
+        for h in 0..2 {
+            // SAFETY: M[b][ξ] holds OCB·NT·16 sums; (channel j, half h0 + h) is one of them.
+            unsafe { _mm256_storeu_ps(mb.add(j * NT * LANES + 8 * (h0 + h)), acc[h][j]) };
+        }
+    }
+}
+
+/// As `sums6` for output channels 6 and 7 and all 2N halves: 4N accumulators, the two broadcast
+/// weights and one input at a time.
+///
+/// # Safety
+/// As for `sums6`.
+#[allow(clippy::needless_range_loop)]
+#[target_feature(enable = "avx2,fma")]
+#[inline]
+unsafe fn sums2<const N: usize>(vx: *const f32, u: *const f32, mb: *mut f32, in_c: usize) {
+    let mut acc = [[_mm256_setzero_ps(); 2]; 6];
+    for i in 0..in_c {
+        // SAFETY: as for `sums6`.
+        let (w6, w7) = unsafe {
+            (
+                _mm256_broadcast_ss(&*u.add(i * OCB + 6)),
+                _mm256_broadcast_ss(&*u.add(i * OCB + 7)),
+            )
+        };
+        let at = unsafe { vx.add(i * NT * LANES) };
+        for h in 0..2 * N {
+            let x = unsafe { _mm256_loadu_ps(at.add(8 * h)) };
+            acc[h][0] = _mm256_fmadd_ps(x, w6, acc[h][0]);
+            acc[h][1] = _mm256_fmadd_ps(x, w7, acc[h][1]);
+        }
+    }
+    for h in 0..2 * N {
+        for j in 0..2 {
+            // SAFETY: as for `sums6`.
+            unsafe { _mm256_storeu_ps(mb.add((6 + j) * NT * LANES + 8 * h), acc[h][j]) };
+        }
     }
 }
 
@@ -185,8 +236,7 @@ unsafe fn output<const N: usize>(job: &Job, m: &[f32], b: usize, out: *mut f32) 
                         // SAFETY: (o, oy, ox..ox + cnt) is inside the output, and only this task
                         // writes it.
                         unsafe {
-                            _mm256_maskstore_ps(out.add(pos), mask, y);
-                            job.act.apply(std::slice::from_raw_parts_mut(out.add(pos), cnt));
+                            _mm256_maskstore_ps(out.add(pos), mask, vec256(job.act, y));
                         }
                     }
                 }
