@@ -27,6 +27,9 @@ pub struct DvsConfig {
     /// Fraction of hot pixels and their ON event rate.
     pub hot_pixel_fraction: f64,
     pub hot_pixel_hz: f64,
+    /// Added to the irradiance (8-bit DN units) before the photoreceptor's log: the dark current and
+    /// offset of a real pixel, which make it log(I + o). 0 by default (the lin-log knee alone).
+    pub log_offset_dn: f64,
 }
 
 impl Default for DvsConfig {
@@ -40,6 +43,7 @@ impl Default for DvsConfig {
             refractory_us: 500,
             hot_pixel_fraction: 0.0,
             hot_pixel_hz: 100.0,
+            log_offset_dn: 0.0,
         }
     }
 }
@@ -56,6 +60,7 @@ impl DvsConfig {
             refractory_us: 0,
             hot_pixel_fraction: 0.0,
             hot_pixel_hz: 0.0,
+            log_offset_dn: 0.0,
         }
     }
 }
@@ -89,6 +94,7 @@ pub struct PixelBand<'a> {
     px: &'a mut [Pixel],
     tau: f64,
     refractory: i64,
+    log_offset: f64,
 }
 
 impl PixelBand<'_> {
@@ -114,7 +120,7 @@ impl PixelBand<'_> {
         let i = self.first + k;
         let dt_us = (t1 - t0).max(0);
         let dt = dt_us as f64 * 1e-6;
-        let y = lin_log(dn);
+        let y = lin_log(dn + self.log_offset);
         let before = p.lp;
         p.lp = if self.tau > 0.0 {
             let i01 = ((dn + 20.0) / 275.0).min(1.0);
@@ -209,7 +215,7 @@ impl DvsArray {
     /// Sets every pixel's state to the irradiances `dn` (no events).
     pub fn reset(&mut self, dn: &[f64]) {
         for (p, &v) in self.px.iter_mut().zip(dn) {
-            let l = lin_log(v);
+            let l = lin_log(v + self.cfg.log_offset_dn);
             p.lp = l;
             p.reference = l;
         }
@@ -234,6 +240,7 @@ impl DvsArray {
                 px,
                 tau,
                 refractory,
+                log_offset: self.cfg.log_offset_dn,
             })
             .collect()
     }

@@ -75,6 +75,8 @@ fn sensor(rng: &mut Rng) -> (DvsConfig, ApsConfig) {
         refractory_us: 500,
         hot_pixel_fraction: if chance(rng, 0.1) { 1e-4 } else { 0.0 },
         hot_pixel_hz: 100.0,
+        // Not drawn: the shards of the training run in progress depend on this function's draws.
+        log_offset_dn: 0.0,
     };
     let aps = ApsConfig {
         fps: range(rng, 20.0, 30.0),

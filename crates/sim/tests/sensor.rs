@@ -70,14 +70,25 @@ fn ideal(threshold: f64) -> SimConfig {
 
 #[test]
 fn ideal_pixels_count_log_change_within_one_event() {
+    count_log_change(0.0);
+}
+
+/// With a log offset o the pixels count the change of ln(I + o) (dark current), still within one event.
+#[test]
+fn ideal_pixels_with_a_log_offset_count_the_change_of_its_log() {
+    count_log_change(15.0);
+}
+
+fn count_log_change(offset: f64) {
     let th = 0.2;
-    let (ev, _, _) = run(&Ramp, ideal(th), 1_000_000);
-    let cfg = ideal(th);
+    let mut cfg = ideal(th);
+    cfg.dvs.log_offset_dn = offset;
+    let (ev, _, _) = run(&Ramp, cfg.clone(), 1_000_000);
     let mut net = vec![0i64; G.pixels()];
     for e in ev.iter() {
         net[e.y as usize * 64 + e.x as usize] += if e.polarity { 1 } else { -1 };
     }
-    let mut checked = 0;
+    let (mut checked, mut plain_misses) = (0, 0);
     for y in 0..48u16 {
         for x in 0..64u16 {
             let a = cfg.mosaic.angle_at(x, y).unwrap().radians();
@@ -86,7 +97,7 @@ fn ideal_pixels_count_log_change_within_one_event() {
                     .through_polarizer(a)
                     * 255.0
             };
-            let (i0, i1) = (irr(0.0), irr(1.0));
+            let (i0, i1) = (irr(0.0) + offset, irr(1.0) + offset);
             if i0.min(i1) <= 20.0 {
                 continue; // below the lin-log knee the log law does not hold
             }
@@ -96,10 +107,19 @@ fn ideal_pixels_count_log_change_within_one_event() {
                 (got - want).abs() <= 1.0,
                 "pixel ({x}, {y}): {got} events for {want:.2} thresholds"
             );
+            // What the log of I alone would have predicted.
+            let plain = (lin_log(i1 - offset) - lin_log(i0 - offset)) / th;
+            plain_misses += usize::from((got - plain).abs() > 1.0);
             checked += 1;
         }
     }
     assert!(checked > 1000, "{checked}");
+    if offset > 0.0 {
+        assert!(
+            plain_misses * 10 > checked,
+            "the offset changed {plain_misses} of {checked} pixels' counts"
+        );
+    }
     // Per-pixel interpolated timestamps: far more distinct times than sampling steps.
     let mut ts = ev.t.clone();
     ts.dedup();
