@@ -187,7 +187,7 @@ fn bad_settings_and_unusable_recordings_are_clear_errors() {
     };
     fail(&["fuse", "--every", "100ev"], "--every must be a duration");
     fail(&["fuse", "--method", "cf,bogus"], "unknown method 'bogus'");
-    fail(&["fuse", "--mosaic", "none"], "polarized mosaic");
+    fail(&["fuse", "--mosaic", "none"], "the mosaic is 'none'");
     fail(&["fuse", "--method", "firenet"], "FireNet weights");
     // Events only (RPG text without images): the frame-based methods have nothing to anchor on.
     let seq = dir.path().join("seq");

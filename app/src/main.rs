@@ -37,7 +37,19 @@ struct Args {
     filter: FilterArgs,
 }
 
-fn main() -> anyhow::Result<()> {
+/// Expected failures (no display, a folder that is not a `fuse` output) end in one line, not in a
+/// backtrace, whatever RUST_BACKTRACE says.
+fn main() -> std::process::ExitCode {
+    match run() {
+        Ok(()) => std::process::ExitCode::SUCCESS,
+        Err(e) => {
+            eprintln!("error: {e:#}");
+            std::process::ExitCode::FAILURE
+        }
+    }
+}
+
+fn run() -> anyhow::Result<()> {
     let args = Args::parse();
     let folder = args
         .source

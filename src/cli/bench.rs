@@ -19,12 +19,14 @@ pub struct BenchArgs {
         default_value = "static,slow-pan,fast-motion,hdr,polarized-objects,mixed"
     )]
     pub scenes: Vec<String>,
-    #[arg(long, default_value_t = 1.0)]
+    /// Seconds simulated per scene.
+    #[arg(long, default_value_t = 1.0, allow_negative_numbers = true, value_parser = super::values::positive)]
     pub seconds: f64,
+    /// Simulator seed (scene and sensor; seeds 11 and 12 are kept for validation).
     #[arg(long, default_value_t = 0)]
     pub seed: u64,
     /// Readout (and E2P step) interval, ms.
-    #[arg(long, default_value_t = 50.0)]
+    #[arg(long, default_value_t = 50.0, allow_negative_numbers = true, value_parser = super::values::positive)]
     pub every_ms: f64,
     /// Print one JSON object.
     #[arg(long)]

@@ -15,6 +15,9 @@ pub struct CheckpointArgs {
     /// settings); without a checkpoint, start afresh.
     #[arg(long)]
     pub resume: bool,
+    /// Replace the outputs of an earlier run in the output folder (polfuse's own files only).
+    #[arg(long)]
+    pub overwrite: bool,
     /// Save a checkpoint every this many readouts or windows (0: never).
     #[arg(long, default_value_t = 200)]
     pub checkpoint_every: usize,

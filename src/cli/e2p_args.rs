@@ -16,10 +16,10 @@ pub struct E2pArgs {
     #[arg(long)]
     pub weights: Option<PathBuf>,
     /// Sparse E2P: skip tiles whose state moved less than this (mean |change|); 0 = dense.
-    #[arg(long, default_value_t = 0.0)]
+    #[arg(long, default_value_t = 0.0, allow_negative_numbers = true, value_parser = super::values::non_negative_f32)]
     pub tolerance: f32,
     /// Sparse E2P: tiles whose voxel input moved more than this are computed (0: any event).
-    #[arg(long, default_value_t = 0.0)]
+    #[arg(long, default_value_t = 0.0, allow_negative_numbers = true, value_parser = super::values::non_negative_f32)]
     pub input_tolerance: f32,
     /// Sparse E2P: computed tiles are grown by this many 16x16 tiles.
     #[arg(long, default_value_t = 1)]

@@ -9,7 +9,7 @@ use std::path::PathBuf;
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
 pub enum Protocol {
-    /// Hold out every other frame and predict it (real data without ground truth; see cf.md).
+    /// Hold out every other frame and predict it from the events (real data without ground truth).
     HoldoutFrames,
     /// Simulate a preset (--scene) and score against its exact ground truth, with the frame baseline.
     Truth,
@@ -36,17 +36,21 @@ pub struct EvalArgs {
     /// Truth protocol: the simulator preset, duration, seed and truth sampling interval.
     #[arg(long, default_value = "mixed")]
     pub scene: String,
-    #[arg(long, default_value_t = 1.0)]
+    /// Truth protocol: seconds simulated.
+    #[arg(long, default_value_t = 1.0, allow_negative_numbers = true, value_parser = super::values::positive)]
     pub seconds: f64,
+    /// Truth protocol: simulator seed (scene and sensor; 11 and 12 are kept for validation).
     #[arg(long, default_value_t = 0)]
     pub seed: u64,
-    #[arg(long, default_value_t = 5.0)]
+    /// Truth protocol: the methods are read out and scored every this many ms.
+    #[arg(long, default_value_t = 5.0, allow_negative_numbers = true, value_parser = super::values::positive)]
     pub truth_every_ms: f64,
     /// Truth protocol: also score E2P (one step every --e2p-every-ms on the events since the last) and
     /// the arbiter, at the samples where E2P steps.
     #[arg(long)]
     pub with_e2p: bool,
-    #[arg(long, default_value_t = 50.0)]
+    /// Truth protocol with --with-e2p: E2P steps (and E2P and the arbiter are scored) every this many ms.
+    #[arg(long, default_value_t = 50.0, allow_negative_numbers = true, value_parser = super::values::positive)]
     pub e2p_every_ms: f64,
     #[command(flatten)]
     pub network: NetworkArgs,
@@ -99,7 +103,9 @@ pub fn run(args: &EvalArgs) -> anyhow::Result<()> {
                 "method", "intensity |Δln|", "AoLP (w) deg", "DoLP MAE", "compute ms / s"
             );
             println!(
-                "(compute: ms per second of recording, with readouts every {} ms{})",
+                "(errors against exact truth, lower is better: intensity |Δ ln|, AoLP (w) = DoLP-weighted \
+                 AoLP error, DoLP mean absolute error; compute: ms per second of recording, with readouts \
+                 every {} ms{})",
                 args.truth_every_ms,
                 if args.with_e2p {
                     format!(" and E2P every {} ms", args.e2p_every_ms)
@@ -193,12 +199,20 @@ pub fn run(args: &EvalArgs) -> anyhow::Result<()> {
             "protocol    holdout-frames ({} fed, {} held out and scored)",
             r.frames_fed, r.frames_evaluated
         );
-        println!("cf error    {:.4} (mean |Δ ln| on changed pixels)", r.cf_error);
-        println!("zoh error   {:.4}", r.zoh_error);
-        println!("ratio       {:.3} (cf / zoh)", r.ratio);
         println!(
-            "thresholds  on {:?} off {:?}",
-            r.filter.thresholds_on, r.filter.thresholds_off
+            "cf error    {:.4} (mean |Δ ln| on changed pixels; lower is better)",
+            r.cf_error
+        );
+        println!("zoh error   {:.4} (zoh = the previous fed frame kept)", r.zoh_error);
+        println!(
+            "ratio       {:.3} (cf / zoh; below 1: the filter predicts the held-out frames better)",
+            r.ratio
+        );
+        let three = |v: &[f64]| v.iter().map(|x| format!("{x:.3}")).collect::<Vec<_>>().join(", ");
+        println!(
+            "thresholds  on [{}] off [{}] (ln units)",
+            three(&r.filter.thresholds_on),
+            three(&r.filter.thresholds_off)
         );
     }
     Ok(())

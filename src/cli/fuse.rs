@@ -31,10 +31,10 @@ pub struct FuseArgs {
     #[arg(long, value_delimiter = ',', default_value = "frames,cf,e2p,arbiter")]
     pub method: Vec<Method>,
     /// Readout interval (<N>ms or <N>us); E2P takes one step per readout on the events since the last.
-    #[arg(long, default_value = "50ms")]
+    #[arg(long, default_value = "50ms", allow_hyphen_values = true)]
     pub every: WindowSpec,
     /// Stop after this many seconds of recording.
-    #[arg(long)]
+    #[arg(long, allow_negative_numbers = true, value_parser = super::values::positive)]
     pub seconds: Option<f64>,
     #[command(flatten)]
     pub arbiter: ArbiterArgs,
@@ -61,6 +61,8 @@ pub fn run(args: &FuseArgs) -> anyhow::Result<()> {
             methods.push(*m);
         }
     }
+    let outputs = super::out_dir::Outputs::fuse();
+    outputs.prepare(&args.out, args.checkpoint.resume, args.checkpoint.overwrite)?;
     let reader = args.reader.open(args.file.as_deref())?;
     let info = reader.info().clone();
     let g = info.geometry;
@@ -154,7 +156,9 @@ pub fn run(args: &FuseArgs) -> anyhow::Result<()> {
         b"index,t_us,events,tiles_computed,tiles_total\n",
     )?;
     let mut written = resume.map_or(0, |g| g.written);
-    let bar = super::spinner("");
+    let span = super::progress::span(&args.reader, args.file.as_deref());
+    let t0 = span.map(|s| s.0);
+    let bar = super::progress::bar(super::progress::steps(span, args.seconds, every));
     let started = Instant::now();
     let mut rec = Recording::new(reader);
     let run = run_grid(&mut rec, &mut fuser, every, args.seconds, resume, |r, fuser, state| {
@@ -173,8 +177,10 @@ pub fn run(args: &FuseArgs) -> anyhow::Result<()> {
         }
         csv.write_all(format!("{},{},{},{},{}\n", r.index, r.t_us, r.events, r.tiles.0, r.tiles.1).as_bytes())?;
         written = state.written;
-        bar.set_message(format!("{} readouts, up to {:.2} s", r.index + 1, r.t_us as f64 * 1e-6));
-        bar.tick();
+        // Time from the start of the recording (jAER's timestamps are absolute).
+        let t = (r.t_us - t0.unwrap_or(r.t_us.min(0))) as f64 * 1e-6;
+        bar.set_position(r.index as u64 + 1);
+        bar.set_message(format!("readouts, up to {t:.2} s"));
         if checkpoint.due(state.written) {
             for s in stacks
                 .iter_mut()
@@ -201,14 +207,25 @@ pub fn run(args: &FuseArgs) -> anyhow::Result<()> {
         csv.commit()?;
         checkpoint.remove();
     } else {
+        for s in stacks.into_iter().chain(weight_stack).chain(candidate_stacks) {
+            s.discard();
+        }
         csv.discard();
+        outputs.clean(&args.out);
     }
     if let Err(e) = run {
-        return Err(e.context(format!(
-            "{}: stopped after {written} readouts (kept in {})",
-            info.path.display(),
-            args.out.display()
-        )));
+        return Err(e.context(if written > 0 {
+            format!(
+                "{}: stopped after {written} readouts; those are kept in {}",
+                info.path.display(),
+                args.out.display()
+            )
+        } else {
+            format!(
+                "{}: stopped before the first readout; nothing was written",
+                info.path.display()
+            )
+        }));
     }
     anyhow::ensure!(
         written > 0,
@@ -228,5 +245,6 @@ pub fn run(args: &FuseArgs) -> anyhow::Result<()> {
         methods.iter().map(|m| m.name()).collect::<Vec<_>>().join(", "),
         started.elapsed().as_secs_f64() * 1e3 / (written - resume.map_or(0, |g| g.written)).max(1) as f64
     );
+    super::print_how_to_look(&args.out);
     Ok(())
 }

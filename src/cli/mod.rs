@@ -14,9 +14,12 @@ pub mod filter_args;
 pub mod fuse;
 pub mod info;
 pub mod network_args;
+pub mod out_dir;
+pub mod progress;
 pub mod reader_args;
 pub mod reconstruct;
 pub mod simulate;
+pub mod values;
 
 use clap::{Parser, Subcommand};
 
@@ -54,6 +57,12 @@ pub enum Command {
     Export(export::ExportArgs),
     /// Convert a recording to AEDAT 4, AEDAT 2.0 or E2PD HDF5 (by the output's extension).
     Convert(convert::ConvertArgs),
+}
+
+/// What to run to see a `fuse` or `reconstruct` folder.
+pub(crate) fn print_how_to_look(out: &std::path::Path) {
+    let d = out.display();
+    println!("to look at it: polfuse export {d} (PNG images), or cargo run --release -p polfuse-app -- {d}");
 }
 
 /// A spinner with the elapsed time for a step of unknown length (cleared when dropped or finished).

@@ -28,7 +28,8 @@ impl ReaderArgs {
     pub fn open(&self, file: Option<&std::path::Path>) -> anyhow::Result<Box<dyn polfuse_io::RecordingReader>> {
         let options = self.options()?;
         Ok(match file {
-            Some(p) => polfuse_io::open(p, &options).with_context(|| format!("cannot open {}", p.display()))?,
+            // The reader's errors name the file already.
+            Some(p) => polfuse_io::open(p, &options)?,
             None => crate::sample::open(&options).context("cannot open the embedded sample")?,
         })
     }

@@ -35,7 +35,7 @@ pub struct ReconstructArgs {
     #[arg(long, value_enum, default_value_t = Method::E2p)]
     pub method: Method,
     /// Windows: <N>ms, <N>us, <N>ev or between-frames.
-    #[arg(long, default_value = "50ms")]
+    #[arg(long, default_value = "50ms", allow_hyphen_values = true)]
     pub window: WindowSpec,
     #[command(flatten)]
     pub e2p: E2pArgs,
@@ -43,7 +43,7 @@ pub struct ReconstructArgs {
     #[arg(long, default_value_t = 0)]
     pub reset_every: usize,
     /// Stop after this many seconds of recording.
-    #[arg(long)]
+    #[arg(long, allow_negative_numbers = true, value_parser = super::values::positive)]
     pub seconds: Option<f64>,
     #[command(flatten)]
     pub reader: ReaderArgs,
@@ -54,10 +54,18 @@ pub struct ReconstructArgs {
 
 /// Runs `polfuse reconstruct`.
 pub fn run(args: &ReconstructArgs) -> anyhow::Result<()> {
+    let outputs = super::out_dir::Outputs::reconstruct();
+    outputs.prepare(&args.out, args.checkpoint.resume, args.checkpoint.overwrite)?;
     let reader = args.reader.open(args.file.as_deref())?;
     let mut rec = Recording::new(reader);
     let info = rec.info().clone();
     let g = info.geometry;
+    anyhow::ensure!(
+        matches!(info.mosaic, polfuse_io::MosaicLayout::Polarized(_)),
+        "{}: {}",
+        info.path.display(),
+        crate::fuse::NO_MOSAIC
+    );
     anyhow::ensure!(
         g.width >= 32 && g.height >= 32,
         "{}: the networks need at least 32x32 pixels, the sensor is {}x{}",
@@ -130,7 +138,13 @@ pub fn run(args: &ReconstructArgs) -> anyhow::Result<()> {
         csv_len,
         b"index,t_start_us,t_end_us,events,tiles_computed,tiles_total\n",
     )?;
-    let bar = super::spinner("");
+    let span = super::progress::span(&args.reader, args.file.as_deref());
+    let t0 = span.map(|s| s.0);
+    let windows_total = match args.window {
+        WindowSpec::Duration(us) => super::progress::steps(span, args.seconds, us),
+        _ => None,
+    };
+    let bar = super::progress::bar(windows_total);
     let made_before = n;
     let mut windows = match resume_at {
         Some(at) => Windows::resume(&mut rec, args.window, &at)?,
@@ -172,8 +186,15 @@ pub fn run(args: &ReconstructArgs) -> anyhow::Result<()> {
             .as_bytes(),
         )?;
         (n, computed, total) = (n + 1, computed + r.tiles.0, total + r.tiles.1);
-        bar.set_message(format!("{n} windows, up to {:.2} s", w.t_end as f64 * 1e-6));
-        bar.tick();
+        // Time from the start of the recording (jAER's timestamps are absolute).
+        let t = (w.t_end - t0.unwrap_or(w.t_end.min(0))) as f64 * 1e-6;
+        if windows_total.is_some() {
+            bar.set_position(n as u64);
+            bar.set_message(format!("windows, up to {t:.2} s"));
+        } else {
+            bar.set_message(format!("{n} windows, up to {t:.2} s"));
+            bar.tick();
+        }
         if checkpoint.due(n) {
             for s in stacks.iter_mut() {
                 s.sync()?;
@@ -199,15 +220,32 @@ pub fn run(args: &ReconstructArgs) -> anyhow::Result<()> {
         csv.commit()?;
         checkpoint.remove();
     } else {
+        for s in stacks {
+            s.discard();
+        }
         csv.discard();
+        outputs.clean(&args.out);
     }
     if let Some(e) = failure {
-        return Err(anyhow::Error::new(e).context(format!(
-            "{}: stopped after {n} windows (kept in {})",
-            info.path.display(),
-            args.out.display()
-        )));
+        return Err(anyhow::Error::new(e).context(if n > 0 {
+            format!(
+                "{}: stopped after {n} windows; those are kept in {}",
+                info.path.display(),
+                args.out.display()
+            )
+        } else {
+            format!(
+                "{}: stopped before the first window; nothing was written",
+                info.path.display()
+            )
+        }));
     }
+    anyhow::ensure!(
+        n > 0,
+        "{}: no window: the recording (or --seconds of it) holds fewer events than one {} window",
+        info.path.display(),
+        args.window
+    );
     let n_new = n - made_before;
     let secs = started.elapsed().as_secs_f64();
     println!(
@@ -217,5 +255,6 @@ pub fn run(args: &ReconstructArgs) -> anyhow::Result<()> {
         secs * 1e3 / n_new.max(1) as f64,
         100.0 * computed as f64 / total.max(1) as f64
     );
+    super::print_how_to_look(&args.out);
     Ok(())
 }

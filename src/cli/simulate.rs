@@ -17,15 +17,16 @@ pub struct SimulateArgs {
     #[arg(long, default_value = "mixed")]
     pub scene: String,
     /// Simulated duration in seconds.
-    #[arg(long, default_value_t = 2.0)]
+    #[arg(long, default_value_t = 2.0, allow_negative_numbers = true, value_parser = super::values::positive)]
     pub seconds: f64,
+    /// Seed of the scene and the sensor (the same seed gives the same bytes).
     #[arg(long, default_value_t = 0)]
     pub seed: u64,
     /// Output: .aedat4 (events and frames, streamed) or .h5 (E2PD layout with ground truth).
     #[arg(long, short)]
     pub out: Option<PathBuf>,
     /// Ground truth also every this many milliseconds (E2PD output keeps the frame-time samples).
-    #[arg(long)]
+    #[arg(long, allow_negative_numbers = true, value_parser = super::values::positive)]
     pub truth_every_ms: Option<f64>,
     /// Polarizer extinction ratio (default: ideal polarizers).
     #[arg(long)]

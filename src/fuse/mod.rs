@@ -23,6 +23,12 @@ use std::str::FromStr;
 use std::time::{Duration, Instant};
 
 mod checkpoint;
+
+/// Why `fuse` and `reconstruct` refuse a recording without a polarizer mosaic.
+pub const NO_MOSAIC: &str = "the mosaic is 'none' (a plain DAVIS, or --mosaic none): polarization needs the \
+     2x2 polarizer layout; for a polarization camera give it with --mosaic e2p|jaer|erwv|a,b,c,d (intensity \
+     alone: `polfuse eval` and `polfuse calibrate` take --mosaic none)";
+
 pub mod grid;
 
 pub use grid::{run_grid, GridState};
@@ -170,10 +176,7 @@ impl Fuser {
         arbiter: ArbiterConfig,
     ) -> anyhow::Result<Self> {
         anyhow::ensure!(!methods.is_empty(), "no method asked for");
-        anyhow::ensure!(
-            matches!(mosaic, polfuse_io::MosaicLayout::Polarized(_)),
-            "polarization needs a polarized mosaic, and this one is 'none' (a plain DAVIS; --mosaic overrides)"
-        );
+        anyhow::ensure!(matches!(mosaic, polfuse_io::MosaicLayout::Polarized(_)), NO_MOSAIC);
         let wants = |m: &[Method]| methods.iter().any(|x| m.contains(x));
         let needs_net = methods.iter().any(|m| m.needs_network());
         anyhow::ensure!(!needs_net || net.is_some(), "e2p and arbiter need E2P weights");

@@ -7,11 +7,11 @@ pub type Result<T, E = Error> = std::result::Result<T, E>;
 /// What can go wrong while loading weights or building inputs.
 #[derive(Debug, thiserror::Error)]
 pub enum Error {
-    #[error("{path}: {op}: {source}")]
+    #[error("cannot {op} {path}: {error}")]
     Io {
         path: PathBuf,
         op: &'static str,
-        source: std::io::Error,
+        error: std::io::Error,
     },
     /// The checkpoint container is malformed.
     #[error("{path}: at byte offset {offset}: expected {expected}")]

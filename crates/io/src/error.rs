@@ -35,13 +35,13 @@ impl std::fmt::Display for Position {
 /// Everything that can go wrong while reading or writing recordings.
 #[derive(Debug, thiserror::Error)]
 pub enum Error {
-    /// The operating system refused an operation.
-    #[error("{path}: {op}: {source}")]
+    /// The operating system refused an operation. The message says it all (the operating system's
+    /// reason included), so the reason is not repeated as a separate source.
+    #[error("cannot {op} {path}: {error}")]
     Io {
         path: PathBuf,
         op: &'static str,
-        #[source]
-        source: std::io::Error,
+        error: std::io::Error,
     },
     /// The content does not follow the format.
     #[error("{path}: at {position}: expected {expected}, found {found}")]
@@ -61,9 +61,12 @@ pub enum Error {
     /// A valid file that uses a feature polfuse does not implement.
     #[error("{path}: unsupported: {what}")]
     Unsupported { path: PathBuf, what: String },
-    /// No known format signature or extension matched.
-    #[error("{path}: unknown recording format (no AEDAT 2.0/3.1/4, HDF5 or RPG signature; first bytes {head:?})")]
+    /// No known format signature or extension matched; `head` is the first bytes in hex.
+    #[error("{path}: unknown recording format (no AEDAT 2.0/3.1/4, HDF5 or RPG signature; first bytes {head})")]
     UnknownFormat { path: PathBuf, head: String },
+    /// A folder was given where a recording was expected (an RPG text folder holds events.txt).
+    #[error("{path} is a folder, not a recording (an RPG text folder would hold events.txt)")]
+    IsFolder { path: PathBuf },
     /// The HDF5 layer reported a problem.
     #[error("{path}: HDF5 {object}: {message}")]
     Hdf5 {
@@ -84,7 +87,7 @@ impl Error {
         Error::Io {
             path: path.into(),
             op,
-            source,
+            error: source,
         }
     }
 

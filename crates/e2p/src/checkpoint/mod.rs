@@ -73,7 +73,7 @@ pub fn load(path: &Path) -> Result<StateDict> {
     let data = std::fs::read(path).map_err(|e| Error::Io {
         path: path.into(),
         op: "read",
-        source: e,
+        error: e,
     })?;
     load_bytes(path, &data)
 }

@@ -28,7 +28,8 @@ impl AtomicFile {
     }
 
     fn start(target: &Path, tmp: PathBuf, keep_partial: bool) -> Result<Self> {
-        let f = File::create(&tmp).map_err(|e| Error::io(&tmp, "create", e))?;
+        // Named by the file the user asked for: the temporary name is ours.
+        let f = File::create(&tmp).map_err(|e| Error::io(target, "create", e))?;
         Ok(Self {
             target: target.to_path_buf(),
             tmp,

@@ -169,9 +169,19 @@ pub fn detect(path: &Path, head: &[u8]) -> Result<Format> {
             return Ok(f);
         }
     }
+    if path.is_dir() {
+        return Err(Error::IsFolder {
+            path: path.to_path_buf(),
+        });
+    }
+    let hex: Vec<String> = head.iter().take(16).map(|b| format!("{b:02x}")).collect();
     Err(Error::UnknownFormat {
         path: path.to_path_buf(),
-        head: String::from_utf8_lossy(&head[..head.len().min(16)]).into_owned(),
+        head: if hex.is_empty() {
+            "(none: the file is empty)".into()
+        } else {
+            hex.join(" ")
+        },
     })
 }
 

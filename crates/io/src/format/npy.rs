@@ -78,6 +78,11 @@ impl NpyWriter {
     }
 
     /// Writes the final shape and moves the file into place.
+    /// Abandons the stack: its partial file is removed, nothing is written.
+    pub fn discard(self) {
+        self.file.discard();
+    }
+
     pub fn finish(mut self) -> Result<()> {
         self.file.patch(0, &header(self.frames, self.h, self.w))?;
         self.file.commit()
