@@ -262,6 +262,33 @@ fn e2pd_round_trip_with_truth_and_absolute_times() {
             );
         }
     }
+    // What was read writes back to the same truth bytes, however often (it lost 1 LSB per pass).
+    let again = dir.path().join("again.h5");
+    let mut w = E2pdWriter::new(&again, G, None, "test");
+    w.write_events(&ev2).unwrap();
+    for i in &items {
+        match i {
+            Item::Frame(f) => w.write_frame(f).unwrap(),
+            Item::Truth(t) => w.write_truth(t).unwrap(),
+            Item::Events(_) => {}
+        }
+    }
+    w.finish().unwrap();
+    for name in ["intensity", "aolp", "dolp"] {
+        assert_eq!(
+            h5_u8(&path, name),
+            h5_u8(&again, name),
+            "{name} truth after a read-write pass"
+        );
+    }
+    // `source` is a variable-length string, as h5py writes it (upstream's loader needs a str).
+    let f = hdf5_pure::File::open(&again).unwrap();
+    let attrs = f.root().attrs().unwrap();
+    assert!(
+        matches!(attrs.get("source"), Some(hdf5_pure::AttrValue::VarLenString(s)) if s == "test"),
+        "{:?}",
+        attrs.get("source")
+    );
     // Missing truth for a frame is an error, not a silent gap.
     let mut w = E2pdWriter::new(&dir.path().join("y.h5"), G, None, "");
     w.write_frame(&frames[0]).unwrap();
@@ -383,4 +410,10 @@ fn aedat2_skips_imu_words_and_external_events() {
     let (ev2, fr2, _) = common::collect(&read_all(r.as_mut()).unwrap());
     assert_eq!(ev2, ev);
     assert!(fr2.is_empty());
+}
+
+/// The bytes of a u8 dataset of an HDF5 file.
+fn h5_u8(path: &std::path::Path, name: &str) -> Vec<u8> {
+    let f = hdf5_pure::File::open(path).unwrap();
+    f.dataset(name).unwrap().read_u8().unwrap()
 }

@@ -15,7 +15,7 @@ use crate::format::order::{merge_next, MergeStep};
 use crate::format::{Format, ReaderOptions, RecordingReader};
 use crate::frame::Frame;
 use crate::geometry::SensorGeometry;
-use crate::polarization::{unit_to_aolp, unit_to_u8, PolarizationImage};
+use crate::polarization::{unit_to_aolp, PolarizationImage};
 use crate::recording::{Item, RecordingInfo, Truth};
 use hdf5_pure::{AttrValue, Dataset, File, FileBuilder};
 use std::f64::consts::{FRAC_PI_2, PI};
@@ -465,14 +465,15 @@ impl E2pdWriter {
                     .binary_search_by_key(&ft, |t| t.timestamp_us)
                     .map(|k| &self.truth[k])
                     .map_err(|_| Error::InvalidData(format!("no ground truth at frame time {ft} µs")))?;
+                // Truncated, as E2PD's encoding is (conventions.md), but with a margin of 1/1000
+                // LSB: a byte k read from an E2PD file decodes to k/255 (or k·π/255 − π/2), which
+                // may come back a hair below k, and must be written back as k (a read–write round
+                // trip is the identity).
                 let img = &t.image;
-                enc[0].extend(img.intensity.iter().map(|&v| unit_to_u8(v as f64)));
-                enc[1].extend(
-                    img.aolp
-                        .iter()
-                        .map(|&a| ((a as f64 + FRAC_PI_2) * (255.0 / PI)).clamp(0.0, 255.0) as u8),
-                );
-                enc[2].extend(img.dolp.iter().map(|&v| unit_to_u8(v as f64)));
+                let byte = |v: f64| (if v.is_finite() { v } else { 0.0 }.clamp(0.0, 1.0) * 255.0 + 1e-3).floor() as u8;
+                enc[0].extend(img.intensity.iter().map(|&v| byte(v as f64)));
+                enc[1].extend(img.aolp.iter().map(|&a| byte((a as f64 + FRAC_PI_2) / PI)));
+                enc[2].extend(img.dolp.iter().map(|&v| byte(v as f64)));
             }
             self.truth.clear();
             for (name, data) in ["intensity", "aolp", "dolp"].iter().zip(&enc) {
@@ -484,7 +485,9 @@ impl E2pdWriter {
         fb.set_attr("sensor_resolution", AttrValue::I64Array(vec![w as i64, h as i64]));
         fb.set_attr("t0_us", AttrValue::I64(origin));
         if !self.source.is_empty() {
-            fb.set_attr("source", AttrValue::String(self.source.clone()));
+            // Variable-length, as h5py writes strings: upstream E2P's loader calls
+            // `data_sources.index(source)`, which a fixed-length (numpy.bytes_) value breaks.
+            fb.set_attr("source", AttrValue::VarLenString(self.source.clone()));
         }
         let bytes = fb.finish().map_err(|e| h5err(&self.path, "write", e))?;
         write_atomic(&self.path, &bytes)

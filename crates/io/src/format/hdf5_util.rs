@@ -122,7 +122,10 @@ pub(crate) fn attr_f64(attrs: &HashMap<String, AttrValue>, key: &str) -> Option<
 /// A string attribute.
 pub(crate) fn attr_string(attrs: &HashMap<String, AttrValue>, key: &str) -> Option<String> {
     match attrs.get(key)? {
-        AttrValue::String(s) | AttrValue::AsciiString(s) => Some(s.clone()),
+        AttrValue::String(s)
+        | AttrValue::AsciiString(s)
+        | AttrValue::VarLenString(s)
+        | AttrValue::VarLenAsciiString(s) => Some(s.clone()),
         AttrValue::StringArray(v) => v.first().cloned(),
         _ => None,
     }
