@@ -15,10 +15,13 @@ Main types:
   macro-pixel with weights from their measured errors against each new frame, per region and motion
   regime ([`arbiter::reliability`]), with the frames' own noise measured from the frames
   ([`arbiter::noise`]); the log intensity and normalized Stokes vector are blended convexly.
+- [`background_activity::BackgroundActivityFilter`]: drops events without a neighbour's support in a
+  time window (sensor noise), O(1) per event.
 - [`polarization_readout`]: polarization (intensity, AoLP, DoLP) from the filter or straight from a frame.
 */
 
 pub mod arbiter;
+pub mod background_activity;
 pub mod calibration;
 pub mod complementary_filter;
 pub mod error;

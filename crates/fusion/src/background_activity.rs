@@ -1,0 +1,227 @@
+//! Background-activity filter: sensor noise (shot noise, leak events) is spatially isolated, motion is
+//! not. An event passes when one of its 8 neighbours fired within the last `window_us`; its own time is
+//! recorded either way, so that a lone noise event lets through a neighbour's that follows it, as
+//! jAER's BackgroundActivityFilter does.
+//!
+//! The neighbourhood is the 3x3 one on the raw array, across the polarizer mosaic: an edge moving over
+//! a PDAVIS fires the pixels of all four channels that it crosses, whatever its polarization, while
+//! the same channel's nearest neighbours lie 2 pixels away and a fine texture can move past one
+//! without reaching the next. One 32-bit timestamp per pixel, relative to a base that moves forward
+//! every 2^30 µs (18 minutes), with a border of one pixel so that the test needs no bounds checks:
+//! O(1) per event, a 360 kB map for a DAVIS346, streaming, deterministic, for hours.
+
+use polfuse_io::{EventBatch, SensorGeometry};
+
+/// See the module documentation.
+#[derive(Debug, Clone)]
+pub struct BackgroundActivityFilter {
+    width: usize,
+    height: usize,
+    /// Last event time per pixel relative to `base`, (width + 2) x (height + 2) with a border that
+    /// never fires.
+    last: Vec<i32>,
+    base: Option<i64>,
+    window_us: i64,
+    passed: u64,
+    dropped: u64,
+}
+
+/// Time of a pixel that has not fired (far enough back that no window reaches it).
+const NEVER: i32 = i32::MIN / 2;
+/// The base moves when an event is this far past it, µs.
+const REBASE: i64 = 1 << 30;
+
+impl BackgroundActivityFilter {
+    /// A filter for `geometry` with a support window of `window_us` (jAER's default is 1 ms to 10 ms;
+    /// noise at rate r per pixel survives with probability about 1 − exp(−8·r·window)).
+    pub fn new(geometry: SensorGeometry, window_us: i64) -> Self {
+        let (w, h) = (geometry.width as usize, geometry.height as usize);
+        Self {
+            width: w,
+            height: h,
+            last: vec![NEVER; (w + 2) * (h + 2)],
+            base: None,
+            window_us: window_us.clamp(0, REBASE / 2),
+            passed: 0,
+            dropped: 0,
+        }
+    }
+
+    /// Keeps the events of `batch` (time-ordered) that have a neighbour's support, in order, appended
+    /// to `out`. Events outside the sensor are dropped.
+    pub fn filter_into(&mut self, batch: &EventBatch, out: &mut EventBatch) {
+        let stride = self.width + 2;
+        for i in 0..batch.len() {
+            let (x, y, t) = (batch.x[i] as usize, batch.y[i] as usize, batch.t[i]);
+            if x >= self.width || y >= self.height {
+                self.dropped += 1;
+                continue;
+            }
+            let c = (y + 1) * stride + x + 1;
+            let base = *self.base.get_or_insert(t);
+            if t - base >= REBASE {
+                self.rebase(t);
+            }
+            let base = self.base.expect("set above");
+            // Times before the base (input going back) count as the base.
+            let rel = (t - base).max(0) as i32;
+            let since = rel - self.window_us as i32;
+            // The newest of the 8 neighbours, without branches (three rows of three, the centre
+            // excluded; the border makes every index valid).
+            let l = &self.last;
+            let up = l[c - stride - 1].max(l[c - stride]).max(l[c - stride + 1]);
+            let down = l[c + stride - 1].max(l[c + stride]).max(l[c + stride + 1]);
+            let supported = up.max(down).max(l[c - 1]).max(l[c + 1]) >= since;
+            self.last[c] = rel;
+            if supported {
+                out.push(batch.get(i));
+                self.passed += 1;
+            } else {
+                self.dropped += 1;
+            }
+        }
+    }
+
+    /// Moves the base to `t − window`, keeping every stored time's meaning (those older than the
+    /// window only need to stay older).
+    fn rebase(&mut self, t: i64) {
+        let new = t - self.window_us;
+        let delta = (new - self.base.unwrap_or(new)).clamp(0, i32::MAX as i64) as i32;
+        for v in &mut self.last {
+            *v = v.saturating_sub(delta).max(NEVER);
+        }
+        self.base = Some(new);
+    }
+
+    /// [`filter_into`](Self::filter_into) into a new batch.
+    pub fn filter(&mut self, batch: &EventBatch) -> EventBatch {
+        let mut out = EventBatch::new();
+        self.filter_into(batch, &mut out);
+        out
+    }
+
+    /// Events passed and dropped so far.
+    pub fn counts(&self) -> (u64, u64) {
+        (self.passed, self.dropped)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use polfuse_io::testing::XorShift;
+    use polfuse_io::Event;
+
+    const G: SensorGeometry = SensorGeometry::DAVIS346;
+
+    fn batch(mut ev: Vec<Event>) -> EventBatch {
+        ev.sort_by_key(|e| e.t);
+        ev.into_iter().collect()
+    }
+
+    /// Uniform noise at `hz` per pixel over `seconds`.
+    fn noise(hz: f64, seconds: f64, seed: u64) -> Vec<Event> {
+        let mut r = XorShift::new(seed);
+        let n = (hz * seconds * G.pixels() as f64) as usize;
+        (0..n)
+            .map(|_| Event {
+                t: r.below((seconds * 1e6) as u64) as i64,
+                x: r.below(G.width as u64) as u16,
+                y: r.below(G.height as u64) as u16,
+                polarity: r.below(2) == 1,
+            })
+            .collect()
+    }
+
+    /// A vertical edge moving right at `px_s`, firing every pixel of each column it crosses.
+    fn edge(px_s: f64, seconds: f64) -> Vec<Event> {
+        let mut ev = Vec::new();
+        let cols = ((px_s * seconds) as usize).min(G.width as usize);
+        for x in 0..cols {
+            let t = (x as f64 / px_s * 1e6) as i64;
+            for y in 0..G.height {
+                ev.push(Event {
+                    t: t + y as i64 % 7,
+                    x: x as u16,
+                    y,
+                    polarity: true,
+                });
+            }
+        }
+        ev
+    }
+
+    #[test]
+    fn removes_sparse_noise_and_keeps_a_moving_edge() {
+        let mut f = BackgroundActivityFilter::new(G, 5_000);
+        let n = batch(noise(0.5, 2.0, 1));
+        let kept = f.filter(&n).len() as f64 / n.len() as f64;
+        // 8 neighbours at 0.5 Hz over 5 ms: about 2 % of noise events find support.
+        assert!(kept < 0.04, "noise kept {kept}");
+        let mut f = BackgroundActivityFilter::new(G, 5_000);
+        let e = batch(edge(400.0, 0.5));
+        let kept = f.filter(&e).len() as f64 / e.len() as f64;
+        // The previous column (2.5 ms earlier) supports each column; only the first column's first
+        // events stand alone.
+        assert!(kept > 0.97, "edge kept {kept}");
+        assert_eq!(f.counts().0 + f.counts().1, e.len() as u64);
+    }
+
+    #[test]
+    fn an_event_needs_a_neighbour_not_itself_and_borders_are_safe() {
+        let mut f = BackgroundActivityFilter::new(G, 1_000);
+        let at = |t, x, y| Event {
+            t,
+            x,
+            y,
+            polarity: true,
+        };
+        let b = batch(vec![
+            at(0, 0, 0),
+            at(10, 0, 0),
+            at(20, 1, 1),
+            at(5_000, 345, 259),
+            at(5_010, 344, 259),
+        ]);
+        let out = f.filter(&b);
+        // (0,0) twice: its own earlier event is no support; (1,1) is supported by (0,0); the corner
+        // event stands alone; its neighbour then passes.
+        assert_eq!(out.t, vec![20, 5_010]);
+        // Outside the sensor: dropped, not a panic.
+        let out = f.filter(&batch(vec![at(6_000, 346, 0), at(6_001, 0, 260)]));
+        assert!(out.is_empty());
+    }
+
+    #[test]
+    fn hours_of_events_keep_the_window_exact() {
+        let mut f = BackgroundActivityFilter::new(G, 1_000);
+        let at = |t, x| Event {
+            t,
+            x,
+            y: 10,
+            polarity: false,
+        };
+        let mut kept = Vec::new();
+        // Pairs of neighbours 500 µs apart (the second passes) and 1500 µs apart (it does not), every
+        // 10 minutes over 3 hours: across several moves of the base.
+        for k in 0..18i64 {
+            let t = k * 600_000_000;
+            kept.extend(f.filter(&batch(vec![at(t, 10), at(t + 500, 11), at(t + 2_000, 12)])).t);
+        }
+        let want: Vec<i64> = (0..18i64).map(|k| k * 600_000_000 + 500).collect();
+        assert_eq!(kept, want);
+    }
+
+    #[test]
+    fn support_expires_after_the_window() {
+        let mut f = BackgroundActivityFilter::new(G, 1_000);
+        let at = |t, x| Event {
+            t,
+            x,
+            y: 10,
+            polarity: false,
+        };
+        let out = f.filter(&batch(vec![at(0, 10), at(999, 11), at(3_000, 12)]));
+        assert_eq!(out.t, vec![999]);
+    }
+}
