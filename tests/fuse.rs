@@ -316,3 +316,100 @@ fn a_recording_that_turns_bad_midway_keeps_the_readouts_before_it() {
         shape[0]
     );
 }
+
+/// `--noise-filter-ms`: on a still scene with only sensor noise, sparse E2P computes far fewer tiles
+/// (noise is isolated, so its events no longer mark tiles active); the setting is recorded; and an
+/// interrupted run with it resumes to the same bytes (the filter's state is in the checkpoint).
+#[test]
+fn the_noise_filter_lets_sparse_e2p_skip_a_still_scene() {
+    let dir = tempfile::tempdir().unwrap();
+    let rec = dir.path().join("still.aedat4");
+    let o = polfuse()
+        .args([
+            "simulate",
+            "--scene",
+            "static-then-move",
+            "--seconds",
+            "0.5",
+            "--seed",
+            "3",
+            "--out",
+        ])
+        .arg(&rec)
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let rec = rec.to_str().unwrap();
+    let base = [
+        "fuse",
+        rec,
+        "--method",
+        "e2p",
+        "--tolerance",
+        "0.1",
+        "--input-tolerance",
+        "0.01",
+    ];
+    let share = |out: &Path| {
+        let csv = std::fs::read_to_string(out.join("readouts.csv")).unwrap();
+        let (mut c, mut t) = (0usize, 0usize);
+        // After the first two steps (the network settles from its zero state).
+        for line in csv.lines().skip(3) {
+            let f: Vec<usize> = line.split(',').map(|v| v.parse().unwrap()).collect();
+            (c, t) = (c + f[3], t + f[4]);
+        }
+        c as f64 / t as f64
+    };
+    let (plain, filtered) = (dir.path().join("plain"), dir.path().join("filtered"));
+    run_ok(&base, &plain);
+    let text = run_ok(&[&base[..], &["--noise-filter-ms", "5"]].concat(), &filtered);
+    assert!(text.contains("noise filter:"), "{text}");
+    let (a, b) = (share(&plain), share(&filtered));
+    assert!(
+        a > 0.9 && b < 0.5 * a,
+        "tiles computed: {a:.3} without the filter, {b:.3} with it"
+    );
+    let settings: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(filtered.join("settings.json")).unwrap()).unwrap();
+    assert_eq!(settings["noise_filter_us"], 5000, "{settings}");
+    // Interrupted after 4 readouts (checkpoint after 3), resumed: the same bytes. Dense E2P and the
+    // arbiter, since a sparse run recomputes its first step after a resumption densely (E2pState).
+    let (whole, cut) = (dir.path().join("whole"), dir.path().join("cut"));
+    let args = [
+        "fuse",
+        rec,
+        "--method",
+        "e2p,arbiter",
+        "--noise-filter-ms",
+        "5",
+        "--checkpoint-every",
+        "3",
+    ];
+    run_ok(&args, &whole);
+    let o = polfuse()
+        .args(args)
+        .args(["--abort-after", "4", "--out"])
+        .arg(&cut)
+        .output()
+        .unwrap();
+    assert!(!o.status.success());
+    let o = polfuse()
+        .args(args)
+        .args(["--resume", "--out"])
+        .arg(&cut)
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    for f in [
+        "e2p/intensity.npy",
+        "e2p/dolp.npy",
+        "arbiter/aolp.npy",
+        "arbiter/weight.npy",
+    ] {
+        assert_eq!(
+            std::fs::read(whole.join(f)).unwrap(),
+            std::fs::read(cut.join(f)).unwrap(),
+            "{f}"
+        );
+    }
+}

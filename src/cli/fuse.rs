@@ -36,6 +36,11 @@ pub struct FuseArgs {
     /// Stop after this many seconds of recording.
     #[arg(long, allow_negative_numbers = true, value_parser = super::values::positive)]
     pub seconds: Option<f64>,
+    /// Background-activity filter for E2P, FireNet and the arbiter's activity: an event counts when
+    /// a neighbour fired within this many ms (sensor noise is isolated); the filter sees every event.
+    /// Off by default.
+    #[arg(long, value_name = "MS", allow_negative_numbers = true, value_parser = super::values::positive)]
+    pub noise_filter_ms: Option<f64>,
     #[command(flatten)]
     pub arbiter: ArbiterArgs,
     #[command(flatten)]
@@ -83,6 +88,10 @@ pub fn run(args: &FuseArgs) -> anyhow::Result<()> {
         .then(|| crate::settings::FilterSettings::from(&cf));
     let mut fuser = Fuser::new(g, info.mosaic, &methods, cf, net, firenet, args.arbiter.config())
         .with_context(|| info.path.display().to_string())?;
+    let noise_filter_us = args.noise_filter_ms.map(|ms| (ms * 1000.0).round().max(1.0) as i64);
+    if let Some(us) = noise_filter_us {
+        fuser = fuser.with_noise_filter(us);
+    }
     let (mw, mh) = (g.width as usize / 2, g.height as usize / 2);
     let checkpoint = Checkpoint::new(
         &args.checkpoint,
@@ -98,6 +107,7 @@ pub fn run(args: &FuseArgs) -> anyhow::Result<()> {
             &args.e2p,
             &args.firenet,
             &args.reader,
+            noise_filter_us,
             // What the checkpoint holds; a checkpoint of another layout is refused, not misread.
             "csv-length-v2",
         ),
@@ -120,6 +130,7 @@ pub fn run(args: &FuseArgs) -> anyhow::Result<()> {
             "methods": methods.iter().map(|m| m.name()).collect::<Vec<_>>(),
             "every_us": every,
             "seconds": args.seconds,
+            "noise_filter_us": noise_filter_us,
             "filter": filter_settings,
             "arbiter": methods.contains(&Method::Arbiter).then(|| crate::settings::ArbiterSettings::from(&args.arbiter.config())),
             "e2p": needs_net.then(|| crate::settings::NetworkSettings::from(&args.e2p)),
@@ -245,6 +256,13 @@ pub fn run(args: &FuseArgs) -> anyhow::Result<()> {
         methods.iter().map(|m| m.name()).collect::<Vec<_>>().join(", "),
         started.elapsed().as_secs_f64() * 1e3 / (written - resume.map_or(0, |g| g.written)).max(1) as f64
     );
+    if let Some((passed, dropped)) = fuser.noise_counts() {
+        println!(
+            "noise filter: {dropped} of {} events dropped ({:.1} %) before E2P, FireNet and the arbiter",
+            passed + dropped,
+            100.0 * dropped as f64 / (passed + dropped).max(1) as f64
+        );
+    }
     super::print_how_to_look(&args.out);
     Ok(())
 }

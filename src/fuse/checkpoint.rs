@@ -25,6 +25,9 @@ impl Fuser {
         w.u16s(&self.window.x);
         w.u16s(&self.window.y);
         w.bytes(&self.window.polarity.iter().map(|&p| p as u8).collect::<Vec<_>>());
+        if let Some(f) = &self.noise {
+            f.save(w);
+        }
         for out in [&self.e2p_out, &self.firenet_out] {
             w.bool(out.is_some());
             if let Some(img) = out {
@@ -59,6 +62,9 @@ impl Fuser {
             y,
             polarity: p.iter().map(|&b| b != 0).collect(),
         };
+        if let Some(f) = &mut self.noise {
+            f.restore(r)?;
+        }
         for out in [&mut self.e2p_out, &mut self.firenet_out] {
             *out = if r.bool()? {
                 let (w, h) = (r.u64()? as usize, r.u64()? as usize);

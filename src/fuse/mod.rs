@@ -15,6 +15,7 @@
 use crate::reconstruct::Reconstructor;
 use polfuse_e2p::nets::e2p::E2p;
 use polfuse_e2p::nets::firenet::PolarizationFireNet;
+use polfuse_fusion::background_activity::BackgroundActivityFilter;
 use polfuse_fusion::polarization_readout::{filter_polarization, frame_polarization};
 use polfuse_fusion::{Arbiter, ArbiterConfig, Candidate, CfConfig, ComplementaryFilter};
 use polfuse_io::{EventBatch, Frame, PolarizationImage, SensorGeometry, StokesConvention};
@@ -145,6 +146,10 @@ pub struct Fuser {
     scratch: Vec<f32>,
     weights: Vec<f32>,
     costs: Costs,
+    /// Background-activity filter of the events that the networks and the arbiter's activity see
+    /// (the complementary filter sees every event), and its output buffer.
+    noise: Option<BackgroundActivityFilter>,
+    denoised: EventBatch,
 }
 
 /// One readout: an image per requested method, in the order asked for.
@@ -217,7 +222,22 @@ impl Fuser {
             scratch: Vec::new(),
             weights: Vec::new(),
             costs: Costs::default(),
+            noise: None,
+            denoised: EventBatch::new(),
         })
+    }
+
+    /// Filters the events that E2P, FireNet and the arbiter's activity traces see with a
+    /// background-activity filter of `window_us` (sensor noise is isolated in space and time); the
+    /// complementary filter still sees every event.
+    pub fn with_noise_filter(mut self, window_us: i64) -> Self {
+        self.noise = Some(BackgroundActivityFilter::new(self.geometry, window_us));
+        self
+    }
+
+    /// Events passed and dropped by the noise filter so far (None without one).
+    pub fn noise_counts(&self) -> Option<(u64, u64)> {
+        self.noise.as_ref().map(BackgroundActivityFilter::counts)
     }
 
     /// True once a frame arrived (the frame-based methods have an estimate).
@@ -280,6 +300,15 @@ impl Fuser {
                 self.costs.filter += t.elapsed();
             }
         }
+        let mut denoised = std::mem::take(&mut self.denoised);
+        let b = match &mut self.noise {
+            Some(f) => {
+                denoised.clear();
+                f.filter_into(b, &mut denoised);
+                &denoised
+            }
+            None => b,
+        };
         if let Some(a) = &mut self.arbiter {
             let t = Instant::now();
             a.events(b)?;
@@ -290,6 +319,7 @@ impl Fuser {
             self.window.extend_from(b);
             self.costs.network += t.elapsed();
         }
+        self.denoised = denoised;
         Ok(())
     }
 

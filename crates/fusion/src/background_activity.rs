@@ -100,6 +100,38 @@ impl BackgroundActivityFilter {
         out
     }
 
+    /// Writes the filter's state for a checkpoint.
+    pub fn save(&self, w: &mut polfuse_io::format::snapshot::SnapshotWriter) {
+        w.i64(self.window_us);
+        w.bool(self.base.is_some());
+        w.i64(self.base.unwrap_or(0));
+        w.u64(self.passed);
+        w.u64(self.dropped);
+        w.bytes(&self.last.iter().flat_map(|v| v.to_le_bytes()).collect::<Vec<u8>>());
+    }
+
+    /// Restores what [`save`](Self::save) wrote into a filter of the same geometry and window.
+    pub fn restore(&mut self, r: &mut polfuse_io::format::snapshot::SnapshotReader) -> polfuse_io::Result<()> {
+        let window = r.i64()?;
+        if window != self.window_us {
+            return Err(r.error(
+                &format!("a noise filter window of {} µs", self.window_us),
+                format!("{window} µs"),
+            ));
+        }
+        let has_base = r.bool()?;
+        let base = r.i64()?;
+        let (passed, dropped) = (r.u64()?, r.u64()?);
+        let b = r.bytes()?;
+        r.expect_len("noise filter times", b.len(), self.last.len() * 4)?;
+        for (v, c) in self.last.iter_mut().zip(b.chunks_exact(4)) {
+            *v = i32::from_le_bytes(c.try_into().expect("4 bytes"));
+        }
+        self.base = has_base.then_some(base);
+        (self.passed, self.dropped) = (passed, dropped);
+        Ok(())
+    }
+
     /// Events passed and dropped so far.
     pub fn counts(&self) -> (u64, u64) {
         (self.passed, self.dropped)
@@ -210,6 +242,30 @@ mod tests {
         }
         let want: Vec<i64> = (0..18i64).map(|k| k * 600_000_000 + 500).collect();
         assert_eq!(kept, want);
+    }
+
+    #[test]
+    fn a_restored_filter_goes_on_as_the_original() {
+        let ev = batch(noise(20.0, 0.2, 4));
+        let (a, b) = ev.t.split_at(ev.len() / 2);
+        let (a, b) = (a.len(), b.len());
+        let mut first = EventBatch::new();
+        first.extend_from_range(&ev, 0..a);
+        let mut second = EventBatch::new();
+        second.extend_from_range(&ev, a..a + b);
+        let mut f = BackgroundActivityFilter::new(G, 3_000);
+        f.filter(&first);
+        let mut w = polfuse_io::format::snapshot::SnapshotWriter::new();
+        f.save(&mut w);
+        let bytes = w.into_bytes();
+        let mut g = BackgroundActivityFilter::new(G, 3_000);
+        let mut r = polfuse_io::format::snapshot::SnapshotReader::new(std::path::Path::new("x"), &bytes).unwrap();
+        g.restore(&mut r).unwrap();
+        assert_eq!(f.filter(&second), g.filter(&second));
+        assert_eq!(f.counts(), g.counts());
+        let mut other = BackgroundActivityFilter::new(G, 1_000);
+        let mut r = polfuse_io::format::snapshot::SnapshotReader::new(std::path::Path::new("x"), &bytes).unwrap();
+        assert!(other.restore(&mut r).is_err(), "another window was accepted");
     }
 
     #[test]
