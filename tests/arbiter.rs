@@ -39,6 +39,7 @@ fn check(scene: &str, seconds: f64, sd: StateDict, what: &str) {
         firenet: None,
         every_us: 50_000,
         arbiter: ArbiterConfig::default(),
+        noise_filter_us: None,
     };
     let r = truth::run(scene, seconds, 5, &filter, 50_000, Some(net)).unwrap();
     let n = r.network.unwrap();

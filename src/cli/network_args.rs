@@ -15,6 +15,10 @@ pub struct NetworkArgs {
     pub firenet: FireNetArgs,
     #[command(flatten)]
     pub arbiter: ArbiterArgs,
+    /// Background-activity filter for E2P, FireNet and the arbiter's activity: an event counts when a
+    /// neighbour fired within this many ms (the complementary filter sees every event). Off by default.
+    #[arg(long, value_name = "MS", allow_negative_numbers = true, value_parser = super::values::positive)]
+    pub noise_filter_ms: Option<f64>,
 }
 
 impl NetworkArgs {
@@ -26,6 +30,7 @@ impl NetworkArgs {
             firenet: self.firenet.load(polfuse_io::MosaicLayout::E2P)?,
             every_us,
             arbiter: self.arbiter.config(),
+            noise_filter_us: self.noise_filter_ms.map(|ms| (ms * 1000.0).round().max(1.0) as i64),
         })
     }
 }

@@ -71,6 +71,8 @@ pub struct NetworkSetup {
     pub firenet: Option<polfuse_e2p::nets::firenet::PolarizationFireNet>,
     pub every_us: i64,
     pub arbiter: polfuse_fusion::ArbiterConfig,
+    /// Background-activity filter window for the networks' and the arbiter's events, µs (None: off).
+    pub noise_filter_us: Option<i64>,
 }
 
 /// The per-sample errors of `est` against `gt`.
@@ -183,11 +185,14 @@ pub fn run_preset(
             methods.push(Method::FireNet);
         }
     }
-    let (net, firenet, arbiter) = match network {
-        Some(n) => (Some(n.net), n.firenet, n.arbiter),
-        None => (None, None, Default::default()),
+    let (net, firenet, arbiter, noise) = match network {
+        Some(n) => (Some(n.net), n.firenet, n.arbiter, n.noise_filter_us),
+        None => (None, None, Default::default(), None),
     };
     let mut fuser = Fuser::new(g, filter.mosaic, &methods, filter.clone(), net, firenet, arbiter)?;
+    if let Some(us) = noise {
+        fuser = fuser.with_noise_filter(us);
+    }
     // All samples: [frames, cf]; network samples: [frames, cf, e2p, arbiter, (firenet)].
     let (mut all, mut at_net) = ([Sums::default(), Sums::default()], [(); 5].map(|_| Sums::default()));
     let (mut events, mut next_step) = (0u64, None::<i64>);
