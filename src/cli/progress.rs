@@ -1,21 +1,16 @@
-//! Progress of the long jobs: a bar with a total and the time left when the length is known, from a
-//! quick first pass over the recording's events (frames are not decoded), else a spinner.
+//! Progress of the long jobs: a bar with a total and the time left when the length is known (from the
+//! file's index, as AEDAT 4's packet table gives it, or from `--seconds`), else a spinner. The span is
+//! never found by reading the recording an extra time: for an hour of events that pass would cost
+//! minutes.
 
 use super::reader_args::ReaderArgs;
 use indicatif::{ProgressBar, ProgressStyle};
 use std::path::Path;
 
-/// The time span of the recording's events, µs (first, last); None when it has none or cannot be read
-/// (the job itself then says why).
+/// The recording's time span (first, last, µs) from its index; None without one (or when the file
+/// cannot be opened: the job itself then says why).
 pub fn span(reader: &ReaderArgs, file: Option<&Path>) -> Option<(i64, i64)> {
-    let mut options = reader.options().ok()?;
-    options.frames = false;
-    let mut r = match file {
-        Some(p) => polfuse_io::open(p, &options).ok()?,
-        None => crate::sample::open(&options).ok()?,
-    };
-    let s = polfuse_io::summary::summarize(r.as_mut(), |_| {}).ok()?;
-    Some((s.t_start_us?, s.t_end_us?))
+    reader.open(file).ok()?.indexed_span()
 }
 
 /// A bar of `total` steps (a spinner without a total).
@@ -33,12 +28,14 @@ pub fn bar(total: Option<u64>) -> ProgressBar {
     }
 }
 
-/// Steps of `every_us` in the span, up to `seconds` of it.
+/// Steps of `every_us` in the span, up to `seconds` of it (`seconds` alone without a span).
 pub fn steps(span: Option<(i64, i64)>, seconds: Option<f64>, every_us: i64) -> Option<u64> {
-    let (a, b) = span?;
-    let mut len = (b - a).max(0);
-    if let Some(s) = seconds {
-        len = len.min((s * 1e6) as i64);
-    }
+    let limit = seconds.map(|s| (s * 1e6) as i64);
+    let len = match (span, limit) {
+        (Some((a, b)), Some(l)) => (b - a).max(0).min(l),
+        (Some((a, b)), None) => (b - a).max(0),
+        (None, Some(l)) => l,
+        (None, None) => return None,
+    };
     Some((len / every_us.max(1)) as u64 + 1)
 }

@@ -40,7 +40,12 @@ fn aedat4_streams_stored_apart_read_in_time_order() {
             max_batch_events: 777,
             ..opts()
         };
-        let items = read_all(polfuse_io::open(&path, &o).unwrap().as_mut()).unwrap();
+        let mut r = polfuse_io::open(&path, &o).unwrap();
+        // The span from the packet table, before reading anything.
+        let first = ev.t[0].min(frames[0].timestamp_us);
+        let last = ev.t[ev.len() - 1].max(frames[frames.len() - 1].timestamp_us);
+        assert_eq!(r.indexed_span(), Some((first, last)), "{c:?}");
+        let items = read_all(r.as_mut()).unwrap();
         common::assert_time_ordered(&items);
         let (ev2, fr2, _) = common::collect(&items);
         assert_eq!(ev2, ev, "{c:?}");

@@ -137,6 +137,12 @@ pub trait RecordingReader: Send {
     /// The next item in time order, `Ok(None)` at the end.
     fn next_item(&mut self) -> Result<Option<Item>>;
 
+    /// The time span of the recording's events and frames (first, last, µs) when the file states it
+    /// in an index that was read on opening, without reading the data; None otherwise.
+    fn indexed_span(&self) -> Option<(i64, i64)> {
+        None
+    }
+
     /// Positions the reader so that the next item is the first at or after `t_us`. Readers without an index
     /// return [`Error::Unsupported`]; [`Recording`] then skips forward instead.
     fn seek(&mut self, t_us: i64) -> Result<()> {

@@ -511,6 +511,16 @@ impl RecordingReader for Aedat4Reader {
         }
     }
 
+    fn indexed_span(&self) -> Option<(i64, i64)> {
+        let wanted = |sid: i32| Some(sid) == self.event_stream || Some(sid) == self.frame_stream;
+        let entries = self.index.as_ref()?.iter().filter(|e| wanted(e.stream_id));
+        entries.fold(None, |s, e| {
+            Some(s.map_or((e.t_start, e.t_end), |(a, b): (i64, i64)| {
+                (a.min(e.t_start), b.max(e.t_end))
+            }))
+        })
+    }
+
     fn seek(&mut self, t_us: i64) -> Result<()> {
         if let Some(p) = self.plan.as_mut() {
             p.seek(t_us);
