@@ -225,18 +225,7 @@ pub fn run(args: &FuseArgs) -> anyhow::Result<()> {
         outputs.clean(&args.out);
     }
     if let Err(e) = run {
-        return Err(e.context(if written > 0 {
-            format!(
-                "{}: stopped after {written} readouts; those are kept in {}",
-                info.path.display(),
-                args.out.display()
-            )
-        } else {
-            format!(
-                "{}: stopped before the first readout; nothing was written",
-                info.path.display()
-            )
-        }));
+        return Err(e.context(super::out_dir::stopped(&info.path, written, "readout", &args.out)));
     }
     anyhow::ensure!(
         written > 0,

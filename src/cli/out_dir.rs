@@ -116,6 +116,23 @@ impl Outputs {
     }
 }
 
+/// What a job that failed after `done` steps (`unit`: readout, window) says: that those steps are kept
+/// in `out`, or that nothing was written ("kept" is said only of complete files).
+pub fn stopped(recording: &Path, done: usize, unit: &str, out: &Path) -> String {
+    if done > 0 {
+        format!(
+            "{}: stopped after {done} {unit}s; those are kept in {}",
+            recording.display(),
+            out.display()
+        )
+    } else {
+        format!(
+            "{}: stopped before the first {unit}; nothing was written",
+            recording.display()
+        )
+    }
+}
+
 /// `PATH.partial-*` beside `p`.
 fn partials(p: &Path) -> Vec<PathBuf> {
     let (Some(dir), Some(name)) = (p.parent(), p.file_name().and_then(|n| n.to_str())) else {

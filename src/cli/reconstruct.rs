@@ -227,18 +227,7 @@ pub fn run(args: &ReconstructArgs) -> anyhow::Result<()> {
         outputs.clean(&args.out);
     }
     if let Some(e) = failure {
-        return Err(anyhow::Error::new(e).context(if n > 0 {
-            format!(
-                "{}: stopped after {n} windows; those are kept in {}",
-                info.path.display(),
-                args.out.display()
-            )
-        } else {
-            format!(
-                "{}: stopped before the first window; nothing was written",
-                info.path.display()
-            )
-        }));
+        return Err(anyhow::Error::new(e).context(super::out_dir::stopped(&info.path, n, "window", &args.out)));
     }
     anyhow::ensure!(
         n > 0,

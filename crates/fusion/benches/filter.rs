@@ -8,11 +8,13 @@
 //! `POLFUSE_BENCH_RECORDINGS=a.aedat4:b.aedat4` (any format polfuse reads):
 //! `polfuse simulate --scene fast-motion --seconds 1 --out fm.aedat4`.
 
+mod common;
+
+use common::time_best;
 use criterion::{Criterion, Throughput};
 use polfuse_fusion::{CfConfig, ComplementaryFilter};
 use polfuse_io::{EventBatch, Frame, Item, MosaicLayout, ReaderOptions, SensorGeometry};
 use std::hint::black_box;
-use std::time::Instant;
 
 /// The textbook form: one `exp` per event, separate arrays.
 struct NaiveCf {
@@ -108,16 +110,6 @@ fn primed_filter(g: SensorGeometry, frame: &Frame, t: i64) -> ComplementaryFilte
     })
     .unwrap();
     cf
-}
-
-fn time_best(f: &mut dyn FnMut()) -> f64 {
-    (0..5)
-        .map(|_| {
-            let t = Instant::now();
-            f();
-            t.elapsed().as_secs_f64()
-        })
-        .fold(f64::MAX, f64::min)
 }
 
 fn main() {

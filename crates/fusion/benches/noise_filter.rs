@@ -4,12 +4,14 @@
 //!
 //! `cargo bench -p polfuse-fusion --bench noise_filter`
 
+mod common;
+
+use common::time_best;
 use polfuse_fusion::background_activity::BackgroundActivityFilter;
 use polfuse_fusion::{CfConfig, ComplementaryFilter};
 use polfuse_io::testing::XorShift;
 use polfuse_io::{Event, EventBatch, Frame, Item, MosaicLayout, ReaderOptions, SensorGeometry};
 use std::hint::black_box;
-use std::time::Instant;
 
 const G: SensorGeometry = SensorGeometry::DAVIS346;
 
@@ -58,16 +60,6 @@ fn random(n: usize) -> EventBatch {
         .collect()
 }
 
-fn best(f: &mut dyn FnMut()) -> f64 {
-    (0..5)
-        .map(|_| {
-            let t = Instant::now();
-            f();
-            t.elapsed().as_secs_f64()
-        })
-        .fold(f64::MAX, f64::min)
-}
-
 fn main() {
     let mut cases = vec![("random 2M", random(2_000_000))];
     if let Some(s) = street() {
@@ -76,7 +68,7 @@ fn main() {
     for (name, ev) in cases {
         let n = ev.len() as f64;
         let mut out = EventBatch::with_capacity(ev.len());
-        let t_baf = best(&mut || {
+        let t_baf = time_best(&mut || {
             let mut f = BackgroundActivityFilter::new(G, 5_000);
             out.clear();
             f.filter_into(&ev, &mut out);
@@ -84,7 +76,7 @@ fn main() {
         });
         let kept = out.len() as f64 / n;
         let frame = Frame::new(G.width, G.height, 8, ev.t[0] - 2, ev.t[0] - 2, vec![128; G.pixels()]).unwrap();
-        let t_cf = best(&mut || {
+        let t_cf = time_best(&mut || {
             let cfg = CfConfig {
                 mosaic: MosaicLayout::None,
                 ..Default::default()

@@ -9,6 +9,15 @@
 #[cfg(target_arch = "x86_64")]
 use std::arch::x86_64::*;
 
+/// ln 2 in two parts for the reduction r = x − n·ln 2 (Cody–Waite), shared by both vector widths.
+#[cfg(target_arch = "x86_64")]
+const LN2_HI: f32 = 0.693_145_75;
+#[cfg(target_arch = "x86_64")]
+const LN2_LO: f32 = 1.428_606_8e-6;
+/// The degree-6 Taylor polynomial of e^r, highest coefficient first (Horner).
+#[cfg(target_arch = "x86_64")]
+const EXP_POLY: [f32; 7] = [1.0 / 720.0, 1.0 / 120.0, 1.0 / 24.0, 1.0 / 6.0, 0.5, 1.0, 1.0];
+
 /// An activation applied to a layer's output.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Act {
@@ -104,11 +113,11 @@ pub(crate) fn exp256(x: __m256) -> __m256 {
         x,
         _mm256_set1_ps(std::f32::consts::LOG2_E),
     ));
-    let r = _mm256_fnmadd_ps(n, _mm256_set1_ps(0.693_145_75), x);
-    let r = _mm256_fnmadd_ps(n, _mm256_set1_ps(1.428_606_8e-6), r);
-    let mut p = _mm256_set1_ps(1.0 / 720.0);
-    for c in [1.0 / 120.0, 1.0 / 24.0, 1.0 / 6.0, 0.5, 1.0, 1.0] {
-        p = _mm256_fmadd_ps(p, r, _mm256_set1_ps(c));
+    let r = _mm256_fnmadd_ps(n, _mm256_set1_ps(LN2_HI), x);
+    let r = _mm256_fnmadd_ps(n, _mm256_set1_ps(LN2_LO), r);
+    let mut p = _mm256_set1_ps(EXP_POLY[0]);
+    for c in &EXP_POLY[1..] {
+        p = _mm256_fmadd_ps(p, r, _mm256_set1_ps(*c));
     }
     // 2^n for n in [−126, 127], in the exponent field.
     let bits = _mm256_slli_epi32::<23>(_mm256_add_epi32(_mm256_cvtps_epi32(n), _mm256_set1_epi32(127)));
@@ -169,11 +178,11 @@ pub(crate) fn exp(x: __m512) -> __m512 {
         _mm512_set1_ps(std::f32::consts::LOG2_E),
     ));
     // r = x − n·ln 2 in two parts (Cody–Waite).
-    let r = _mm512_fnmadd_ps(n, _mm512_set1_ps(0.693_145_75), x);
-    let r = _mm512_fnmadd_ps(n, _mm512_set1_ps(1.428_606_8e-6), r);
-    let mut p = _mm512_set1_ps(1.0 / 720.0);
-    for c in [1.0 / 120.0, 1.0 / 24.0, 1.0 / 6.0, 0.5, 1.0, 1.0] {
-        p = _mm512_fmadd_ps(p, r, _mm512_set1_ps(c));
+    let r = _mm512_fnmadd_ps(n, _mm512_set1_ps(LN2_HI), x);
+    let r = _mm512_fnmadd_ps(n, _mm512_set1_ps(LN2_LO), r);
+    let mut p = _mm512_set1_ps(EXP_POLY[0]);
+    for c in &EXP_POLY[1..] {
+        p = _mm512_fmadd_ps(p, r, _mm512_set1_ps(*c));
     }
     _mm512_scalef_ps(p, n)
 }
@@ -203,15 +212,13 @@ fn tanh(x: __m512) -> __m512 {
 mod tests {
     use super::*;
 
-    #[test]
-    fn avx2_activations_match_libm() {
-        if !(std::is_x86_feature_detected!("avx2") && std::is_x86_feature_detected!("fma")) {
-            eprintln!("NOTE: no AVX2 here; nothing to check");
-            return;
-        }
+    /// Checks `apply` (one vector path's activations) and `exp` (its exp of one value) against libm:
+    /// sigmoid within 1e-7, tanh within 2e-7, ReLU exactly, on ±200 in steps of 1e-3 and `extra`;
+    /// exp to a relative 4e-7 on −87..88.
+    fn check_against_libm(apply: impl Fn(Act, &mut [f32]), exp: impl Fn(f32) -> f32, extra: &[f32]) {
         let xs: Vec<f32> = (-200_000..=200_000)
             .map(|i| i as f32 * 1e-3)
-            .chain([f32::MAX, -f32::MAX, 87.5, -87.5, 1e-30, -1e-30])
+            .chain(extra.iter().copied())
             .collect();
         for (act, f, tol) in [
             (
@@ -223,24 +230,34 @@ mod tests {
             (Act::Relu, |v: f64| v.max(0.0), 0.0),
         ] {
             let mut y = xs.clone();
-            // SAFETY: AVX2 and FMA checked above.
-            unsafe { apply_avx2(act, &mut y) };
+            apply(act, &mut y);
             for (&x, &y) in xs.iter().zip(&y) {
                 let want = f(x as f64);
                 assert!((y as f64 - want).abs() <= tol, "{act:?}({x}) = {y}, want {want}");
             }
         }
-        let v: Vec<f32> = (-870..=880).map(|i| i as f32 * 0.1).collect();
-        for &x in &v {
-            // SAFETY: AVX2 and FMA checked above.
-            let e = unsafe {
+        for x in (-870..=880).map(|i| i as f32 * 0.1) {
+            let (e, want) = (exp(x), (x as f64).exp());
+            assert!(((e as f64 - want) / want).abs() < 4e-7, "exp({x}) = {e}, want {want}");
+        }
+    }
+
+    #[test]
+    fn avx2_activations_match_libm() {
+        if !(std::is_x86_feature_detected!("avx2") && std::is_x86_feature_detected!("fma")) {
+            eprintln!("NOTE: no AVX2 here; nothing to check");
+            return;
+        }
+        // SAFETY (both closures): AVX2 and FMA checked above.
+        check_against_libm(
+            |act, y| unsafe { apply_avx2(act, y) },
+            |x| unsafe {
                 let mut out = [0.0f32; 8];
                 _mm256_storeu_ps(out.as_mut_ptr(), exp256(_mm256_set1_ps(x)));
                 out[0]
-            };
-            let want = (x as f64).exp();
-            assert!(((e as f64 - want) / want).abs() < 4e-7, "exp({x}) = {e}, want {want}");
-        }
+            },
+            &[f32::MAX, -f32::MAX, 87.5, -87.5, 1e-30, -1e-30],
+        );
     }
 
     #[test]
@@ -249,41 +266,15 @@ mod tests {
             eprintln!("NOTE: no AVX-512 here; the scalar path is libm itself");
             return;
         }
-        let xs: Vec<f32> = (-200_000..=200_000)
-            .map(|i| i as f32 * 1e-3)
-            .chain([f32::MAX, -f32::MAX])
-            .collect();
-        for (act, f, tol) in [
-            (
-                Act::Sigmoid,
-                (|v: f64| 1.0 / (1.0 + (-v).exp())) as fn(f64) -> f64,
-                1e-7,
-            ),
-            (Act::Tanh, f64::tanh, 2e-7),
-            (Act::Relu, |v: f64| v.max(0.0), 0.0),
-        ] {
-            let mut y = xs.clone();
-            act.apply(&mut y);
-            for (&x, &y) in xs.iter().zip(&y) {
-                let want = f(x as f64);
-                assert!((y as f64 - want).abs() <= tol, "{act:?}({x}) = {y}, want {want}");
-            }
-        }
-        // exp itself: relative error.
-        let v: Vec<f32> = (-870..=880).map(|i| i as f32 * 0.1).collect();
-        for c in v.chunks(16) {
-            let mut buf = [0.0f32; 16];
-            buf[..c.len()].copy_from_slice(c);
-            // SAFETY: AVX-512F checked above.
-            let e = unsafe {
+        // SAFETY: AVX-512F checked above.
+        check_against_libm(
+            |act, y| act.apply(y),
+            |x| unsafe {
                 let mut out = [0.0f32; 16];
-                _mm512_storeu_ps(out.as_mut_ptr(), exp(_mm512_loadu_ps(buf.as_ptr())));
-                out
-            };
-            for (x, e) in buf.iter().zip(e).take(c.len()) {
-                let want = (*x as f64).exp();
-                assert!(((e as f64 - want) / want).abs() < 4e-7, "exp({x}) = {e}, want {want}");
-            }
-        }
+                _mm512_storeu_ps(out.as_mut_ptr(), exp(_mm512_set1_ps(x)));
+                out[0]
+            },
+            &[f32::MAX, -f32::MAX],
+        );
     }
 }
