@@ -4,6 +4,7 @@ use super::filter_args::FilterArgs;
 use super::network_args::NetworkArgs;
 use super::reader_args::ReaderArgs;
 use crate::eval::holdout::{self, HoldoutSettings};
+use crate::eval::truth::ScoreAt;
 use clap::{Args, ValueEnum};
 use std::path::PathBuf;
 
@@ -11,7 +12,8 @@ use std::path::PathBuf;
 pub enum Protocol {
     /// Hold out every other frame and predict it from the events (real data without ground truth).
     HoldoutFrames,
-    /// Simulate a preset (--scene) and score against its exact ground truth, with the frame baseline.
+    /// Score against ground truth: that of FILE when given (E2PD truth at the frame times, or a file
+    /// `polfuse simulate` wrote), else simulate a preset (--scene) and score against its exact truth.
     Truth,
 }
 
@@ -33,7 +35,7 @@ pub struct EvalArgs {
     /// Print one JSON object.
     #[arg(long)]
     pub json: bool,
-    /// Truth protocol: the simulator preset, duration, seed and truth sampling interval.
+    /// Truth protocol without FILE: the simulator preset, duration, seed and truth sampling interval.
     #[arg(long, default_value = "mixed")]
     pub scene: String,
     /// Truth protocol: seconds simulated.
@@ -49,6 +51,11 @@ pub struct EvalArgs {
     /// the arbiter, at the samples where E2P steps.
     #[arg(long)]
     pub with_e2p: bool,
+    /// Truth protocol without FILE: score at the frame times instead of every --truth-every-ms, before
+    /// each frame is taken (as `eval FILE.h5 --protocol truth` scores what `simulate` wrote; E2P then
+    /// steps at every frame).
+    #[arg(long)]
+    pub at_frames: bool,
     /// Truth protocol with --with-e2p: E2P steps (and E2P and the arbiter are scored) every this many ms.
     #[arg(long, default_value_t = 50.0, allow_negative_numbers = true, value_parser = super::values::positive)]
     pub e2p_every_ms: f64,
@@ -60,9 +67,92 @@ pub struct EvalArgs {
     pub reader: ReaderArgs,
 }
 
+/// `eval FILE --protocol truth`: the methods scored at the recording's own truth samples.
+fn truth_of_recording(args: &EvalArgs) -> anyhow::Result<()> {
+    let open = || args.reader.open(args.file.as_deref());
+    let reader = open()?;
+    let mosaic = reader.info().mosaic;
+    let filter = args.filter.config_for(mosaic, open)?;
+    let network = if args.with_e2p {
+        // One step per truth sample, on the events since the previous one (the E2P paper's windows).
+        Some(args.network.setup(1)?)
+    } else {
+        None
+    };
+    let name = reader.info().path.display().to_string();
+    let bar = super::spinner(format!("scoring {name} at its truth samples"));
+    let r = crate::eval::truth::run_recording(reader, &filter, network)?;
+    bar.finish_and_clear();
+    if args.json {
+        println!("{}", serde_json::to_string_pretty(&r)?);
+        return Ok(());
+    }
+    println!(
+        "{}: {:.3} s, {} truth samples scored, {} events",
+        r.scene, r.seconds, r.samples, r.events
+    );
+    println!(
+        "(scored {}: every method predicts each sample's frame from what came before; lower is better \
+         but for SSIM, where 1 is perfect; intensity |Δ ln|, AoLP (w) = DoLP-weighted AoLP error, the \
+         E2P paper's MSE and SSIM of the [0, 1] encodings; LPIPS needs a pretrained network that is not \
+         available and is not reported)",
+        r.protocol
+    );
+    print_full_table(&r);
+    Ok(())
+}
+
+/// One row per method with every metric.
+fn print_full_table(r: &crate::eval::truth::TruthResult) {
+    println!(
+        "{:<8} {:>9} {:>8} {:>8} {:>8} {:>8} {:>8} {:>7} {:>7} {:>7} {:>10}",
+        "method", "I |Δln|", "AoLP(w)", "DoLP", "MSE i", "MSE a", "MSE d", "SSIM i", "SSIM a", "SSIM d", "ms / s"
+    );
+    let row = |name: &str, e: &crate::eval::truth::Errors| {
+        let cost = r
+            .compute_ms_per_s
+            .get(name)
+            .map_or(String::new(), |c| format!("{c:.1}"));
+        println!(
+            "{name:<8} {:>9.4} {:>8.2} {:>8.4} {:>8.5} {:>8.5} {:>8.5} {:>7.4} {:>7.4} {:>7.4} {cost:>10}",
+            e.intensity_log_mae,
+            e.aolp_weighted_mae_deg,
+            e.dolp_mae,
+            e.mse_i,
+            e.mse_a,
+            e.mse_d,
+            e.ssim_i,
+            e.ssim_a,
+            e.ssim_d
+        );
+    };
+    match &r.network {
+        Some(n) => {
+            for (name, e) in [
+                ("frames", &n.frames),
+                ("cf", &n.cf),
+                ("e2p", &n.e2p),
+                ("arbiter", &n.arbiter),
+            ] {
+                row(name, e);
+            }
+            if let Some(e) = &n.firenet {
+                row("firenet", e);
+            }
+        }
+        None => {
+            row("frames", &r.frames);
+            row("cf", &r.cf);
+        }
+    }
+}
+
 /// Runs `polfuse eval`.
 pub fn run(args: &EvalArgs) -> anyhow::Result<()> {
     let open = || args.reader.open(args.file.as_deref());
+    if args.protocol == Protocol::Truth && args.file.is_some() {
+        return truth_of_recording(args);
+    }
     if args.protocol == Protocol::Truth {
         let (mut filter, calibrate) = args.filter.config(polfuse_io::MosaicLayout::E2P)?;
         let mut calibration = None;
@@ -81,22 +171,35 @@ pub fn run(args: &EvalArgs) -> anyhow::Result<()> {
             None
         };
         let bar = super::spinner(format!("simulating and scoring {}", args.scene));
-        let mut r = crate::eval::truth::run(
-            &args.scene,
-            args.seconds,
-            args.seed,
-            &filter,
-            (args.truth_every_ms * 1000.0).round() as i64,
-            network,
-        )?;
+        let at = if args.at_frames {
+            ScoreAt::Samples
+        } else {
+            ScoreAt::Grid((args.truth_every_ms * 1000.0).round() as i64)
+        };
+        let p = polfuse_sim::preset(&args.scene, args.seed, polfuse_io::SensorGeometry::DAVIS346)?;
+        let mut r = crate::eval::truth::run_preset_at(p, args.seconds, args.seed, &filter, at, network)?;
         bar.finish_and_clear();
         r.calibration = calibration;
         if args.json {
             println!("{}", serde_json::to_string_pretty(&r)?);
+        } else if args.at_frames {
+            println!(
+                "scene {} ({} s, seed {}), {} truth samples at the frame times, {} events",
+                r.scene,
+                r.seconds,
+                r.seed.unwrap_or_default(),
+                r.samples,
+                r.events
+            );
+            print_full_table(&r);
         } else {
             println!(
                 "scene {} ({} s, seed {}), {} truth samples, {} events",
-                r.scene, r.seconds, r.seed, r.samples, r.events
+                r.scene,
+                r.seconds,
+                r.seed.unwrap_or_default(),
+                r.samples,
+                r.events
             );
             println!(
                 "{:<8} {:>16} {:>16} {:>10} {:>16}",

@@ -1,4 +1,5 @@
 //! Evaluation protocols that score methods against data. See `metrics.md` and `cf.md`.
 
 pub mod holdout;
+pub mod metrics;
 pub mod truth;

@@ -13,25 +13,24 @@ use crate::fuse::{Fuser, Method};
 use crate::settings::FilterSettings;
 use polfuse_fusion::calibration::{Calibration, CalibrationOptions, Calibrator};
 use polfuse_fusion::{CfConfig, Thresholds};
-use polfuse_io::{Item, PolarizationImage};
+use polfuse_io::Item;
 use polfuse_sim::{preset, Preset, SimConfig, Simulator};
 use serde::Serialize;
-use std::f64::consts::PI;
 
-/// Errors of one method, averaged over the truth samples.
-#[derive(Debug, Clone, Copy, Default, Serialize)]
-pub struct Errors {
-    pub intensity_log_mae: f64,
-    pub aolp_weighted_mae_deg: f64,
-    pub dolp_mae: f64,
-}
+use super::metrics::Mean;
+pub use super::metrics::{errors, Errors};
 
 /// Result of the truth protocol.
 #[derive(Debug, Clone, Serialize)]
 pub struct TruthResult {
+    /// The simulated preset, or the recording's path.
     pub scene: String,
     pub seconds: f64,
-    pub seed: u64,
+    /// The simulator's seed (None for a recording).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub seed: Option<u64>,
+    /// Where the methods were scored ([`ScoreAt`]).
+    pub protocol: String,
     pub samples: usize,
     pub events: u64,
     /// The filter's settings, so that a result says what produced it.
@@ -54,6 +53,7 @@ pub struct TruthResult {
 #[derive(Debug, Clone, Serialize)]
 pub struct NetworkResult {
     pub samples: usize,
+    /// The network's step interval, µs (0: a step at every truth sample).
     pub every_us: i64,
     pub e2p: Errors,
     #[serde(skip_serializing_if = "Option::is_none")]
@@ -73,28 +73,6 @@ pub struct NetworkSetup {
     pub arbiter: polfuse_fusion::ArbiterConfig,
     /// Background-activity filter window for the networks' and the arbiter's events, µs (None: off).
     pub noise_filter_us: Option<i64>,
-}
-
-/// The per-sample errors of `est` against `gt`.
-pub fn errors(est: &PolarizationImage, gt: &PolarizationImage) -> Errors {
-    let eps = 1.0 / 255.0;
-    let n = gt.intensity.len() as f64;
-    let (mut ei, mut ed, mut ea, mut wsum) = (0.0, 0.0, 0.0, 0.0);
-    for i in 0..gt.intensity.len() {
-        // Negative intensities (not physical) score as 0.
-        let lg = |v: f32| ((v as f64).max(0.0) + eps).ln();
-        ei += (lg(est.intensity[i]) - lg(gt.intensity[i])).abs();
-        ed += (est.dolp[i] as f64 - gt.dolp[i] as f64).abs();
-        let d = (est.aolp[i] as f64 - gt.aolp[i] as f64 + PI / 2.0).rem_euclid(PI) - PI / 2.0;
-        let w = gt.dolp[i] as f64;
-        ea += w * d.abs();
-        wsum += w;
-    }
-    Errors {
-        intensity_log_mae: ei / n,
-        aolp_weighted_mae_deg: if wsum > 0.0 { (ea / wsum).to_degrees() } else { 0.0 },
-        dolp_mae: ed / n,
-    }
 }
 
 /// Thresholds calibrated on `scene` as simulated for `seconds` (the same seed, so the same pixels): a
@@ -137,47 +115,183 @@ pub fn run(
     run_preset(p, seconds, seed, filter, truth_every_us, network)
 }
 
-#[derive(Default)]
-struct Sums {
-    sum: Errors,
-    n: usize,
+/// Where the methods are read out and scored.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum ScoreAt {
+    /// At the truth samples on a regular grid of this many µs (the simulator's samples at the frame
+    /// times, where the frames would be favoured, are skipped).
+    Grid(i64),
+    /// At every truth sample the source gives (E2PD: one per frame). A sample at a frame's time is
+    /// scored before any method takes that frame, so that every method predicts it from what came
+    /// before (the frame baseline is then the previous frame); a network steps at every sample, on the
+    /// events since the previous one (the E2P paper's between-frames windows).
+    Samples,
 }
 
-impl Sums {
-    fn add(&mut self, e: Errors) {
-        self.sum.intensity_log_mae += e.intensity_log_mae;
-        self.sum.aolp_weighted_mae_deg += e.aolp_weighted_mae_deg;
-        self.sum.dolp_mae += e.dolp_mae;
-        self.n += 1;
+/// Feeds items to a [`Fuser`] and scores its readouts against the truth items.
+struct Scorer {
+    fuser: Fuser,
+    at: ScoreAt,
+    /// The network's step interval (grid scoring with a network).
+    every: Option<i64>,
+    has_network: bool,
+    next_step: Option<i64>,
+    /// All samples: [frames, cf]; network samples: [frames, cf, e2p, arbiter, (firenet)].
+    all: [Mean; 2],
+    at_net: [Mean; 5],
+    events: u64,
+    /// With [`ScoreAt::Samples`]: the latest frame, held until the item after it shows whether a truth
+    /// sample falls at its time.
+    held: Option<polfuse_io::Frame>,
+    span: Option<(i64, i64)>,
+}
+
+impl Scorer {
+    fn item(&mut self, item: Item) -> anyhow::Result<()> {
+        let last = match &item {
+            Item::Events(b) => b.t.last().copied(),
+            _ => item.first_t(),
+        };
+        if let (Some(t0), Some(t1)) = (item.first_t(), last) {
+            let (a, b) = self.span.get_or_insert((t0, t1));
+            (*a, *b) = ((*a).min(t0), (*b).max(t1));
+        }
+        match item {
+            Item::Events(b) => {
+                self.release()?;
+                self.events += b.len() as u64;
+                self.fuser.events(&b)?;
+            }
+            Item::Frame(f) if self.at == ScoreAt::Samples => {
+                self.release()?;
+                self.held = Some(f);
+            }
+            Item::Frame(f) => self.fuser.frame(f)?,
+            Item::Truth(t) => match self.at {
+                // The simulator also gives truth at every frame time, where the frame baseline is at its
+                // best; only the regular grid, which knows nothing of the frames, is scored.
+                ScoreAt::Grid(every) if t.timestamp_us % every != 0 => {}
+                ScoreAt::Grid(_) => {
+                    let ts = t.timestamp_us;
+                    let step = self.every.is_some_and(|e| ts >= *self.next_step.get_or_insert(ts + e));
+                    if step {
+                        self.next_step = self.next_step.map(|n| n + self.every.unwrap_or(0));
+                    }
+                    self.score(&t, step)?;
+                }
+                ScoreAt::Samples => {
+                    if self.held.as_ref().is_some_and(|f| f.timestamp_us != t.timestamp_us) {
+                        self.release()?;
+                    }
+                    self.score(&t, self.has_network)?;
+                    self.release()?;
+                }
+            },
+        }
+        Ok(())
     }
 
-    fn mean(&self) -> Errors {
-        let n = self.n.max(1) as f64;
-        Errors {
-            intensity_log_mae: self.sum.intensity_log_mae / n,
-            aolp_weighted_mae_deg: self.sum.aolp_weighted_mae_deg / n,
-            dolp_mae: self.sum.dolp_mae / n,
+    /// Gives the held frame to the fuser.
+    fn release(&mut self) -> anyhow::Result<()> {
+        match self.held.take() {
+            Some(f) => self.fuser.frame(f),
+            None => Ok(()),
         }
     }
+
+    fn score(&mut self, t: &polfuse_io::Truth, step: bool) -> anyhow::Result<()> {
+        let r = self.fuser.readout(t.timestamp_us, step)?;
+        for (k, (_, img)) in r.images.iter().enumerate() {
+            anyhow::ensure!(
+                (img.width, img.height) == (t.image.width, t.image.height),
+                "truth at {} µs is {}x{}, the estimates {}x{}",
+                t.timestamp_us,
+                t.image.width,
+                t.image.height,
+                img.width,
+                img.height
+            );
+            let e = errors(img, &t.image);
+            if k < 2 {
+                self.all[k].add(e);
+            }
+            if step {
+                self.at_net[k].add(e);
+            }
+        }
+        Ok(())
+    }
+
+    /// The result, with `seconds` of recording for the compute rates.
+    fn finish(
+        self,
+        scene: String,
+        seconds: f64,
+        seed: Option<u64>,
+        filter: &CfConfig,
+        methods: &[Method],
+    ) -> anyhow::Result<TruthResult> {
+        let samples = self.all[1].n;
+        anyhow::ensure!(
+            samples > 0,
+            "no truth sample after the first frame; {}",
+            if seed.is_some() {
+                "simulate longer"
+            } else {
+                "the recording holds no truth where the methods have an estimate"
+            }
+        );
+        let costs = self.fuser.costs();
+        let seconds = seconds.max(1e-6);
+        let mut compute_ms_per_s: std::collections::BTreeMap<String, f64> = methods
+            .iter()
+            .map(|&m| (m.name().to_string(), costs.of(m).as_secs_f64() * 1e3 / seconds))
+            .collect();
+        if methods.contains(&Method::Arbiter) {
+            // Its own work alone: scoring the candidates at each frame and blending at each readout.
+            compute_ms_per_s.insert("arbiter_own".into(), costs.arbiter.as_secs_f64() * 1e3 / seconds);
+        }
+        let every_us = match self.at {
+            ScoreAt::Grid(_) => self.every,
+            ScoreAt::Samples => self.has_network.then_some(0),
+        };
+        Ok(TruthResult {
+            scene,
+            seconds,
+            seed,
+            protocol: match self.at {
+                ScoreAt::Grid(us) => format!("every {} ms", us as f64 / 1e3),
+                ScoreAt::Samples => "at the truth samples, before their frames".into(),
+            },
+            samples,
+            events: self.events,
+            filter: filter.into(),
+            frames: self.all[0].mean(),
+            cf: self.all[1].mean(),
+            compute_ms_per_s,
+            network: every_us.map(|every_us| NetworkResult {
+                samples: self.at_net[0].n,
+                every_us,
+                frames: self.at_net[0].mean(),
+                cf: self.at_net[1].mean(),
+                e2p: self.at_net[2].mean(),
+                firenet: (self.at_net[4].n > 0).then(|| self.at_net[4].mean()),
+                arbiter: self.at_net[3].mean(),
+            }),
+            calibration: None,
+        })
+    }
 }
 
-/// [`run`] on a preset built by the caller (for example with other sensor settings).
-pub fn run_preset(
-    p: Preset,
-    seconds: f64,
-    seed: u64,
+/// The methods scored, and a fuser that runs them.
+fn scorer(
+    g: polfuse_io::SensorGeometry,
     filter: &CfConfig,
-    truth_every_us: i64,
+    at: ScoreAt,
     network: Option<NetworkSetup>,
-) -> anyhow::Result<TruthResult> {
-    let g = polfuse_io::SensorGeometry::DAVIS346;
-    let scene = p.name.clone();
-    let cfg = SimConfig {
-        truth_every_us: Some(truth_every_us),
-        ..p.sim_config(seed)
-    };
-    let mut sim = Simulator::new(p.scene.as_ref(), cfg)?;
+) -> anyhow::Result<(Scorer, Vec<Method>)> {
     let every = network.as_ref().map(|n| n.every_us);
+    let has_network = network.is_some();
     let mut methods = vec![Method::Frames, Method::Cf];
     if let Some(n) = &network {
         methods.extend([Method::E2p, Method::Arbiter]);
@@ -193,46 +307,58 @@ pub fn run_preset(
     if let Some(us) = noise {
         fuser = fuser.with_noise_filter(us);
     }
-    // All samples: [frames, cf]; network samples: [frames, cf, e2p, arbiter, (firenet)].
-    let (mut all, mut at_net) = ([Sums::default(), Sums::default()], [(); 5].map(|_| Sums::default()));
-    let (mut events, mut next_step) = (0u64, None::<i64>);
+    let s = Scorer {
+        fuser,
+        at,
+        every,
+        has_network,
+        next_step: None,
+        all: Default::default(),
+        at_net: Default::default(),
+        events: 0,
+        held: None,
+        span: None,
+    };
+    Ok((s, methods))
+}
+
+/// [`run`] on a preset built by the caller (for example with other sensor settings).
+pub fn run_preset(
+    p: Preset,
+    seconds: f64,
+    seed: u64,
+    filter: &CfConfig,
+    truth_every_us: i64,
+    network: Option<NetworkSetup>,
+) -> anyhow::Result<TruthResult> {
+    run_preset_at(p, seconds, seed, filter, ScoreAt::Grid(truth_every_us), network)
+}
+
+/// [`run_preset`] scored at `at`; [`ScoreAt::Samples`] scores the simulator's samples at the frame
+/// times, as an E2PD file written by `polfuse simulate` holds them.
+pub fn run_preset_at(
+    p: Preset,
+    seconds: f64,
+    seed: u64,
+    filter: &CfConfig,
+    at: ScoreAt,
+    network: Option<NetworkSetup>,
+) -> anyhow::Result<TruthResult> {
+    let g = polfuse_io::SensorGeometry::DAVIS346;
+    let scene = p.name.clone();
+    let cfg = SimConfig {
+        truth_every_us: match at {
+            ScoreAt::Grid(us) => Some(us),
+            ScoreAt::Samples => None,
+        },
+        ..p.sim_config(seed)
+    };
+    let mut sim = Simulator::new(p.scene.as_ref(), cfg)?;
+    let (mut sc, methods) = scorer(g, filter, at, network)?;
     let mut failure: Option<anyhow::Error> = None;
     let run = sim.run((seconds * 1e6).round() as i64, &mut |item| {
-        let step = (|| -> anyhow::Result<()> {
-            match item {
-                Item::Events(b) => {
-                    events += b.len() as u64;
-                    fuser.events(&b)?;
-                }
-                Item::Frame(f) => fuser.frame(f)?,
-                // The simulator also gives truth at every frame time, where the frame baseline is at its
-                // best; only the regular grid, which knows nothing of the frames, is scored.
-                Item::Truth(t) if t.timestamp_us % truth_every_us != 0 => {}
-                Item::Truth(t) => {
-                    let ts = t.timestamp_us;
-                    let step = every.is_some_and(|e| ts >= *next_step.get_or_insert(ts + e));
-                    if step {
-                        next_step = next_step.map(|n| n + every.unwrap_or(0));
-                    }
-                    let r = fuser.readout(ts, step)?;
-                    if r.images.is_empty() {
-                        return Ok(());
-                    }
-                    for (k, (_, img)) in r.images.iter().enumerate() {
-                        let e = errors(img, &t.image);
-                        if k < 2 {
-                            all[k].add(e);
-                        }
-                        if step {
-                            at_net[k].add(e);
-                        }
-                    }
-                }
-            }
-            Ok(())
-        })();
         // Stop simulating at the first failure; the failure itself is reported below.
-        step.map_err(|e| {
+        sc.item(item).map_err(|e| {
             let msg = e.to_string();
             failure.get_or_insert(e);
             polfuse_sim::Error::Sink(msg)
@@ -242,36 +368,28 @@ pub fn run_preset(
         return Err(e);
     }
     run?;
-    let samples = all[1].n;
-    anyhow::ensure!(samples > 0, "no truth sample after the first frame; simulate longer");
-    let costs = fuser.costs();
-    let mut compute_ms_per_s: std::collections::BTreeMap<String, f64> = methods
-        .iter()
-        .map(|&m| (m.name().to_string(), costs.of(m).as_secs_f64() * 1e3 / seconds))
-        .collect();
-    if methods.contains(&Method::Arbiter) {
-        // Its own work alone: scoring the candidates at each frame and blending at each readout.
-        compute_ms_per_s.insert("arbiter_own".into(), costs.arbiter.as_secs_f64() * 1e3 / seconds);
+    sc.finish(scene, seconds, Some(seed), filter, &methods)
+}
+
+/// Scores the methods on a recording that carries truth (E2PD's `intensity`/`aolp`/`dolp` at the frame
+/// times, or a file `polfuse simulate` wrote), at its truth samples ([`ScoreAt::Samples`]). Compute
+/// rates are per second of the recording's span.
+pub fn run_recording(
+    mut reader: Box<dyn polfuse_io::RecordingReader>,
+    filter: &CfConfig,
+    network: Option<NetworkSetup>,
+) -> anyhow::Result<TruthResult> {
+    let info = reader.info().clone();
+    let name = info.path.display().to_string();
+    anyhow::ensure!(
+        reader.has_truth(),
+        "{name} carries no ground truth ({} recordings have none); score it with --protocol holdout-frames",
+        info.format.name()
+    );
+    let (mut sc, methods) = scorer(info.geometry, filter, ScoreAt::Samples, network)?;
+    while let Some(item) = reader.next_item()? {
+        sc.item(item)?;
     }
-    Ok(TruthResult {
-        scene,
-        seconds,
-        seed,
-        samples,
-        events,
-        filter: filter.into(),
-        frames: all[0].mean(),
-        cf: all[1].mean(),
-        compute_ms_per_s,
-        network: every.map(|every_us| NetworkResult {
-            samples: at_net[0].n,
-            every_us,
-            frames: at_net[0].mean(),
-            cf: at_net[1].mean(),
-            e2p: at_net[2].mean(),
-            firenet: (at_net[4].n > 0).then(|| at_net[4].mean()),
-            arbiter: at_net[3].mean(),
-        }),
-        calibration: None,
-    })
+    let seconds = sc.span.map_or(0.0, |(a, b)| (b - a) as f64 / 1e6);
+    sc.finish(name, seconds, None, filter, &methods)
 }

@@ -290,6 +290,10 @@ impl E2pdReader {
 }
 
 impl RecordingReader for E2pdReader {
+    fn has_truth(&self) -> bool {
+        self.truth.is_some()
+    }
+
     fn info(&self) -> &RecordingInfo {
         &self.info
     }

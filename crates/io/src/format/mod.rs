@@ -143,6 +143,12 @@ pub trait RecordingReader: Send {
         None
     }
 
+    /// Whether the recording carries ground truth ([`Item::Truth`] items: E2PD's `intensity`, `aolp` and
+    /// `dolp` at the frame times).
+    fn has_truth(&self) -> bool {
+        false
+    }
+
     /// Positions the reader so that the next item is the first at or after `t_us`. Readers without an index
     /// return [`Error::Unsupported`]; [`Recording`] then skips forward instead.
     fn seek(&mut self, t_us: i64) -> Result<()> {
