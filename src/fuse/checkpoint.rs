@@ -65,6 +65,8 @@ impl Fuser {
         if let Some(f) = &mut self.noise {
             f.restore(r)?;
         }
+        // The arbiter's planes are recomputed from the restored estimates when next needed.
+        self.planes = Default::default();
         for out in [&mut self.e2p_out, &mut self.firenet_out] {
             *out = if r.bool()? {
                 let (w, h) = (r.u64()? as usize, r.u64()? as usize);

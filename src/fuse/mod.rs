@@ -15,6 +15,7 @@
 use crate::reconstruct::Reconstructor;
 use polfuse_e2p::nets::e2p::E2p;
 use polfuse_e2p::nets::firenet::PolarizationFireNet;
+use polfuse_fusion::arbiter::Planes;
 use polfuse_fusion::background_activity::BackgroundActivityFilter;
 use polfuse_fusion::polarization_readout::{filter_polarization, frame_polarization};
 use polfuse_fusion::{Arbiter, ArbiterConfig, Candidate, CfConfig, ComplementaryFilter};
@@ -127,6 +128,57 @@ impl Costs {
     }
 }
 
+/// The arbiter's [`Planes`] of the candidates' latest estimates: the frame baseline's by its frame's
+/// timestamp, the networks' until their next step (None: not computed since), the filter's of its
+/// latest readout.
+#[derive(Debug, Default)]
+struct PlaneCache {
+    frames: Option<(i64, Planes)>,
+    e2p: Option<Planes>,
+    firenet: Option<Planes>,
+    cf: Planes,
+}
+
+impl PlaneCache {
+    /// Brings the cached planes up to the estimates given.
+    fn refresh(
+        &mut self,
+        frames: Option<&(i64, PolarizationImage)>,
+        e2p: Option<&PolarizationImage>,
+        firenet: Option<&PolarizationImage>,
+    ) {
+        if let Some((ts, img)) = frames {
+            if self.frames.as_ref().is_none_or(|(t, _)| t != ts) {
+                self.frames = Some((*ts, Planes::of(img)));
+            }
+        }
+        for (cache, img) in [(&mut self.e2p, e2p), (&mut self.firenet, firenet)] {
+            if let (None, Some(img)) = (&cache, img) {
+                *cache = Some(Planes::of(img));
+            }
+        }
+    }
+
+    /// The planes in the arbiter's order; `None` where `present` says the estimate is absent.
+    fn in_order<'a>(&'a self, present: &[bool], candidates: &[Candidate]) -> Vec<Option<&'a Planes>> {
+        candidates
+            .iter()
+            .zip(present)
+            .map(|(c, &p)| {
+                if !p {
+                    return None;
+                }
+                match c {
+                    Candidate::Frames => self.frames.as_ref().map(|(_, p)| p),
+                    Candidate::Filter => Some(&self.cf),
+                    Candidate::E2p => self.e2p.as_ref(),
+                    Candidate::FireNet => self.firenet.as_ref(),
+                }
+            })
+            .collect()
+    }
+}
+
 /// The methods' state over one recording.
 pub struct Fuser {
     geometry: SensorGeometry,
@@ -145,6 +197,8 @@ pub struct Fuser {
     e2p_out: Option<PolarizationImage>,
     scratch: Vec<f32>,
     weights: Vec<f32>,
+    /// The arbiter's planes of each candidate's latest estimate, computed once per estimate.
+    planes: PlaneCache,
     costs: Costs,
     /// Background-activity filter of the events that the networks and the arbiter's activity see
     /// (the complementary filter sees every event), and its output buffer.
@@ -221,6 +275,7 @@ impl Fuser {
             e2p_out: None,
             scratch: Vec::new(),
             weights: Vec::new(),
+            planes: PlaneCache::default(),
             costs: Costs::default(),
             noise: None,
             denoised: EventBatch::new(),
@@ -330,24 +385,34 @@ impl Fuser {
             // baseline from its cache, borrowed beside the arbiter rather than copied).
             self.frames_image()?;
             let started = Instant::now();
-            let cf_image = match &self.cf {
-                Some(cf) if cf.has_frame() => Some(filter_polarization(
-                    cf,
-                    f.timestamp_us,
-                    StokesConvention::E2p,
-                    &mut self.scratch,
-                )?),
-                _ => None,
+            // The filter's planes straight from its linear readout: the evidence needs no angles.
+            let cf_ready = match &self.cf {
+                Some(cf) if cf.has_frame() => {
+                    cf.readout_linear_deadband(f.timestamp_us, 1.0 / 255.0, &mut self.scratch)?;
+                    self.planes
+                        .cf
+                        .set_from_mosaic(&self.scratch, self.geometry, self.mosaic)?;
+                    true
+                }
+                _ => false,
             };
-            let a = self.arbiter.as_mut().expect("checked");
-            let est = Self::estimates(
-                self.frames_out.as_ref().map(|(_, img)| img),
-                cf_image.as_ref(),
+            self.planes.refresh(
+                self.frames_out.as_ref(),
                 self.e2p_out.as_ref(),
                 self.firenet_out.as_ref(),
-                a.candidates(),
             );
-            a.observe(&f, &est)?;
+            let a = self.arbiter.as_mut().expect("checked");
+            let present: Vec<bool> = a
+                .candidates()
+                .iter()
+                .map(|c| match c {
+                    Candidate::Frames => self.frames_out.is_some(),
+                    Candidate::Filter => cf_ready,
+                    Candidate::E2p => self.e2p_out.is_some(),
+                    Candidate::FireNet => self.firenet_out.is_some(),
+                })
+                .collect();
+            a.observe_planes(&f, &self.planes.in_order(&present, a.candidates()))?;
             self.costs.arbiter += started.elapsed();
         }
         if let Some(cf) = &mut self.cf {
@@ -372,12 +437,14 @@ impl Fuser {
                 self.costs.network += started.elapsed();
                 tiles = r.tiles;
                 self.e2p_out = Some(r.image);
+                self.planes.e2p = None;
             }
             if let Some(net) = &mut self.firenet {
                 let started = Instant::now();
                 let r = net.step(&self.window, self.geometry)?;
                 self.costs.firenet += started.elapsed();
                 self.firenet_out = Some(r.image);
+                self.planes.firenet = None;
             }
             self.window.clear();
         }
@@ -435,8 +502,20 @@ impl Fuser {
                         a.candidates(),
                     );
                     let started = Instant::now();
+                    // The filter's planes from its linear readout, still in `scratch`.
+                    self.planes
+                        .cf
+                        .set_from_mosaic(&self.scratch, self.geometry, self.mosaic)?;
+                    self.planes.refresh(
+                        self.frames_out.as_ref(),
+                        self.e2p_out.as_ref(),
+                        self.firenet_out.as_ref(),
+                    );
+                    let present: Vec<bool> = est.iter().map(Option::is_some).collect();
+                    let planes = self.planes.in_order(&present, a.candidates());
+                    let both: Vec<_> = est.iter().zip(&planes).map(|(e, p)| e.zip(*p)).collect();
                     let mut out = PolarizationImage::zeros(mw, mh);
-                    a.blend(t, &est, &mut self.weights, &mut out)?;
+                    a.blend_planes(t, &both, &mut self.weights, &mut out)?;
                     self.costs.arbiter += started.elapsed();
                     let e2p = a
                         .candidates()

@@ -39,13 +39,16 @@
 // Candidate and quantity indices address several small arrays at once (weights, moments, images).
 #![allow(clippy::needless_range_loop)]
 
+mod fast;
 pub mod noise;
+mod planes;
 pub mod reliability;
 #[cfg(test)]
 mod tests;
 
 use crate::error::{Error, Result};
 use noise::NoiseTable;
+pub use planes::Planes;
 use polfuse_io::format::snapshot::{SnapshotReader, SnapshotWriter};
 use polfuse_io::{EventBatch, Frame, MosaicLayout, PolarizationImage, PolarizerAngle, SensorGeometry, Stokes};
 use reliability::{Moments, Reliability, BINS, DOLP_CLASS, MAX_CANDIDATES, QUANTITIES, REGIMES};
@@ -176,6 +179,8 @@ pub struct Arbiter {
     interval_us: i64,
     t_latest: i64,
     tiles_w: usize,
+    /// The statistics tile of every macro-pixel (derived from the geometry and the tile size).
+    tile_index: Vec<u32>,
 }
 
 /// Weights of one cell, per quantity and candidate, and per quantity the frame baseline's error parts
@@ -213,6 +218,10 @@ impl Arbiter {
         let (mw, mh) = geometry.macro_size();
         let tiles_w = mw.div_ceil(config.tile);
         let tiles = tiles_w * mh.div_ceil(config.tile);
+        let tile = config.tile;
+        let tile_index = (0..mw * mh)
+            .map(|k| ((k / mw / tile) * tiles_w + (k % mw) / tile) as u32)
+            .collect();
         let pos = |c| candidates.iter().position(|&x| x == c);
         let rel = Reliability::new(
             candidates.len(),
@@ -242,6 +251,7 @@ impl Arbiter {
             interval_us: 40_000,
             t_latest: i64::MIN,
             tiles_w,
+            tile_index,
         })
     }
 
@@ -263,21 +273,22 @@ impl Arbiter {
     }
 
     fn tile_of(&self, k: usize) -> usize {
-        let (mw, _) = self.geometry.macro_size();
-        let (u, v) = (k % mw, k / mw);
-        (v / self.config.tile) * self.tiles_w + u / self.config.tile
+        self.tile_index[k] as usize
     }
 
     /// Activity of macro-pixel k at t, as a bin position: log2(1 + a − 1), where a lone event (what
     /// sensor noise gives: a = 1 right after it) counts for nothing.
     #[inline]
     fn bin_position(&self, k: usize, t: i64) -> f32 {
-        let a = if self.t_last[k] == i64::MIN {
-            0.0
-        } else {
-            self.activity[k] * self.decay(t - self.t_last[k])
-        };
-        a.max(1.0).log2().min((BINS - 1) as f32)
+        // log2(a·e^(−dt/τ)) = log2 a − dt·log2(e)/τ. Never seen: t_last is i64::MIN and a is 0.
+        let dt = t.saturating_sub(self.t_last[k]).max(0) as f32;
+        let l = fast::ln(self.activity[k].max(1e-30)) * std::f32::consts::LOG2_E;
+        (l - dt * (std::f32::consts::LOG2_E / self.config.memory_us as f32)).clamp(0.0, (BINS - 1) as f32)
+    }
+
+    /// [`Arbiter::bin_position`] of every macro-pixel at t.
+    fn bin_positions(&self, t: i64) -> Vec<f32> {
+        (0..self.activity.len()).map(|k| self.bin_position(k, t)).collect()
     }
 
     /// Adds a batch of events (time-ordered, after everything seen so far) to the activity traces.
@@ -324,6 +335,13 @@ impl Arbiter {
     /// the previous frame's); `None` where a candidate has none yet, and then nothing is scored for
     /// this frame. Call it before the filter takes the frame.
     pub fn observe(&mut self, frame: &Frame, estimates: &[Option<&PolarizationImage>]) -> Result<()> {
+        let planes: Vec<Option<Planes>> = estimates.iter().map(|e| e.map(Planes::of)).collect();
+        let both: Vec<Option<&Planes>> = planes.iter().map(Option::as_ref).collect();
+        self.observe_planes(frame, &both)
+    }
+
+    /// [`Arbiter::observe`] with the estimates given as their [`Planes`].
+    pub fn observe_planes(&mut self, frame: &Frame, estimates: &[Option<&Planes>]) -> Result<()> {
         self.check_time(frame.timestamp_us, "frame")?;
         let g = self.geometry;
         if (frame.width, frame.height) != (g.width, g.height) {
@@ -340,11 +358,11 @@ impl Arbiter {
             )));
         }
         let (mw, mh) = g.macro_size();
-        for img in estimates.iter().flatten() {
-            if (img.width, img.height) != (mw, mh) {
+        for p in estimates.iter().flatten() {
+            if p.len() != mw * mh {
                 return Err(Error::Size(format!(
-                    "an estimate of {}x{} for a {mw}x{mh} macro-pixel grid",
-                    img.width, img.height
+                    "an estimate of {} macro-pixels for a {mw}x{mh} macro-pixel grid",
+                    p.len()
                 )));
             }
         }
@@ -368,6 +386,7 @@ impl Arbiter {
         }
         let k = self.candidates.len();
         let complete = estimates.iter().all(Option::is_some);
+        let variances = self.noise.variances();
         for v in 0..mh {
             for u in 0..mw {
                 let m = v * mw + u;
@@ -378,7 +397,7 @@ impl Arbiter {
                 // measures a quantity while its noise there stays below twice the residual clip
                 // (beyond, nearly every residual would be clipped and rank nothing). A dark macro-pixel
                 // may still measure its intensity when its polarization is lost in the noise.
-                let (var_l, var_s) = self.noise.macro_pixel(ch, EPS as f64);
+                let (var_l, var_s) = noise::macro_pixel(&variances, ch, EPS as f64);
                 let lit = hi <= 1.0 - margin && mean >= black;
                 let ok = |var: f64, c: f32| lit && var < (4.0 * c * c) as f64;
                 let good = ok(var_l, CLIP[0]) as u8 | (ok(var_s, CLIP[1]) as u8) << 1;
@@ -387,7 +406,8 @@ impl Arbiter {
                 self.frame_noise[1][m] = var_s as f32;
                 let s0 = ch[0] + ch[2];
                 let dolp = if s0 > 0.0 {
-                    (ch[0] - ch[2]).hypot(ch[1] - ch[3]) / s0
+                    let (d1, d2) = (ch[0] - ch[2], ch[1] - ch[3]);
+                    (d1 * d1 + d2 * d2).sqrt() / s0
                 } else {
                     0.0
                 };
@@ -404,16 +424,15 @@ impl Arbiter {
                     ch[3] as f64,
                     polfuse_io::StokesConvention::E2p,
                 );
-                let y_l = (s.intensity() as f32 + EPS).ln();
+                let y_l = fast::ln(s.intensity() as f32 + EPS);
                 let y_s = [(s.s1 / s.s0) as f32, (s.s2 / s.s0) as f32];
                 let class = self.dolp_class[m] as usize * BINS;
                 let mut rl = [[0.0f32; 2]; MAX_CANDIDATES];
                 let mut rs = [[0.0f32; 2]; MAX_CANDIDATES];
-                for (c, img) in estimates.iter().enumerate() {
-                    let img = img.expect("complete");
-                    let (l, sv) = log_and_stokes(img, m);
-                    rl[c] = clip([l - y_l, 0.0], CLIP[0]);
-                    rs[c] = clip([sv[0] - y_s[0], sv[1] - y_s[1]], CLIP[1]);
+                for (c, p) in estimates.iter().enumerate() {
+                    let p = p.expect("complete");
+                    rl[c] = clip([p.l[m] - y_l, 0.0], CLIP[0]);
+                    rs[c] = clip([p.z1[m] - y_s[0], p.z2[m] - y_s[1]], CLIP[1]);
                 }
                 let pos = self.bin_position(m, frame.timestamp_us);
                 let b0 = pos as usize;
@@ -512,11 +531,26 @@ impl Arbiter {
 
     /// Blends the candidates' estimates at `t` (in the order of [`Arbiter::candidates`]; `None` leaves a
     /// candidate out) into `out`. `weights` receives each candidate's polarization weight per
-    /// macro-pixel, candidate-major (K planes of the macro grid).
+    /// macro-pixel, candidate-major (K planes of the macro grid). [`Arbiter::blend_planes`] does the
+    /// same with the estimates' [`Planes`] computed once by the caller.
     pub fn blend(
         &self,
         t: i64,
         estimates: &[Option<&PolarizationImage>],
+        weights: &mut Vec<f32>,
+        out: &mut PolarizationImage,
+    ) -> Result<()> {
+        let planes: Vec<Option<Planes>> = estimates.iter().map(|e| e.map(Planes::of)).collect();
+        let both: Vec<Option<(&PolarizationImage, &Planes)>> =
+            estimates.iter().zip(&planes).map(|(e, p)| e.zip(p.as_ref())).collect();
+        self.blend_planes(t, &both, weights, out)
+    }
+
+    /// [`Arbiter::blend`] of estimates given with their [`Planes`] (which must be those of the image).
+    pub fn blend_planes(
+        &self,
+        t: i64,
+        estimates: &[Option<(&PolarizationImage, &Planes)>],
         weights: &mut Vec<f32>,
         out: &mut PolarizationImage,
     ) -> Result<()> {
@@ -527,11 +561,13 @@ impl Arbiter {
         if estimates.len() != k {
             return Err(Error::Size(format!("{} estimates for {k} candidates", estimates.len())));
         }
-        for img in estimates.iter().flatten() {
-            if (img.width, img.height) != (mw, mh) {
+        for (img, planes) in estimates.iter().flatten() {
+            if (img.width, img.height) != (mw, mh) || planes.len() != n {
                 return Err(Error::Size(format!(
-                    "an estimate of {}x{} for a {mw}x{mh} macro-pixel grid",
-                    img.width, img.height
+                    "an estimate of {}x{} ({} planes) for a {mw}x{mh} macro-pixel grid",
+                    img.width,
+                    img.height,
+                    planes.len()
                 )));
             }
         }
@@ -547,14 +583,15 @@ impl Arbiter {
         // Bin positions first, to compute the weights of the cells in use only.
         let n_tiles = self.tiles_w * mh.div_ceil(self.config.tile);
         let mut used = vec![0u8; n_tiles * REGIMES];
-        let positions: Vec<f32> = (0..n).map(|m| self.bin_position(m, t)).collect();
+        let positions = self.bin_positions(t);
+        let tiles = &self.tile_index;
         for (m, &pos) in positions.iter().enumerate() {
             let b0 = (pos as usize).min(BINS - 1);
             let b1 = (b0 + 1).min(BINS - 1);
             let e = if self.t_frame.is_none() { 3 } else { self.exposed[m] };
             // 1: a quantity reads the table with the frame baseline, 2: one reads it without.
             let bit = (e != 0) as u8 | ((e != 3) as u8) << 1;
-            let base = self.tile_of(m) * REGIMES;
+            let base = tiles[m] as usize * REGIMES;
             let cell = base + self.dolp_class[m] as usize * BINS;
             for c in [base + b0, base + b1, cell + b0, cell + b1] {
                 used[c] |= bit;
@@ -562,21 +599,26 @@ impl Arbiter {
         }
         let (all, without) = self.cell_weights(phi, &used);
         let frames = self.candidates.iter().position(|&c| c == Candidate::Frames);
+        let present: Vec<bool> = estimates.iter().map(Option::is_some).collect();
+        // The blended log intensity and normalized Stokes vector, turned into the output below in one
+        // pass; macro-pixels whose weights are all on one candidate copy it instead (listed).
+        let (mut bl, mut b1, mut b2) = (vec![0.0f32; n], vec![0.0f32; n], vec![0.0f32; n]);
+        let mut copies: Vec<(u32, u8)> = Vec::new();
         for (m, &pos) in positions.iter().enumerate() {
             let b0 = (pos as usize).min(BINS - 1);
-            let b1 = (b0 + 1).min(BINS - 1);
+            let bb = (b0 + 1).min(BINS - 1);
             let f = pos - b0 as f32;
             let e = if self.t_frame.is_none() { 3 } else { self.exposed[m] };
-            let tile = self.tile_of(m);
+            let tile = tiles[m] as usize;
             let mut w = [[0.0f32; MAX_CANDIDATES]; QUANTITIES];
             for q in 0..QUANTITIES {
                 let table = if e >> q & 1 != 0 { &all } else { &without };
                 // The intensity's statistics are the DoLP class 0 cells (they hold all its evidence).
                 let cell = tile * REGIMES + if q == 1 { self.dolp_class[m] as usize * BINS } else { 0 };
-                let (c0, c1) = (&table[cell + b0], &table[cell + b1]);
+                let (c0, c1) = (&table[cell + b0], &table[cell + bb]);
                 let mut sum = 0.0;
                 for c in 0..k {
-                    let v = if estimates[c].is_some() {
+                    let v = if present[c] {
                         (1.0 - f) * c0.w[q][c] + f * c1.w[q][c]
                     } else {
                         0.0
@@ -606,8 +648,8 @@ impl Arbiter {
                 if sum > 0.0 {
                     w[q][..k].iter_mut().for_each(|v| *v = (*v / sum).clamp(0.0, 1.0));
                 } else if let Some(c) = (0..k)
-                    .find(|&c| estimates[c].is_some() && Some(c) != frames)
-                    .or_else(|| (0..k).find(|&c| estimates[c].is_some()))
+                    .find(|&c| present[c] && Some(c) != frames)
+                    .or_else(|| (0..k).find(|&c| present[c]))
                 {
                     w[q][c] = 1.0;
                 }
@@ -616,34 +658,40 @@ impl Arbiter {
                 weights[c * n + m] = w[1][c];
             }
             // All on one candidate with a physical estimate: copy it.
-            if let Some(c) = (0..k).find(|&c| w[0][c] >= 0.999 && w[1][c] >= 0.999 && physical(estimates[c], m)) {
-                let img = estimates[c].expect("weighted");
-                out.intensity[m] = img.intensity[m];
-                out.aolp[m] = img.aolp[m];
-                out.dolp[m] = img.dolp[m];
+            if let Some(c) = (0..k)
+                .find(|&c| w[0][c] >= 0.999 && w[1][c] >= 0.999 && estimates[c].is_some_and(|(_, p)| p.physical[m]))
+            {
+                copies.push((m as u32, c as u8));
                 continue;
             }
             let (mut l, mut s1, mut s2) = (0.0f32, 0.0f32, 0.0f32);
-            for (c, img) in estimates.iter().enumerate() {
-                let Some(img) = img else { continue };
-                if w[0][c] == 0.0 && w[1][c] == 0.0 {
-                    continue;
-                }
-                let (lc, sc) = log_and_stokes(img, m);
-                l += w[0][c] * lc;
-                s1 += w[1][c] * sc[0];
-                s2 += w[1][c] * sc[1];
+            for (c, est) in estimates.iter().enumerate() {
+                let Some((_, p)) = est else { continue };
+                l += w[0][c] * p.l[m];
+                s1 += w[1][c] * p.z1[m];
+                s2 += w[1][c] * p.z2[m];
             }
-            // |(s1, s2)| ≤ 1 for a convex blend of vectors of length ≤ 1; the clamp guards rounding.
-            let i = (l.exp() - EPS).max(0.0);
+            (bl[m], b1[m], b2[m]) = (l, s1, s2);
+        }
+        // |(s1, s2)| ≤ 1 for a convex blend of vectors of length ≤ 1; the clamp guards rounding.
+        for m in 0..n {
+            let i = (fast::exp(bl[m]) - EPS).max(0.0);
             out.intensity[m] = if i.is_finite() { i } else { 0.0 };
-            out.dolp[m] = (s1 * s1 + s2 * s2).sqrt().min(1.0);
-            let a = if out.dolp[m] > 0.0 { 0.5 * s2.atan2(s1) } else { 0.0 };
+            let (s1, s2) = (b1[m], b2[m]);
+            let d = (s1 * s1 + s2 * s2).sqrt().min(1.0);
+            out.dolp[m] = d;
+            let a = if d > 0.0 { 0.5 * fast::atan2(s2, s1) } else { 0.0 };
             out.aolp[m] = if a <= -std::f32::consts::FRAC_PI_2 {
                 a + std::f32::consts::PI
             } else {
                 a
             };
+        }
+        for (m, c) in copies {
+            let (m, img) = (m as usize, estimates[c as usize].expect("weighted").0);
+            out.intensity[m] = img.intensity[m];
+            out.aolp[m] = img.aolp[m];
+            out.dolp[m] = img.dolp[m];
         }
         Ok(())
     }
@@ -712,31 +760,4 @@ impl Arbiter {
         self.global = self.rel.global();
         Ok(())
     }
-}
-
-/// Whether macro-pixel m of an estimate is finite and in range (intensity ≥ 0, AoLP in [−π/2, π/2],
-/// DoLP in [0, 1]), so that it can be copied as it is.
-#[inline]
-fn physical(img: Option<&PolarizationImage>, m: usize) -> bool {
-    let Some(img) = img else { return false };
-    let h = std::f32::consts::FRAC_PI_2;
-    img.intensity[m] >= 0.0
-        && img.intensity[m].is_finite()
-        && (-h..=h).contains(&img.aolp[m])
-        && (0.0..=1.0).contains(&img.dolp[m])
-}
-
-/// ln(I + ε) and the normalized Stokes vector DoLP·(cos 2·AoLP, sin 2·AoLP) of macro-pixel m.
-#[inline]
-fn log_and_stokes(img: &PolarizationImage, m: usize) -> (f32, [f32; 2]) {
-    let i = img.intensity[m];
-    let l = (if i.is_finite() { i.max(0.0) } else { 0.0 } + EPS).ln();
-    let d = if img.dolp[m].is_finite() {
-        img.dolp[m].clamp(0.0, 1.0)
-    } else {
-        0.0
-    };
-    let a = if img.aolp[m].is_finite() { img.aolp[m] } else { 0.0 };
-    let (sn, cs) = (2.0 * a).sin_cos();
-    (l, [d * cs, d * sn])
 }

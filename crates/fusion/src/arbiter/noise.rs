@@ -89,17 +89,12 @@ impl NoiseTable {
     /// of both components' variances) of a macro-pixel with channel values `ch` = (I0, I45, I90, I135)
     /// (unit full scale), in the E2P convention S0 = I0 + I90, by first-order error propagation.
     pub fn macro_pixel(&self, ch: [f32; 4], eps: f64) -> (f64, f64) {
-        let [i0, i45, i90, i135] = ch.map(|v| v as f64);
-        let [v0, v45, v90, v135] = ch.map(|v| self.variance(v as f64));
-        let s0 = (i0 + i90).max(1e-6);
-        let (s1, s2) = ((i0 - i90) / s0, (i45 - i135) / s0);
-        // s1 = (I0 − I90)/(I0 + I90): ∂s1/∂I0 = (1 − s1)/S0, ∂s1/∂I90 = −(1 + s1)/S0.
-        let var_s1 = ((1.0 - s1).powi(2) * v0 + (1.0 + s1).powi(2) * v90) / (s0 * s0);
-        // s2 = (I45 − I135)/(I0 + I90): S2 and S0 share no channel.
-        let var_s2 = (v45 + v135 + s2 * s2 * (v0 + v90)) / (s0 * s0);
-        let i = 0.5 * s0;
-        let var_l = 0.25 * (v0 + v90) / ((i + eps) * (i + eps));
-        (var_l, var_s1 + var_s2)
+        macro_pixel(&self.variances(), ch, eps)
+    }
+
+    /// The variance of every level bin (what [`NoiseTable::variance`] looks up), for many lookups.
+    pub fn variances(&self) -> [f64; BINS] {
+        std::array::from_fn(|b| self.sum[b] / self.count[b])
     }
 
     pub fn save(&self, w: &mut SnapshotWriter) {
@@ -115,6 +110,21 @@ impl NoiseTable {
         self.count.copy_from_slice(&c);
         Ok(())
     }
+}
+
+/// [`NoiseTable::macro_pixel`] with the table's [`NoiseTable::variances`].
+pub fn macro_pixel(variances: &[f64; BINS], ch: [f32; 4], eps: f64) -> (f64, f64) {
+    let [i0, i45, i90, i135] = ch.map(|v| v as f64);
+    let [v0, v45, v90, v135] = ch.map(|v| variances[bin(v as f64)]);
+    let s0 = (i0 + i90).max(1e-6);
+    let (s1, s2) = ((i0 - i90) / s0, (i45 - i135) / s0);
+    // s1 = (I0 − I90)/(I0 + I90): ∂s1/∂I0 = (1 − s1)/S0, ∂s1/∂I90 = −(1 + s1)/S0.
+    let var_s1 = ((1.0 - s1).powi(2) * v0 + (1.0 + s1).powi(2) * v90) / (s0 * s0);
+    // s2 = (I45 − I135)/(I0 + I90): S2 and S0 share no channel.
+    let var_s2 = (v45 + v135 + s2 * s2 * (v0 + v90)) / (s0 * s0);
+    let i = 0.5 * s0;
+    let var_l = 0.25 * (v0 + v90) / ((i + eps) * (i + eps));
+    (var_l, var_s1 + var_s2)
 }
 
 #[cfg(test)]
