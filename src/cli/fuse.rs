@@ -55,8 +55,24 @@ pub struct FuseArgs {
     pub checkpoint: CheckpointArgs,
 }
 
-/// Runs `polfuse fuse`.
-pub fn run(args: &FuseArgs) -> anyhow::Result<()> {
+/// What a fuse run is made of, from its arguments (shared by the CLI and the Python bindings, so that
+/// both compute the same).
+pub struct Setup {
+    /// The methods asked for, each once, in the order given.
+    pub methods: Vec<Method>,
+    /// The readout interval, µs.
+    pub every: i64,
+    pub reader: Box<dyn polfuse_io::RecordingReader>,
+    pub info: polfuse_io::RecordingInfo,
+    pub fuser: Fuser,
+    /// What settings.json records of the filter (None when no method runs it).
+    pub filter_settings: Option<crate::settings::FilterSettings>,
+    pub noise_filter_us: Option<i64>,
+}
+
+/// Opens the recording and builds the fuser that `args` ask for (thresholds calibrated on a first pass
+/// with `--thresholds auto`).
+pub fn setup(args: &FuseArgs) -> anyhow::Result<Setup> {
     let WindowSpec::Duration(every) = args.every else {
         anyhow::bail!("--every must be a duration such as 50ms or 20000us");
     };
@@ -66,11 +82,8 @@ pub fn run(args: &FuseArgs) -> anyhow::Result<()> {
             methods.push(*m);
         }
     }
-    let outputs = super::out_dir::Outputs::fuse();
-    outputs.prepare(&args.out, args.checkpoint.resume, args.checkpoint.overwrite)?;
     let reader = args.reader.open(args.file.as_deref())?;
     let info = reader.info().clone();
-    let g = info.geometry;
     let cf = args
         .filter
         .config_for(info.mosaic, || args.reader.open(args.file.as_deref()))?;
@@ -81,17 +94,55 @@ pub fn run(args: &FuseArgs) -> anyhow::Result<()> {
     } else {
         None
     };
-    // What settings.json records of the filter (taken before the fuser owns it).
     let filter_settings = methods
         .iter()
         .any(|m| m.needs_filter())
         .then(|| crate::settings::FilterSettings::from(&cf));
-    let mut fuser = Fuser::new(g, info.mosaic, &methods, cf, net, firenet, args.arbiter.config())
-        .with_context(|| info.path.display().to_string())?;
+    let mut fuser = Fuser::new(
+        info.geometry,
+        info.mosaic,
+        &methods,
+        cf,
+        net,
+        firenet,
+        args.arbiter.config(),
+    )
+    .with_context(|| info.path.display().to_string())?;
     let noise_filter_us = args.noise_filter_ms.map(|ms| (ms * 1000.0).round().max(1.0) as i64);
     if let Some(us) = noise_filter_us {
         fuser = fuser.with_noise_filter(us);
     }
+    Ok(Setup {
+        methods,
+        every,
+        reader,
+        info,
+        fuser,
+        filter_settings,
+        noise_filter_us,
+    })
+}
+
+/// Runs `polfuse fuse`.
+pub fn run(args: &FuseArgs) -> anyhow::Result<()> {
+    // Refused before the output folder is touched.
+    anyhow::ensure!(
+        matches!(args.every, WindowSpec::Duration(_)),
+        "--every must be a duration such as 50ms or 20000us"
+    );
+    let outputs = super::out_dir::Outputs::fuse();
+    outputs.prepare(&args.out, args.checkpoint.resume, args.checkpoint.overwrite)?;
+    let Setup {
+        methods,
+        every,
+        reader,
+        info,
+        mut fuser,
+        filter_settings,
+        noise_filter_us,
+    } = setup(args)?;
+    let g = info.geometry;
+    let needs_net = methods.iter().any(|m| m.needs_network());
     let (mw, mh) = (g.width as usize / 2, g.height as usize / 2);
     let checkpoint = Checkpoint::new(
         &args.checkpoint,
