@@ -39,14 +39,14 @@ pub fn ln(x: f32) -> f32 {
     let z = f * f;
     // Cephes logf's minimax polynomial for ln(1 + f) − f + f²/2.
     let p = 7.037_683_6e-2;
-    let p = p * f - 1.151_461_0e-1;
+    let p = p * f - 1.151_461e-1;
     let p = p * f + 1.167_699_9e-1;
     let p = p * f - 1.242_014_1e-1;
     let p = p * f + 1.424_932_3e-1;
     let p = p * f - 1.666_805_8e-1;
     let p = p * f + 2.000_071_5e-1;
     let p = p * f - 2.499_999_4e-1;
-    let p = p * f + 3.333_333_1e-1;
+    let p = p * f + 3.333_333e-1;
     let y = p * f * z - 0.5 * z;
     e as f32 * LN_2 + (f + y)
 }
@@ -79,7 +79,7 @@ pub fn atan2(y: f32, x: f32) -> f32 {
     let u = if big { (t - 1.0) / (t + 1.0) } else { t };
     let z = u * u;
     // Cephes atanf's polynomial on [−tan(π/8), tan(π/8)].
-    let p = ((8.053_744_5e-2 * z - 1.387_768_6e-1) * z + 1.997_771_1e-1) * z - 3.333_294_9e-1;
+    let p = ((8.053_744_5e-2 * z - 1.387_768_6e-1) * z + 1.997_771_1e-1) * z - 3.333_295e-1;
     let a = p * z * u + u + if big { FRAC_PI_4 } else { 0.0 };
     let a = if ay > ax { FRAC_PI_2 - a } else { a };
     let a = if x < 0.0 { PI - a } else { a };
