@@ -413,3 +413,92 @@ fn the_noise_filter_lets_sparse_e2p_skip_a_still_scene() {
         );
     }
 }
+
+/// `--every frames` reads out at every frame's timestamp (from the second frame: the methods that need
+/// frames have none before), before the frame is taken: the frame baseline there is the previous
+/// frame, as `eval FILE --protocol truth` scores it; an interrupted run resumes to the same bytes.
+#[test]
+fn readouts_at_the_frames_predict_each_frame_and_resume() {
+    let dir = tempfile::tempdir().unwrap();
+    let h5 = dir.path().join("slow.h5");
+    let o = polfuse()
+        .args([
+            "simulate",
+            "--scene",
+            "slow-pan",
+            "--seconds",
+            "0.5",
+            "--seed",
+            "4",
+            "--out",
+        ])
+        .arg(&h5)
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let (whole, cut) = (dir.path().join("whole"), dir.path().join("cut"));
+    let h5s = h5.to_str().unwrap();
+    let base = [
+        "fuse",
+        h5s,
+        "--every",
+        "frames",
+        "--method",
+        "frames,cf,e2p,arbiter",
+        "--checkpoint-every",
+        "3",
+    ];
+    let text = run_ok(&base, &whole);
+    assert!(text.contains("readouts at the frames"), "{text}");
+    // The simulator's frames: every 40 ms from 20 ms, the last at 500 ms.
+    let csv = std::fs::read_to_string(whole.join("readouts.csv")).unwrap();
+    let times: Vec<i64> = csv
+        .lines()
+        .skip(1)
+        .map(|l| l.split(',').nth(1).unwrap().parse().unwrap())
+        .collect();
+    let frame_times: Vec<i64> = (1..13).map(|k| 20_000 + 40_000 * k).collect();
+    assert_eq!(times, frame_times, "readouts at frames 1..");
+    // The frame baseline at readout k is frame k − 1's polarization: readout 1 equals what a grid
+    // readout just after frame 1 (and before frame 2) holds.
+    let grid = dir.path().join("grid");
+    run_ok(
+        &["fuse", h5s, "--every", "70ms", "--method", "frames", "--seconds", "0.1"],
+        &grid,
+    );
+    let (_, at_frames, _, _) = method(&whole.join("frames"));
+    let (_, on_grid, _, _) = method(&grid.join("frames"));
+    let plane = 173 * 130;
+    assert_eq!(
+        at_frames[plane..2 * plane],
+        on_grid[..plane],
+        "readout at frame 2 holds frame 1"
+    );
+    let o = polfuse()
+        .args(base)
+        .args(["--abort-after", "7", "--out"])
+        .arg(&cut)
+        .output()
+        .unwrap();
+    assert!(!o.status.success());
+    let o = polfuse()
+        .args(base)
+        .args(["--resume", "--out"])
+        .arg(&cut)
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    for f in [
+        "frames/aolp.npy",
+        "cf/dolp.npy",
+        "e2p/intensity.npy",
+        "arbiter/aolp.npy",
+        "readouts.csv",
+    ] {
+        assert_eq!(
+            std::fs::read(whole.join(f)).unwrap(),
+            std::fs::read(cut.join(f)).unwrap(),
+            "{f}"
+        );
+    }
+}

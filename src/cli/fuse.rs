@@ -7,7 +7,7 @@ use super::checkpoint_args::{Checkpoint, CheckpointArgs};
 use super::e2p_args::{E2pArgs, FireNetArgs};
 use super::filter_args::FilterArgs;
 use super::reader_args::ReaderArgs;
-use crate::fuse::{run_grid, Fuser, GridState, Method};
+use crate::fuse::{Fuser, GridState, Method, Readouts};
 use anyhow::Context;
 use clap::Args;
 use polfuse_io::format::atomic::AtomicFile;
@@ -30,7 +30,9 @@ pub struct FuseArgs {
     /// Methods, comma-separated: frames, cf, e2p, arbiter, firenet (with --firenet-weights).
     #[arg(long, value_delimiter = ',', default_value = "frames,cf,e2p,arbiter")]
     pub method: Vec<Method>,
-    /// Readout interval (<N>ms or <N>us); E2P takes one step per readout on the events since the last.
+    /// Readout interval (<N>ms or <N>us), or `frames`: at every frame's timestamp, before the frame is
+    /// taken (each method predicts it; E2P on the events between frames). E2P takes one step per
+    /// readout on the events since the last.
     #[arg(long, default_value = "50ms", allow_hyphen_values = true)]
     pub every: WindowSpec,
     /// Stop after this many seconds of recording.
@@ -60,8 +62,8 @@ pub struct FuseArgs {
 pub struct Setup {
     /// The methods asked for, each once, in the order given.
     pub methods: Vec<Method>,
-    /// The readout interval, µs.
-    pub every: i64,
+    /// When the methods are read out.
+    pub readouts: Readouts,
     pub reader: Box<dyn polfuse_io::RecordingReader>,
     pub info: polfuse_io::RecordingInfo,
     pub fuser: Fuser,
@@ -73,9 +75,7 @@ pub struct Setup {
 /// Opens the recording and builds the fuser that `args` ask for (thresholds calibrated on a first pass
 /// with `--thresholds auto`).
 pub fn setup(args: &FuseArgs) -> anyhow::Result<Setup> {
-    let WindowSpec::Duration(every) = args.every else {
-        anyhow::bail!("--every must be a duration such as 50ms or 20000us");
-    };
+    let readouts = Readouts::from_spec(args.every)?;
     let mut methods: Vec<Method> = Vec::new();
     for m in &args.method {
         if !methods.contains(m) {
@@ -114,7 +114,7 @@ pub fn setup(args: &FuseArgs) -> anyhow::Result<Setup> {
     }
     Ok(Setup {
         methods,
-        every,
+        readouts,
         reader,
         info,
         fuser,
@@ -126,15 +126,12 @@ pub fn setup(args: &FuseArgs) -> anyhow::Result<Setup> {
 /// Runs `polfuse fuse`.
 pub fn run(args: &FuseArgs) -> anyhow::Result<()> {
     // Refused before the output folder is touched.
-    anyhow::ensure!(
-        matches!(args.every, WindowSpec::Duration(_)),
-        "--every must be a duration such as 50ms or 20000us"
-    );
+    Readouts::from_spec(args.every)?;
     let outputs = super::out_dir::Outputs::fuse();
     outputs.prepare(&args.out, args.checkpoint.resume, args.checkpoint.overwrite)?;
     let Setup {
         methods,
-        every,
+        readouts,
         reader,
         info,
         mut fuser,
@@ -151,7 +148,7 @@ pub fn run(args: &FuseArgs) -> anyhow::Result<()> {
         &info.path,
         (
             &methods,
-            every,
+            readouts,
             args.seconds,
             &args.arbiter,
             &args.filter,
@@ -179,7 +176,14 @@ pub fn run(args: &FuseArgs) -> anyhow::Result<()> {
         &info,
         serde_json::json!({
             "methods": methods.iter().map(|m| m.name()).collect::<Vec<_>>(),
-            "every_us": every,
+            "every_us": match readouts {
+                Readouts::Every(us) => Some(us),
+                Readouts::AtFrames => None,
+            },
+            "readouts": match readouts {
+                Readouts::Every(_) => "grid",
+                Readouts::AtFrames => "at every frame, before it is taken",
+            },
             "seconds": args.seconds,
             "noise_filter_us": noise_filter_us,
             "filter": filter_settings,
@@ -220,46 +224,57 @@ pub fn run(args: &FuseArgs) -> anyhow::Result<()> {
     let mut written = resume.map_or(0, |g| g.written);
     let span = super::progress::span(&args.reader, args.file.as_deref());
     let t0 = span.map(|s| s.0);
-    let bar = super::progress::bar(super::progress::steps(span, args.seconds, every));
+    let steps = match readouts {
+        Readouts::Every(us) => super::progress::steps(span, args.seconds, us),
+        Readouts::AtFrames => None,
+    };
+    let bar = super::progress::bar(steps);
     let started = Instant::now();
     let mut rec = Recording::new(reader);
-    let run = run_grid(&mut rec, &mut fuser, every, args.seconds, resume, |r, fuser, state| {
-        for ((_, img), s) in r.images.iter().zip(stacks.chunks_mut(3)) {
-            s[0].push(&img.intensity)?;
-            s[1].push(&img.aolp)?;
-            s[2].push(&img.dolp)?;
-        }
-        if let (Some(s), Some(w)) = (&mut weight_stack, &r.arbiter_weights) {
-            s.push(w)?;
-        }
-        if let Some(w) = &r.candidate_weights {
-            for (s, plane) in candidate_stacks.iter_mut().zip(w.chunks_exact(mw * mh)) {
-                s.push(plane)?;
+    let run = crate::fuse::run(
+        &mut rec,
+        &mut fuser,
+        readouts,
+        args.seconds,
+        resume,
+        |r, fuser, state| {
+            for ((_, img), s) in r.images.iter().zip(stacks.chunks_mut(3)) {
+                s[0].push(&img.intensity)?;
+                s[1].push(&img.aolp)?;
+                s[2].push(&img.dolp)?;
             }
-        }
-        csv.write_all(format!("{},{},{},{},{}\n", r.index, r.t_us, r.events, r.tiles.0, r.tiles.1).as_bytes())?;
-        written = state.written;
-        // Time from the start of the recording (jAER's timestamps are absolute).
-        let t = (r.t_us - t0.unwrap_or(r.t_us.min(0))) as f64 * 1e-6;
-        bar.set_position(r.index as u64 + 1);
-        bar.set_message(format!("readouts, up to {t:.2} s"));
-        if checkpoint.due(state.written) {
-            for s in stacks
-                .iter_mut()
-                .chain(weight_stack.as_mut())
-                .chain(candidate_stacks.iter_mut())
-            {
-                s.sync()?;
+            if let (Some(s), Some(w)) = (&mut weight_stack, &r.arbiter_weights) {
+                s.push(w)?;
             }
-            let mut w = checkpoint.writer();
-            state.save(&mut w);
-            w.u64(csv.sync()?);
-            fuser.save(&mut w);
-            checkpoint.save(w, state.written)?;
-        }
-        checkpoint.abort_if_asked(state.written);
-        Ok(())
-    });
+            if let Some(w) = &r.candidate_weights {
+                for (s, plane) in candidate_stacks.iter_mut().zip(w.chunks_exact(mw * mh)) {
+                    s.push(plane)?;
+                }
+            }
+            csv.write_all(format!("{},{},{},{},{}\n", r.index, r.t_us, r.events, r.tiles.0, r.tiles.1).as_bytes())?;
+            written = state.written;
+            // Time from the start of the recording (jAER's timestamps are absolute).
+            let t = (r.t_us - t0.unwrap_or(r.t_us.min(0))) as f64 * 1e-6;
+            bar.set_position(r.index as u64 + 1);
+            bar.set_message(format!("readouts, up to {t:.2} s"));
+            if checkpoint.due(state.written) {
+                for s in stacks
+                    .iter_mut()
+                    .chain(weight_stack.as_mut())
+                    .chain(candidate_stacks.iter_mut())
+                {
+                    s.sync()?;
+                }
+                let mut w = checkpoint.writer();
+                state.save(&mut w);
+                w.u64(csv.sync()?);
+                fuser.save(&mut w);
+                checkpoint.save(w, state.written)?;
+            }
+            checkpoint.abort_if_asked(state.written);
+            Ok(())
+        },
+    );
     bar.finish_and_clear();
     // Whatever happened, the readouts made so far are good: keep them.
     if written > 0 {
@@ -289,9 +304,12 @@ pub fn run(args: &FuseArgs) -> anyhow::Result<()> {
         }
     );
     println!(
-        "{}: {written} readouts every {:.1} ms -> {} ({}; {mw}x{mh}); {:.1} ms per readout",
+        "{}: {written} readouts {} -> {} ({}; {mw}x{mh}); {:.1} ms per readout",
         info.path.display(),
-        every as f64 / 1e3,
+        match readouts {
+            Readouts::Every(us) => format!("every {:.1} ms", us as f64 / 1e3),
+            Readouts::AtFrames => "at the frames".to_string(),
+        },
         args.out.display(),
         methods.iter().map(|m| m.name()).collect::<Vec<_>>().join(", "),
         started.elapsed().as_secs_f64() * 1e3 / (written - resume.map_or(0, |g| g.written)).max(1) as f64

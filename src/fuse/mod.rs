@@ -31,9 +31,49 @@ pub const NO_MOSAIC: &str = "the mosaic is 'none' (a plain DAVIS, or --mosaic no
      2x2 polarizer layout; for a polarization camera give it with --mosaic e2p|jaer|erwv|a,b,c,d (intensity \
      alone: `polfuse eval` and `polfuse calibrate` take --mosaic none)";
 
+pub mod at_frames;
 pub mod grid;
 
+pub use at_frames::run_at_frames;
 pub use grid::{run_grid, GridState};
+
+/// When a run over a recording reads the methods out.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Readouts {
+    /// On a regular grid of this many µs from the first item ([`run_grid`]).
+    Every(i64),
+    /// At every frame's timestamp, before the frame is taken ([`run_at_frames`]).
+    AtFrames,
+}
+
+impl Readouts {
+    /// From a `--every` value: a duration, or `between-frames` (also written `frames`).
+    pub fn from_spec(spec: polfuse_io::window::WindowSpec) -> anyhow::Result<Self> {
+        use polfuse_io::window::WindowSpec;
+        match spec {
+            WindowSpec::Duration(us) => Ok(Readouts::Every(us)),
+            WindowSpec::BetweenFrames => Ok(Readouts::AtFrames),
+            WindowSpec::EventCount(_) => anyhow::bail!(
+                "--every must be a duration such as 50ms or 20000us, or frames (at every frame's timestamp)"
+            ),
+        }
+    }
+}
+
+/// [`run_grid`] or [`run_at_frames`], as `readouts` says.
+pub fn run(
+    rec: &mut polfuse_io::format::Recording,
+    fuser: &mut Fuser,
+    readouts: Readouts,
+    seconds: Option<f64>,
+    resume: Option<GridState>,
+    on: impl FnMut(Readout, &Fuser, &GridState) -> anyhow::Result<()>,
+) -> anyhow::Result<usize> {
+    match readouts {
+        Readouts::Every(us) => run_grid(rec, fuser, us, seconds, resume, on),
+        Readouts::AtFrames => run_at_frames(rec, fuser, seconds, resume, on),
+    }
+}
 
 /// A fusion method.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]

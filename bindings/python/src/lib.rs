@@ -6,7 +6,6 @@
 use clap::Parser;
 use numpy::{IntoPyArray, PyArrayMethods};
 use polfuse::cli::{Cli, Command};
-use polfuse::fuse::run_grid;
 use polfuse::io::format::Recording;
 use pyo3::exceptions::PyException;
 use pyo3::prelude::*;
@@ -57,15 +56,15 @@ fn info(py: Python<'_>, path: Option<PathBuf>, options: Vec<String>) -> PyResult
 }
 
 /// Fuses a recording (the embedded sample without `path`) as `polfuse fuse` does and returns a dict:
-/// `t_us` (int64, the readout times), per method a dict of `intensity`, `aolp` (radians) and `dolp`
+/// `t_us` (int64, the readout times; `every_ms=None` reads out at every frame), per method a dict of `intensity`, `aolp` (radians) and `dolp`
 /// (float32, readouts x H/2 x W/2), and with the arbiter `arbiter_weights` (per candidate, the same
 /// shape). `options` are further `polfuse fuse` flags, for example `["--thresholds", "auto"]`.
 #[pyfunction]
-#[pyo3(signature = (path=None, every_ms=50.0, methods=None, seconds=None, options=Vec::new()))]
+#[pyo3(signature = (path=None, every_ms=Some(50.0), methods=None, seconds=None, options=Vec::new()))]
 fn fuse(
     py: Python<'_>,
     path: Option<PathBuf>,
-    every_ms: f64,
+    every_ms: Option<f64>,
     methods: Option<Vec<String>>,
     seconds: Option<f64>,
     options: Vec<String>,
@@ -73,7 +72,9 @@ fn fuse(
     // The output folder is required by the command line's definition; nothing is written to it.
     let mut args = vec!["fuse".to_string(), "-o".into(), "unused".into()];
     args.extend(path_arg(path));
-    args.extend(["--every".into(), format!("{}us", (every_ms * 1000.0).round() as i64)]);
+    // None: at every frame's timestamp (`--every frames`).
+    let every = every_ms.map_or("frames".to_string(), |ms| format!("{}us", (ms * 1000.0).round() as i64));
+    args.extend(["--every".into(), every]);
     if let Some(m) = methods {
         args.extend(["--method".into(), m.join(",")]);
     }
@@ -94,7 +95,7 @@ fn fuse(
             let mut times = Vec::new();
             let mut rec = Recording::new(s.reader);
             let plane = (s.info.geometry.width as usize / 2) * (s.info.geometry.height as usize / 2);
-            run_grid(&mut rec, &mut s.fuser, s.every, a.seconds, None, |r, _, _| {
+            polfuse::fuse::run(&mut rec, &mut s.fuser, s.readouts, a.seconds, None, |r, _, _| {
                 times.push(r.t_us);
                 for ((_, img), out) in r.images.iter().zip(images.iter_mut()) {
                     out[0].extend_from_slice(&img.intensity);

@@ -25,13 +25,15 @@ def recording(tmp_path_factory):
 
 
 @pytest.mark.skipif(BIN is None, reason="no polfuse binary (set POLFUSE_BIN)")
-@pytest.mark.parametrize("methods", [["frames", "cf"], ["cf", "e2p", "arbiter"]])
-def test_fuse_gives_the_arrays_the_command_line_writes(recording, tmp_path, methods):
+@pytest.mark.parametrize("methods,every_ms", [(["frames", "cf"], 20), (["cf", "e2p", "arbiter"], 20),
+                                             (["frames", "arbiter"], None)])
+def test_fuse_gives_the_arrays_the_command_line_writes(recording, tmp_path, methods, every_ms):
     out = tmp_path / "fused"
-    args = [BIN, "fuse", str(recording), "-o", str(out), "--every", "20ms", "--method", ",".join(methods),
+    every = "frames" if every_ms is None else f"{every_ms}ms"
+    args = [BIN, "fuse", str(recording), "-o", str(out), "--every", every, "--method", ",".join(methods),
             "--thresholds", "auto"]
     subprocess.run(args, check=True, capture_output=True)
-    got = polfuse.fuse(str(recording), every_ms=20, methods=methods, options=["--thresholds", "auto"])
+    got = polfuse.fuse(str(recording), every_ms=every_ms, methods=methods, options=["--thresholds", "auto"])
     times = np.loadtxt(out / "readouts.csv", delimiter=",", skiprows=1, dtype=np.int64, ndmin=2)[:, 1]
     assert np.array_equal(got["t_us"], times)
     for m in methods:
