@@ -76,42 +76,18 @@ pub struct Setup {
 /// with `--thresholds auto`).
 pub fn setup(args: &FuseArgs) -> anyhow::Result<Setup> {
     let readouts = Readouts::from_spec(args.every)?;
-    let mut methods: Vec<Method> = Vec::new();
-    for m in &args.method {
-        if !methods.contains(m) {
-            methods.push(*m);
-        }
-    }
     let reader = args.reader.open(args.file.as_deref())?;
     let info = reader.info().clone();
     let cf = args
         .filter
         .config_for(info.mosaic, || args.reader.open(args.file.as_deref()))?;
-    let needs_net = methods.iter().any(|m| m.needs_network());
-    let net = if needs_net { Some(args.e2p.e2p()?) } else { None };
-    let firenet = if methods.contains(&Method::FireNet) {
-        args.firenet.load(info.mosaic)?
-    } else {
-        None
-    };
-    let filter_settings = methods
+    let filter_settings = args
+        .method
         .iter()
         .any(|m| m.needs_filter())
         .then(|| crate::settings::FilterSettings::from(&cf));
-    let mut fuser = Fuser::new(
-        info.geometry,
-        info.mosaic,
-        &methods,
-        cf,
-        net,
-        firenet,
-        args.arbiter.config(),
-    )
-    .with_context(|| info.path.display().to_string())?;
-    let noise_filter_us = args.noise_filter_ms.map(|ms| (ms * 1000.0).round().max(1.0) as i64);
-    if let Some(us) = noise_filter_us {
-        fuser = fuser.with_noise_filter(us);
-    }
+    let (fuser, methods, noise_filter_us) =
+        build_fuser(args, info.geometry, info.mosaic, cf).with_context(|| info.path.display().to_string())?;
     Ok(Setup {
         methods,
         readouts,
@@ -121,6 +97,35 @@ pub fn setup(args: &FuseArgs) -> anyhow::Result<Setup> {
         filter_settings,
         noise_filter_us,
     })
+}
+
+/// The fuser that `args` ask for on a sensor of `geometry` and `mosaic`, with the filter settings `cf`;
+/// also the methods (each once, in the order given) and the noise filter's window (µs).
+pub fn build_fuser(
+    args: &FuseArgs,
+    geometry: polfuse_io::SensorGeometry,
+    mosaic: polfuse_io::MosaicLayout,
+    cf: polfuse_fusion::CfConfig,
+) -> anyhow::Result<(Fuser, Vec<Method>, Option<i64>)> {
+    let mut methods: Vec<Method> = Vec::new();
+    for m in &args.method {
+        if !methods.contains(m) {
+            methods.push(*m);
+        }
+    }
+    let needs_net = methods.iter().any(|m| m.needs_network());
+    let net = if needs_net { Some(args.e2p.e2p()?) } else { None };
+    let firenet = if methods.contains(&Method::FireNet) {
+        args.firenet.load(mosaic)?
+    } else {
+        None
+    };
+    let mut fuser = Fuser::new(geometry, mosaic, &methods, cf, net, firenet, args.arbiter.config())?;
+    let noise_filter_us = args.noise_filter_ms.map(|ms| (ms * 1000.0).round().max(1.0) as i64);
+    if let Some(us) = noise_filter_us {
+        fuser = fuser.with_noise_filter(us);
+    }
+    Ok((fuser, methods, noise_filter_us))
 }
 
 /// Runs `polfuse fuse`.

@@ -73,3 +73,44 @@ def test_info_and_simulate_agree(tmp_path):
     i = polfuse.info(str(path))
     assert i["format"] == "e2pd-hdf5" and i["frames"] >= 4 and i["truth_samples"] == i["frames"]
     assert polfuse.info()["events"] > 0  # the embedded sample
+
+
+def test_a_streaming_fuser_fed_from_python_gives_what_fuse_gives(recording):
+    """Events and frames read into NumPy and fed in time order, read out on fuse's grid (from the first
+    item, every 20 ms; a readout before a frame at its own time): the same images, bit for bit."""
+    rec = polfuse.read(str(recording))
+    ev, frames = rec["events"], rec["frames"]
+    methods = ["frames", "cf", "arbiter"]
+    options = ["--thresholds", "0.25"]
+    want = polfuse.fuse(str(recording), every_ms=20, methods=methods, options=options)
+    fuser = polfuse.Fuser(rec["width"], rec["height"], rec["mosaic"], methods=methods, options=options)
+    assert fuser.methods == methods
+    t0 = min(ev["t"][0], frames[0]["t_us"])
+    e, k, got = 0, 0, []
+    for i, r in enumerate(want["t_us"]):
+        # Everything before the readout time, in time order (a frame at the readout's own time after
+        # it); the last readout, at the last item when it is off the grid, comes after everything.
+        on_grid = r == t0 + 20_000 * (i + 1)
+        while True:
+            next_frame = frames[k]["t_us"] if k < len(frames) else None
+            limit = r if on_grid else np.iinfo(np.int64).max
+            n = np.searchsorted(ev["t"], limit if next_frame is None else min(limit, next_frame), side="left")
+            if n > e:
+                fuser.events(ev["t"][e:n], ev["x"][e:n], ev["y"][e:n], ev["p"][e:n])
+                e = n
+            if next_frame is not None and (next_frame < r or not on_grid):
+                f = frames[k]
+                fuser.frame(f["pixels"], f["exposure_start_us"], f["exposure_end_us"], f["bit_depth"])
+                k += 1
+            else:
+                break
+        got.append(fuser.readout(int(r)))
+    assert e == len(ev["t"]) and k == len(frames)
+    for m in methods:
+        for q in ("intensity", "aolp", "dolp"):
+            stacked = np.stack([g[m][q] for g in got])
+            assert np.array_equal(stacked, want[m][q]), f"{m} {q}"
+    with pytest.raises(polfuse.PolfuseError, match="back"):
+        fuser.events([10, 5], [0, 1], [0, 1], [True, False])
+    with pytest.raises(polfuse.PolfuseError, match="auto"):
+        polfuse.Fuser(options=["--thresholds", "auto"])
