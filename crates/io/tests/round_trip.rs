@@ -236,6 +236,11 @@ fn e2pd_round_trip_with_truth_and_absolute_times() {
     w.finish().unwrap();
     let mut r = polfuse_io::open(&path, &opts()).unwrap();
     assert_eq!(r.info().format, Format::E2pd);
+    assert!(r.has_truth());
+    // The span from the first and last event rows and the frame times, before any item is read.
+    let first = ev.t[0].min(frames[0].timestamp_us);
+    let last = ev.t[ev.len() - 1].max(frames[2].timestamp_us);
+    assert_eq!(r.indexed_span(), Some((first, last)));
     let items = read_all(r.as_mut()).unwrap();
     common::assert_time_ordered(&items);
     let (ev2, fr2, nt) = common::collect(&items);

@@ -294,6 +294,24 @@ impl RecordingReader for E2pdReader {
         self.truth.is_some()
     }
 
+    /// The first and last event rows (two small reads) and the frame times, which are read on opening.
+    fn indexed_span(&self) -> Option<(i64, i64)> {
+        let row = |k: u64| {
+            let r = self.events.read_u32_rows(k, 1).ok()?;
+            (r.len() == 4).then(|| r[0] as i64 + self.t0)
+        };
+        let events = if self.n_events > 0 {
+            Some((row(0)?, row(self.n_events - 1)?))
+        } else {
+            None
+        };
+        let frames = self.frame_ts.first().zip(self.frame_ts.last()).map(|(&a, &b)| (a, b));
+        match (events, frames) {
+            (Some((a, b)), Some((c, d))) => Some((a.min(c), b.max(d))),
+            (one, other) => one.or(other),
+        }
+    }
+
     fn info(&self) -> &RecordingInfo {
         &self.info
     }
