@@ -15,7 +15,9 @@ use std::sync::Mutex;
 
 struct Counting;
 static BYTES: AtomicUsize = AtomicUsize::new(0);
-// Tests run in parallel threads; one measurement at a time.
+// Tests run in parallel threads and the counter sees every thread's allocations: each test holds this
+// for its whole run, weight loading included (a FireNet checkpoint loaded beside an E2P step was once
+// counted as that step's).
 static ONE: Mutex<()> = Mutex::new(());
 
 unsafe impl GlobalAlloc for Counting {
@@ -66,6 +68,7 @@ fn voxel(b: &EventBatch, h: usize, w: usize) -> Tensor {
 
 #[test]
 fn e2p_steps_allocate_only_their_outputs() {
+    let _g = ONE.lock().unwrap_or_else(|e| e.into_inner());
     let weights = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../data/e2p_v16_sim.safetensors");
     let mut net = E2p::new(&load(&weights).unwrap()).unwrap();
     let (h, w) = (128, 192);
@@ -89,7 +92,6 @@ fn e2p_steps_allocate_only_their_outputs() {
     ] {
         net.sparsity = sparsity;
         let mut state = E2pState::default();
-        let _g = ONE.lock().unwrap_or_else(|e| e.into_inner());
         for x in &xs[..8] {
             net.step(x, &mut state, None).unwrap();
         }
@@ -110,6 +112,7 @@ fn e2p_steps_allocate_only_their_outputs() {
 
 #[test]
 fn polarization_firenet_steps_allocate_only_their_outputs() {
+    let _g = ONE.lock().unwrap_or_else(|e| e.into_inner());
     let Some(fx) = shared_fixtures(env!("CARGO_MANIFEST_DIR")) else {
         return;
     };
@@ -122,7 +125,6 @@ fn polarization_firenet_steps_allocate_only_their_outputs() {
     let quarter = (w / 2) * (h / 2);
     // Returned: 4 raw channel maps (f32) and 3 uint8 images; one 16-channel activation would be 327 KB.
     let outputs = 4 * quarter * 4 + 3 * quarter;
-    let _g = ONE.lock().unwrap_or_else(|e| e.into_inner());
     for b in &batches[..4] {
         net.step(b, w, h).unwrap();
     }
