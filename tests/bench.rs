@@ -40,3 +40,54 @@ fn every_method_gets_errors_and_compute() {
     // The arbiter needs the filter and the network: it never costs less than either.
     assert!(cost("arbiter") >= cost("e2p") && cost("arbiter") >= cost("cf"));
 }
+
+/// `--plot` draws run time against error: an SVG of the stated size with a panel per error, every
+/// method's mean point labelled, and the table of means; a name that is not .svg is refused before the
+/// bench runs.
+#[test]
+fn the_plot_shows_every_method_in_every_panel() {
+    let dir = tempfile::tempdir().unwrap();
+    let svg = dir.path().join("bench.svg");
+    let o = Command::new(env!("CARGO_BIN_EXE_polfuse"))
+        .args([
+            "bench",
+            "--scenes",
+            "static",
+            "--seconds",
+            "0.2",
+            "--thresholds",
+            "0.2",
+            "--plot",
+        ])
+        .arg(&svg)
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let text = std::fs::read_to_string(&svg).unwrap();
+    assert!(
+        text.starts_with("<svg width=\"1200\" height=\"560\""),
+        "{}",
+        &text[..80]
+    );
+    for panel in ["intensity |Δ ln|", "AoLP (w), degrees", "DoLP MAE", "compute ms / s"] {
+        assert!(text.contains(panel), "no {panel}");
+    }
+    // Per method: its label in each of the 3 panels and in the table.
+    for m in ["frames", "cf", "e2p", "arbiter"] {
+        let labels = text.matches(&format!("\n{m}\n")).count();
+        assert!(labels >= 4, "{m} labelled {labels} times");
+    }
+    // A small and a large point per method and panel.
+    assert!(
+        text.matches("<circle").count() >= 2 * 4 * 3,
+        "{} points",
+        text.matches("<circle").count()
+    );
+    let o = Command::new(env!("CARGO_BIN_EXE_polfuse"))
+        .args(["bench", "--plot"])
+        .arg(dir.path().join("bench.png"))
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(!o.status.success() && err.contains("writes SVG"), "{err}");
+}

@@ -31,6 +31,9 @@ pub struct BenchArgs {
     /// Print one JSON object.
     #[arg(long)]
     pub json: bool,
+    /// Also draw run time against error (SVG): a panel per error, a point per method and scene.
+    #[arg(long, value_name = "FILE.svg")]
+    pub plot: Option<std::path::PathBuf>,
     #[command(flatten)]
     pub network: NetworkArgs,
     #[command(flatten)]
@@ -53,6 +56,10 @@ struct Row {
 /// Runs `polfuse bench`.
 pub fn run(args: &BenchArgs) -> anyhow::Result<()> {
     let (filter, auto) = args.filter.config(polfuse_io::MosaicLayout::E2P)?;
+    if let Some(p) = &args.plot {
+        // Refused before minutes of benchmarking, not after.
+        super::bench_plot::check_path(p)?;
+    }
     let every_us = (args.every_ms * 1000.0).round() as i64;
     anyhow::ensure!(every_us > 0, "--every-ms must be positive");
     let bar = ProgressBar::new(args.scenes.len() as u64);
@@ -89,6 +96,27 @@ pub fn run(args: &BenchArgs) -> anyhow::Result<()> {
         bar.inc(1);
     }
     bar.finish_and_clear();
+    if let Some(p) = &args.plot {
+        let points: Vec<super::bench_plot::Point> = rows
+            .iter()
+            .map(|r| super::bench_plot::Point {
+                scene: &r.scene,
+                method: &r.method,
+                errors: [
+                    r.errors.intensity_log_mae,
+                    r.errors.aolp_weighted_mae_deg,
+                    r.errors.dolp_mae,
+                ],
+                compute_ms_per_s: r.compute_ms_per_s,
+            })
+            .collect();
+        let title = format!(
+            "polfuse bench: {} s per scene, seed {}, readouts every {} ms",
+            args.seconds, args.seed, args.every_ms
+        );
+        super::bench_plot::write(p, &title, &points)?;
+        eprintln!("wrote {}", p.display());
+    }
     if args.json {
         println!("{}", serde_json::to_string_pretty(&rows)?);
         return Ok(());
