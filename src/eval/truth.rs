@@ -381,10 +381,14 @@ pub fn run_recording(
 ) -> anyhow::Result<TruthResult> {
     let info = reader.info().clone();
     let name = info.path.display().to_string();
+    let why = if info.format == polfuse_io::Format::E2pd {
+        "it has no /intensity, /aolp and /dolp".to_string()
+    } else {
+        format!("{} recordings carry none", info.format.name())
+    };
     anyhow::ensure!(
         reader.has_truth(),
-        "{name} carries no ground truth ({} recordings have none); score it with --protocol holdout-frames",
-        info.format.name()
+        "{name} carries no ground truth ({why}); score it with --protocol holdout-frames"
     );
     let (mut sc, methods) = scorer(info.geometry, filter, ScoreAt::Samples, network)?;
     while let Some(item) = reader.next_item()? {
