@@ -80,3 +80,39 @@ fn info_on_a_damaged_file_names_file_and_offset() {
         "{err}"
     );
 }
+
+/// The isolated events `info` counts estimate the sensor's noise: on the still part of
+/// `static-then-move` (shot noise of 0.5 Hz per pixel, and nothing moves) within 10 %, and on a moving
+/// scene a small share of the events.
+#[test]
+fn info_estimates_the_noise_rate_from_isolated_events() {
+    let dir = tempfile::tempdir().unwrap();
+    let still = dir.path().join("still.aedat4");
+    let o = polfuse()
+        .args([
+            "simulate",
+            "--scene",
+            "static-then-move",
+            "--seconds",
+            "1",
+            "--seed",
+            "5",
+            "--out",
+        ])
+        .arg(&still)
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let o = polfuse().arg("info").arg(&still).arg("--json").output().unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let j: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    let rate = j["isolated_events"]["rate_per_pixel_hz"].as_f64().unwrap();
+    assert!(
+        (rate - 0.5).abs() < 0.05,
+        "isolated events at {rate} Hz per pixel for 0.5 Hz of noise"
+    );
+    let o = polfuse().args(["info", "--json"]).output().unwrap();
+    let j: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    let share = j["isolated_events"]["fraction"].as_f64().unwrap();
+    assert!(share < 0.2, "{share} of the embedded sample's events isolated");
+}

@@ -2,8 +2,9 @@
 
 use super::reader_args::ReaderArgs;
 use clap::Args;
+use polfuse_fusion::background_activity::BackgroundActivityFilter;
 use polfuse_io::summary::{summarize, Summary};
-use polfuse_io::{MosaicLayout, RecordingInfo, RecordingReader};
+use polfuse_io::{EventBatch, Item, MosaicLayout, RecordingInfo, RecordingReader};
 use std::path::PathBuf;
 
 /// Arguments of `polfuse info`.
@@ -19,12 +20,63 @@ pub struct InfoArgs {
     pub reader: ReaderArgs,
 }
 
+/// The background-activity filter's window for the noise estimate: an event with no neighbour within
+/// this long is counted as isolated (what sensor noise gives), as `fuse --noise-filter-ms 5` drops it.
+const NOISE_WINDOW_US: i64 = 5_000;
+
+/// A reader that also passes its events through a background-activity filter, to count the isolated
+/// ones in the same pass as the summary.
+struct Isolated<'a> {
+    inner: &'a mut dyn RecordingReader,
+    filter: Option<BackgroundActivityFilter>,
+    scratch: EventBatch,
+}
+
+impl RecordingReader for Isolated<'_> {
+    fn info(&self) -> &RecordingInfo {
+        self.inner.info()
+    }
+
+    fn next_item(&mut self) -> polfuse_io::Result<Option<Item>> {
+        let item = self.inner.next_item()?;
+        if let (Some(Item::Events(b)), Some(f)) = (&item, &mut self.filter) {
+            self.scratch.clear();
+            f.filter_into(b, &mut self.scratch);
+        }
+        Ok(item)
+    }
+}
+
+/// Isolated events: their count, their share of all events and their rate per pixel (Hz).
+#[derive(Debug, Clone, Copy)]
+pub struct Noise {
+    pub isolated: u64,
+    pub fraction: f64,
+    pub rate_per_pixel_hz: f64,
+}
+
+fn noise(filter: &BackgroundActivityFilter, info: &RecordingInfo, s: &Summary) -> Noise {
+    let (passed, dropped) = filter.counts();
+    let seconds = s.duration_s().max(1e-6);
+    Noise {
+        isolated: dropped,
+        fraction: dropped as f64 / (passed + dropped).max(1) as f64,
+        rate_per_pixel_hz: dropped as f64 / info.geometry.pixels().max(1) as f64 / seconds,
+    }
+}
+
 /// Runs `polfuse info`.
 pub fn run(args: &InfoArgs) -> anyhow::Result<()> {
-    let mut reader: Box<dyn RecordingReader> = args.reader.open(args.file.as_deref())?;
+    let mut opened: Box<dyn RecordingReader> = args.reader.open(args.file.as_deref())?;
+    let geometry = opened.info().geometry;
+    let mut reader = Isolated {
+        inner: opened.as_mut(),
+        filter: Some(BackgroundActivityFilter::new(geometry, NOISE_WINDOW_US)),
+        scratch: EventBatch::new(),
+    };
     let bar = super::spinner("");
     let mut items = 0u64;
-    let summary = summarize(reader.as_mut(), |s| {
+    let summary = summarize(&mut reader, |s| {
         items += 1;
         if items.is_multiple_of(64) {
             bar.set_message(format!("{} events, {} frames", s.events, s.frames));
@@ -32,10 +84,27 @@ pub fn run(args: &InfoArgs) -> anyhow::Result<()> {
     })?;
     bar.finish_and_clear();
     let info = reader.info().clone();
+    let noise = noise(reader.filter.as_ref().expect("made above"), &info, &summary);
     if args.json {
-        println!("{}", serde_json::to_string_pretty(&to_json(&info, &summary))?);
+        let mut j = to_json(&info, &summary);
+        j["isolated_events"] = serde_json::json!({
+            "window_us": NOISE_WINDOW_US,
+            "count": noise.isolated,
+            "fraction": noise.fraction,
+            "rate_per_pixel_hz": noise.rate_per_pixel_hz,
+        });
+        println!("{}", serde_json::to_string_pretty(&j)?);
     } else {
         print_text(&info, &summary);
+        println!(
+            "noise       {} isolated events ({:.1} %, {:.3} Hz per pixel): no neighbour within {} ms, as \
+             sensor noise is (`fuse --noise-filter-ms {}` drops them before E2P)",
+            noise.isolated,
+            100.0 * noise.fraction,
+            noise.rate_per_pixel_hz,
+            NOISE_WINDOW_US / 1000,
+            NOISE_WINDOW_US / 1000
+        );
     }
     Ok(())
 }
