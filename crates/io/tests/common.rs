@@ -27,6 +27,16 @@ pub fn collect(items: &[Item]) -> (EventBatch, Vec<Frame>, usize) {
 
 /// Checks the order contract of `Item`: events ordered, each frame after all events before it.
 pub fn assert_time_ordered(items: &[Item]) {
+    check_order(items, false);
+}
+
+/// [`assert_time_ordered`] where events at exactly a frame's time may come on either side of it (an
+/// E2PD file's `/frame_idx` may split such a run).
+pub fn assert_time_ordered_with_ties(items: &[Item]) {
+    check_order(items, true);
+}
+
+fn check_order(items: &[Item], ties: bool) {
     let mut last_event = i64::MIN;
     let mut last_frame = i64::MIN;
     for i in items {
@@ -41,7 +51,7 @@ pub fn assert_time_ordered(items: &[Item]) {
             }
             Item::Frame(f) => {
                 assert!(
-                    f.timestamp_us > last_event || last_event == i64::MIN,
+                    f.timestamp_us > last_event || last_event == i64::MIN || (ties && f.timestamp_us == last_event),
                     "frame at {} after event at {last_event}",
                     f.timestamp_us
                 );

@@ -92,3 +92,50 @@ fn tiny_e2pd_truth_matches_the_upstream_loader() {
         assert_eq!(ev.x[lo] as f64, e[1]);
     }
 }
+
+/// Events delivered before each frame, in item order.
+fn events_before_frames(path: &std::path::Path, max_batch: usize) -> Vec<usize> {
+    let opts = ReaderOptions {
+        max_batch_events: max_batch,
+        ..Default::default()
+    };
+    let mut r = polfuse_io::open(path, &opts).unwrap();
+    let (mut n, mut before) = (0usize, Vec::new());
+    while let Some(item) = r.next_item().unwrap() {
+        match item {
+            Item::Events(b) => n += b.len(),
+            Item::Frame(_) => before.push(n),
+            _ => {}
+        }
+    }
+    before
+}
+
+/// A file laid out as upstream's my_merge_h5.py writes it (tests/data/e2pd_frame_idx_fixture.py), with
+/// runs of events at the frame times and `/frame_idx` inside them: each frame comes after exactly the
+/// events its index counts, in any batch size, so between-frames windows are upstream's. An index no
+/// timestamp agrees with is not followed from that frame on.
+#[test]
+fn e2pd_frames_come_where_the_stored_frame_idx_puts_them() {
+    let data = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../tests/data");
+    for batch in [1 << 16, 100, 7] {
+        assert_eq!(
+            events_before_frames(&data.join("e2pd_frame_idx.h5"), batch),
+            vec![344, 1392, 2388, 3504],
+            "batches of {batch}"
+        );
+    }
+    // Frame 2's index is 300 events past its time: frames 0 and 1 follow the indices, then the
+    // timestamps (the first event at or after 70 ms is row 2388 − 0, the run's start).
+    let bad = events_before_frames(&data.join("e2pd_frame_idx_bad.h5"), 1 << 16);
+    assert_eq!(bad[..2], [344, 1392]);
+    assert_eq!(bad[2], 2388, "frame 2 by its time");
+    assert_eq!(bad[3], 3464, "frame 3 by its time: the first event of its run");
+    // Time order holds for both (a frame at T after every event before T, before every event after T,
+    // and among those at T where the index says).
+    for f in ["e2pd_frame_idx.h5", "e2pd_frame_idx_bad.h5"] {
+        let mut r = polfuse_io::open(data.join(f), &ReaderOptions::default()).unwrap();
+        let items = read_all(r.as_mut()).unwrap();
+        common::assert_time_ordered_with_ties(&items);
+    }
+}

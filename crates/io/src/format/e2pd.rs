@@ -1,7 +1,11 @@
 //! E2PD / PDAVIS HDF5 (`e2p/train/my_merge_h5.py` layout), reader and writer. See `formats.md`.
 //!
 //! Root datasets: `/events` u32 N×4 [t_µs, x, y, p∈{0,1}] (top-left rows), `/frame` u8 F×H×W raw mosaic,
-//! `/frame_ts` u32 F, `/frame_idx` u64 F (first event with t ≥ frame_ts), and the optional ground truth
+//! `/frame_ts` u32 F, `/frame_idx` u64 F (the events before each frame: polfuse writes the first event
+//! with t ≥ frame_ts; upstream's binary search may land anywhere in a run of events at the frame's
+//! time, and the reader follows the stored indices while they agree with the timestamps, so that
+//! between-frames windows are upstream's; without them, or from the first disagreement on, with a
+//! warning, frames come before the events at their time), and the optional ground truth
 //! `/intensity`, `/aolp`, `/dolp` u8 F×H/2×W/2 in the E2PD encodings; attribute `sensor_resolution` =
 //! (W, H). polfuse adds two optional items that other readers ignore: the attribute `t0_us` (added to
 //! every timestamp, so absolute times survive the u32 columns) and `/frame_exposure_us` u32 F.
@@ -32,6 +36,8 @@ pub struct E2pdReader {
     pending: EventBatch,
     frames: Option<Dataset>,
     frame_ts: Vec<i64>,
+    /// The stored `/frame_idx` while it is followed (see [`E2pdReader::merge_by_index`]).
+    frame_idx: Option<Vec<u64>>,
     exposure_us: Vec<i64>,
     next_frame: usize,
     truth: Option<[Dataset; 3]>,
@@ -133,6 +139,23 @@ impl E2pdReader {
                 (Some(ds), ts, exp)
             }
         };
+        // Upstream splits windows at the stored indices; they are followed where they are usable.
+        let frame_idx = match file.dataset("frame_idx") {
+            Ok(ds) if frames.is_some() => {
+                let idx = ds.read_u64().ok();
+                let usable = idx.as_ref().is_some_and(|v| {
+                    v.len() == frame_ts.len() && v.windows(2).all(|w| w[0] <= w[1]) && v.iter().all(|&i| i <= n_events)
+                });
+                if !usable {
+                    tracing::warn!(
+                        path = %path.display(),
+                        "/frame_idx is not one index per frame, rising, within the events: windows follow the timestamps"
+                    );
+                }
+                idx.filter(|_| usable)
+            }
+            _ => None,
+        };
         let truth = match (file.dataset("intensity"), file.dataset("aolp"), file.dataset("dolp")) {
             (Ok(i), Ok(a), Ok(d)) if frames.is_some() => {
                 let (mw, mh) = geometry.macro_size();
@@ -169,6 +192,7 @@ impl E2pdReader {
             pending: EventBatch::new(),
             frames,
             frame_ts,
+            frame_idx,
             exposure_us,
             next_frame: 0,
             truth,
@@ -259,6 +283,47 @@ impl E2pdReader {
         })
     }
 
+    /// The next step by the stored `/frame_idx`: frame k comes after exactly the events of rows below
+    /// its index, as upstream splits its windows, even inside a run of events at the frame's time. The
+    /// indices are followed while they agree with the timestamps (the events before a frame no later
+    /// than it, those after no earlier); at the first disagreement, or after a failure, the reader
+    /// warns once and orders by time from there on (None: decide by time).
+    fn merge_by_index(&mut self) -> Option<MergeStep> {
+        let idx = self.frame_idx.as_ref()?;
+        if self.error.is_some() {
+            return None;
+        }
+        let Some((&at, &t)) = idx.get(self.next_frame).zip(self.frame_ts.get(self.next_frame)) else {
+            // No frame left: the rest are events.
+            return (!self.pending.is_empty()).then(|| {
+                let n = self.pending.len().min(self.max_batch);
+                MergeStep::Events(self.pending.split_first(n))
+            });
+        };
+        let row0 = self.next_row - self.pending.len() as u64;
+        let before = at.saturating_sub(row0).min(self.pending.len() as u64) as usize;
+        let agrees = if before > 0 {
+            self.pending.t[before - 1] <= t
+        } else {
+            // At the frame's row: the events after it may not be earlier than the frame.
+            self.pending.first_t().is_none_or(|e| e >= t) && (row0 == at || self.next_row >= self.n_events)
+        };
+        if !agrees {
+            tracing::warn!(
+                path = %self.info.path.display(),
+                frame = self.next_frame,
+                "/frame_idx disagrees with the timestamps here: windows follow the timestamps from this frame on"
+            );
+            self.frame_idx = None;
+            return None;
+        }
+        Some(if before > 0 {
+            MergeStep::Events(self.pending.split_first(before.min(self.max_batch)))
+        } else {
+            MergeStep::Frame
+        })
+    }
+
     fn read_truth(&self, k: usize) -> Result<Truth> {
         let path = &self.info.path;
         let [i, a, d] = self.truth.as_ref().expect("truth exists");
@@ -327,13 +392,17 @@ impl RecordingReader for E2pdReader {
             }
         }
         let next = self.frame_ts.get(self.next_frame).copied();
-        match merge_next(
-            &mut self.pending,
-            next,
-            self.error.is_some(),
-            self.last_t,
-            self.max_batch,
-        ) {
+        let step = match self.merge_by_index() {
+            Some(step) => step,
+            None => merge_next(
+                &mut self.pending,
+                next,
+                self.error.is_some(),
+                self.last_t,
+                self.max_batch,
+            ),
+        };
+        match step {
             MergeStep::Events(b) => return Ok(Some(Item::Events(b))),
             MergeStep::Frame => {
                 let k = self.next_frame;

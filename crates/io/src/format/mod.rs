@@ -124,7 +124,8 @@ impl ReaderOptions {
 ///
 /// The order every reader guarantees, whatever order the file stores its streams in: events come in
 /// non-decreasing time, and a frame or truth sample at time T (frames at mid-exposure) comes after
-/// every event before T and before every event at or after T. AEDAT 4 files with a complete packet
+/// every event before T and before every event after T; events at exactly T come after it, except in
+/// E2PD files whose `/frame_idx` places the frame inside such a run (upstream's windows). AEDAT 4 files with a complete packet
 /// table are read in the table's time order, with one packet of each stream in memory; readers of
 /// separately sorted sources (E2PD and event_cnn_minimal HDF5, RPG text) merge them; AEDAT 2.0, 3.1 and
 /// AEDAT 4 without a usable table hold events back for up to [`ReaderOptions::max_frame_lag_us`]. A
