@@ -1,7 +1,44 @@
 //! A small pickle virtual machine for torch checkpoints (protocols 2–4). Tensors come out as records
 //! (`_rebuild_tensor_v2`), storages as persistent-id references, `OrderedDict` as a dict, and every other
-//! class (ConfigParser, PosixPath, ...) as an inert placeholder; nothing is ever executed. Errors give the
-//! byte offset inside the pickle.
+//! class (ConfigParser, PosixPath, ...) as an inert placeholder; nothing is ever executed or imported.
+//! Errors give the byte offset inside the pickle.
+//!
+//! Accepted opcodes: PROTO, FRAME, STOP; MARK, the empty containers, TUPLE/TUPLE1-3, LIST, DICT,
+//! SETITEM(S), APPEND(S); the string, bytes and number opcodes, NONE, NEWTRUE/NEWFALSE; GLOBAL and
+//! STACK_GLOBAL (a name only, nothing is imported); REDUCE and NEWOBJ (as above); BUILD (the state is
+//! dropped); BINPERSID (torch storages); the memo opcodes, POP and DUP. Everything else (INST, OBJ,
+//! EXT1-4, PERSID, the set and frozenset opcodes, ...) is refused by name and offset. A call into a
+//! module that can run code or reach the system (`os.system`, `builtins.eval`, `subprocess.Popen`,
+//! ...) is refused too, although it would not run: a checkpoint that asks for one is not a checkpoint.
+
+/// Modules whose callables run code, import, or reach files, processes or the network.
+fn runs_code(module: &str) -> bool {
+    const MODULES: [&str; 21] = [
+        "os",
+        "posix",
+        "nt",
+        "subprocess",
+        "sys",
+        "builtins",
+        "__builtin__",
+        "shutil",
+        "socket",
+        "importlib",
+        "runpy",
+        "pickle",
+        "_pickle",
+        "marshal",
+        "pty",
+        "commands",
+        "webbrowser",
+        "ctypes",
+        "code",
+        "multiprocessing",
+        "signal",
+    ];
+    let root = module.split('.').next().unwrap_or(module);
+    MODULES.contains(&root)
+}
 
 /// A decoded pickle value.
 #[derive(Debug, Clone, PartialEq)]
@@ -257,6 +294,15 @@ pub fn load(data: &[u8], mut pos: usize) -> Result<(Value, usize), (u64, String)
                         }
                     }
                     (Value::Global(m, n), _) if m == "collections" && n == "OrderedDict" => Value::Dict(Vec::new()),
+                    (Value::Global(m, n), _) if runs_code(m) => {
+                        return fail(
+                            at,
+                            &format!(
+                                "a checkpoint's classes and tensors, not a call of {m}.{n} (a module that \
+                                 runs code or reaches the system; refused, nothing was run)"
+                            ),
+                        )
+                    }
                     (Value::Global(m, n), _) => Value::Object(m.clone(), n.clone()),
                     _ => Value::Object(String::new(), String::new()),
                 };
@@ -327,5 +373,53 @@ pub fn load(data: &[u8], mut pos: usize) -> Result<(Value, usize), (u64, String)
             }
             other => return fail(at, &format!("a supported pickle opcode, found {other:#04x}")),
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The classic payload: `os.system('touch …')` by GLOBAL and REDUCE (protocol 0 text), and the
+    /// same by STACK_GLOBAL (protocol 4), and `builtins.eval`: each refused with its name and offset,
+    /// and nothing run.
+    #[test]
+    fn a_malicious_pickle_is_refused_and_runs_nothing() {
+        let marker = std::env::temp_dir().join(format!("polfuse-pwned-{}", std::process::id()));
+        let cmd = format!("touch {}", marker.display());
+        let short = |s: &str| [&[0x8c, s.len() as u8][..], s.as_bytes()].concat();
+        // GLOBAL and REDUCE on a tuple of one string.
+        let global = [&b"cos\nsystem\n("[..], &short(&cmd), b"tR."].concat();
+        // The same by STACK_GLOBAL, protocol 4.
+        let stack = [
+            &[0x80, 4][..],
+            &short("os"),
+            &short("system"),
+            &[0x93],
+            &short(&cmd),
+            b"\x85R.",
+        ]
+        .concat();
+        let eval = [&b"cbuiltins\neval\n("[..], &short("1+1"), b"tR."].concat();
+        // Protocol 0's STRING opcode is not among those read at all.
+        let text = format!("cos\nsystem\n(S'{cmd}'\ntR.").into_bytes();
+        for (bytes, says) in [
+            (global, "call of os.system"),
+            (stack, "call of os.system"),
+            (eval, "call of builtins.eval"),
+            (text, "found 0x53"),
+        ] {
+            let (offset, msg) = load(&bytes, 0).unwrap_err();
+            assert!(msg.contains(says), "{msg}");
+            assert!(offset > 0 && (offset as usize) < bytes.len(), "offset {offset}");
+        }
+        assert!(!marker.exists(), "the payload ran");
+    }
+
+    #[test]
+    fn ordinary_classes_stay_inert_placeholders() {
+        let bytes = b"cconfigparser\nConfigParser\n)R.";
+        let (v, _) = load(bytes, 0).unwrap();
+        assert_eq!(v, Value::Object("configparser".into(), "ConfigParser".into()));
     }
 }
