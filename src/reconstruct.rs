@@ -67,7 +67,7 @@ impl Reconstructor {
                 let v = events_to_voxel(events, 5, h, w)?;
                 let out = net.step(&Tensor::from_vec(5, h, w, v.data), state, None)?;
                 Ok(Reconstruction {
-                    image: out.to_polarization(),
+                    image: out.to_polarization_with(net.aolp_output),
                     tiles: state.last_active(),
                 })
             }

@@ -65,6 +65,8 @@ pub struct NetworkSettings {
     pub tolerance: f32,
     pub input_tolerance: f32,
     pub halo: usize,
+    /// `clip` or `wrap` (`--aolp-output`).
+    pub aolp_output: &'static str,
 }
 
 impl From<&E2pArgs> for NetworkSettings {
@@ -77,6 +79,7 @@ impl From<&E2pArgs> for NetworkSettings {
             tolerance: a.tolerance,
             input_tolerance: a.input_tolerance,
             halo: a.halo,
+            aolp_output: a.aolp_output.name(),
         }
     }
 }

@@ -5,7 +5,7 @@ use crate::reconstruct::SHIPPED_E2P;
 use anyhow::Context;
 use clap::Args;
 use polfuse_e2p::checkpoint::{load, load_bytes, StateDict};
-use polfuse_e2p::nets::e2p::{E2p, Sparsity};
+use polfuse_e2p::nets::e2p::{AolpOutput, E2p, Sparsity};
 use polfuse_e2p::nets::firenet::PolarizationFireNet;
 use std::path::{Path, PathBuf};
 
@@ -24,6 +24,26 @@ pub struct E2pArgs {
     /// Sparse E2P: computed tiles are grown by this many 16x16 tiles.
     #[arg(long, default_value_t = 1)]
     pub halo: usize,
+    /// E2P's AoLP output: clip (to [0, 1] first, as upstream post-processes it) or wrap (modulo the
+    /// angle's period).
+    #[arg(long, value_enum, default_value = "clip")]
+    pub aolp_output: AolpOutputArg,
+}
+
+/// `--aolp-output`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+pub enum AolpOutputArg {
+    Clip,
+    Wrap,
+}
+
+impl AolpOutputArg {
+    pub fn name(self) -> &'static str {
+        match self {
+            AolpOutputArg::Clip => "clip",
+            AolpOutputArg::Wrap => "wrap",
+        }
+    }
 }
 
 impl E2pArgs {
@@ -46,6 +66,10 @@ impl E2pArgs {
             tolerance: self.tolerance,
             input_tolerance: self.input_tolerance,
             halo: self.halo,
+        };
+        e.aolp_output = match self.aolp_output {
+            AolpOutputArg::Clip => AolpOutput::Clip,
+            AolpOutputArg::Wrap => AolpOutput::Wrap,
         };
         Ok(e)
     }

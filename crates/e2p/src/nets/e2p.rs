@@ -270,6 +270,16 @@ impl Default for Sparsity {
 }
 
 /// The E2P network.
+/// How E2P's AoLP output a (an encoding of AoLP/π + ½) becomes an angle.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub enum AolpOutput {
+    /// Clipped to [0, 1] first, as upstream's `torch2cv2` does before every published figure.
+    #[default]
+    Clip,
+    /// Taken modulo 1, as the angle's period says (a value just past 1 is an angle just past −90°).
+    Wrap,
+}
+
 pub struct E2p {
     branches: [Branch; 3],
     /// The heads' patterns as one convolution, per input size parity (`stacked_heads`).
@@ -280,6 +290,8 @@ pub struct E2p {
     pub sin_cos: bool,
     /// Dense by default.
     pub sparsity: Sparsity,
+    /// The AoLP post-processing of [`E2pOutput::to_polarization`] callers should apply.
+    pub aolp_output: AolpOutput,
 }
 
 impl E2p {
@@ -305,6 +317,7 @@ impl E2p {
             fusion2: FusionWeight::new(sd, "fusion_weight2")?,
             sin_cos,
             sparsity: Sparsity::default(),
+            aolp_output: AolpOutput::default(),
         })
     }
 
@@ -480,11 +493,20 @@ impl E2pOutput {
         }
     }
 
+    /// [`E2pOutput::to_polarization_with`] the upstream post-processing, [`AolpOutput::Clip`].
+    pub fn to_polarization(&self) -> polfuse_io::PolarizationImage {
+        self.to_polarization_with(AolpOutput::Clip)
+    }
+
     /// Physical units on the macro-pixel grid: intensity = i clamped at 0 (the raw output is
     /// unbounded; a negative intensity is not physical), AoLP = π·(a − ½) radians folded into
-    /// (−π/2, π/2], DoLP = d clamped to [0, 1]; non-finite values become 0.
-    pub fn to_polarization(&self) -> polfuse_io::PolarizationImage {
-        let a = self.aolp_unit();
+    /// (−π/2, π/2] with the raw a clipped to [0, 1] or wrapped (`aolp`), DoLP = d clamped to [0, 1];
+    /// non-finite values become 0.
+    pub fn to_polarization_with(&self, aolp: AolpOutput) -> polfuse_io::PolarizationImage {
+        let mut a = self.aolp_unit();
+        if aolp == AolpOutput::Clip {
+            a.data.iter_mut().for_each(|v| *v = v.clamp(0.0, 1.0));
+        }
         let (w, h) = (self.i.w, self.i.h);
         let mut img = polfuse_io::PolarizationImage::zeros(w, h);
         let finite = |v: f32| if v.is_finite() { v } else { 0.0 };
@@ -503,6 +525,27 @@ impl E2pOutput {
 mod tests {
     use super::*;
     use crate::checkpoint::Tensor as Named;
+
+    #[test]
+    fn aolp_outputs_are_clipped_as_upstream_or_wrapped() {
+        let t = |v: Vec<f32>| Tensor::from_vec(1, 1, v.len(), v);
+        let out = E2pOutput {
+            i: t(vec![0.5; 4]),
+            a: t(vec![-0.1, 0.25, 1.2, f32::NAN]),
+            d: t(vec![0.5; 4]),
+        };
+        let pi = std::f32::consts::PI;
+        let clip = out.to_polarization().aolp;
+        let wrap = out.to_polarization_with(AolpOutput::Wrap).aolp;
+        // Clipped: −0.1 → 0 → −90°, folded to +90°; 1.2 → 1 → +90°.
+        let want_clip = [pi / 2.0, -pi / 4.0, pi / 2.0, -pi / 2.0 + pi];
+        // Wrapped: −0.1 → 0.9 → +72°; 1.2 → 0.2 → −54°. NaN counts as 0 → −90° → +90°.
+        let want_wrap = [0.4 * pi, -pi / 4.0, -0.3 * pi, pi / 2.0];
+        for k in 0..4 {
+            assert!((clip[k] - want_clip[k]).abs() < 1e-5, "clip {k}: {}", clip[k]);
+            assert!((wrap[k] - want_wrap[k]).abs() < 1e-5, "wrap {k}: {}", wrap[k]);
+        }
+    }
 
     fn random_head(seed: u64) -> Rppp {
         let mut r = polfuse_io::testing::XorShift::new(seed);
