@@ -174,3 +174,39 @@ fn a_recording_that_turns_bad_midway_keeps_the_windows_before_it() {
     let (n, _) = check(&out);
     assert!(n > 0, "the windows before the damage are kept");
 }
+
+/// Between-frames windows: one per frame (the events before it), plus the events after the last frame
+/// unless `--no-trailing-window`, which gives upstream's count.
+#[test]
+fn the_trailing_window_can_be_left_out() {
+    let dir = tempfile::tempdir().unwrap();
+    let h5 = dir.path().join("s.h5");
+    let o = std::process::Command::new(env!("CARGO_BIN_EXE_polfuse"))
+        .args(["simulate", "--scene", "static", "--seconds", "0.25", "--out"])
+        .arg(&h5)
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let windows = |extra: &[&str], out: &str| {
+        let out = dir.path().join(out);
+        let o = std::process::Command::new(env!("CARGO_BIN_EXE_polfuse"))
+            .arg("reconstruct")
+            .arg(&h5)
+            .args(["--window", "between-frames", "-o"])
+            .arg(&out)
+            .args(extra)
+            .output()
+            .unwrap();
+        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+        let csv = std::fs::read_to_string(out.join("windows.csv")).unwrap();
+        let settings = std::fs::read_to_string(out.join("settings.json")).unwrap();
+        (csv.lines().count() - 1, settings)
+    };
+    // Frames at 20, 60, ..., 220 ms: 6.
+    let (with, s) = windows(&[], "a");
+    assert_eq!(with, 7);
+    assert!(s.contains("\"trailing_window\": true"), "{s}");
+    let (without, s) = windows(&["--no-trailing-window"], "b");
+    assert_eq!(without, 6);
+    assert!(s.contains("\"trailing_window\": false"), "{s}");
+}

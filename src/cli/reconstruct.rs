@@ -37,6 +37,10 @@ pub struct ReconstructArgs {
     /// Windows: <N>ms, <N>us, <N>ev or between-frames.
     #[arg(long, default_value = "50ms", allow_hyphen_values = true)]
     pub window: WindowSpec,
+    /// With between-frames windows: leave out the last window, the events after the last frame (which
+    /// no frame closes), so that the windows are upstream's, one per frame.
+    #[arg(long)]
+    pub no_trailing_window: bool,
     #[command(flatten)]
     pub e2p: E2pArgs,
     /// Start a new sequence (reset the recurrent state) every this many windows; 0 = never.
@@ -91,6 +95,7 @@ pub fn run(args: &ReconstructArgs) -> anyhow::Result<()> {
         serde_json::json!({
             "method": format!("{:?}", args.method).to_lowercase(),
             "window": args.window.to_string(),
+            "trailing_window": !args.no_trailing_window,
             "reset_every": args.reset_every,
             "seconds": args.seconds,
             "network": crate::settings::NetworkSettings::from(&args.e2p),
@@ -105,6 +110,7 @@ pub fn run(args: &ReconstructArgs) -> anyhow::Result<()> {
         (
             args.method,
             args.window,
+            args.no_trailing_window,
             &args.e2p,
             args.reset_every,
             args.seconds,
@@ -161,6 +167,10 @@ pub fn run(args: &ReconstructArgs) -> anyhow::Result<()> {
         };
         let end = *t_end.get_or_insert_with(|| args.seconds.map_or(i64::MAX, |s| w.t_start + (s * 1e6) as i64));
         if w.t_start >= end {
+            break;
+        }
+        // The trailing window is the only between-frames window that no frame closes.
+        if args.no_trailing_window && args.window == WindowSpec::BetweenFrames && w.frames.is_empty() {
             break;
         }
         if args.reset_every > 0 && n > 0 && n % args.reset_every == 0 {
