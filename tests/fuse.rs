@@ -502,3 +502,108 @@ fn readouts_at_the_frames_predict_each_frame_and_resume() {
         );
     }
 }
+
+/// `--at FILE` reads out at the listed times that the recording reaches, each before anything at its
+/// time (at a frame's time the filter has not yet taken it, as with `--every frames`), and resumes to
+/// the same bytes.
+#[test]
+fn readouts_at_listed_times() {
+    let dir = tempfile::tempdir().unwrap();
+    let h5 = dir.path().join("slow.h5");
+    let o = polfuse()
+        .args([
+            "simulate",
+            "--scene",
+            "slow-pan",
+            "--seconds",
+            "0.3",
+            "--seed",
+            "4",
+            "--out",
+        ])
+        .arg(&h5)
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let times = dir.path().join("times.csv");
+    std::fs::write(
+        &times,
+        "t_us,label\n# frames at 20, 60, 100 ms\n30000,a\n60000,b\n75000,c\n100000,d\n900000,e\n",
+    )
+    .unwrap();
+    let h5s = h5.to_str().unwrap();
+    let at = [
+        "fuse",
+        h5s,
+        "--at",
+        times.to_str().unwrap(),
+        "--method",
+        "frames,cf",
+        "--checkpoint-every",
+        "1",
+    ];
+    let (whole, cut, frames) = (
+        dir.path().join("whole"),
+        dir.path().join("cut"),
+        dir.path().join("frames"),
+    );
+    run_ok(&at, &whole);
+    let csv = std::fs::read_to_string(whole.join("readouts.csv")).unwrap();
+    let t: Vec<&str> = csv.lines().skip(1).map(|l| l.split(',').nth(1).unwrap()).collect();
+    assert_eq!(
+        t,
+        ["30000", "60000", "75000", "100000"],
+        "the time past the end is not read out"
+    );
+    run_ok(
+        &[
+            "fuse",
+            h5s,
+            "--every",
+            "frames",
+            "--method",
+            "frames,cf",
+            "--seconds",
+            "0.07",
+        ],
+        &frames,
+    );
+    let (_, cf_at, _, _) = method(&whole.join("cf"));
+    let (_, cf_frames, _, _) = method(&frames.join("cf"));
+    let plane = 173 * 130;
+    assert_eq!(
+        cf_at[plane..2 * plane],
+        cf_frames[..plane],
+        "at 60 ms, before frame 1, as --every frames"
+    );
+    let o = polfuse()
+        .args(at)
+        .args(["--abort-after", "3", "--out"])
+        .arg(&cut)
+        .output()
+        .unwrap();
+    assert!(!o.status.success());
+    let o = polfuse()
+        .args(at)
+        .args(["--resume", "--out"])
+        .arg(&cut)
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    for f in ["frames/aolp.npy", "cf/dolp.npy", "readouts.csv"] {
+        assert_eq!(
+            std::fs::read(whole.join(f)).unwrap(),
+            std::fs::read(cut.join(f)).unwrap(),
+            "{f}"
+        );
+    }
+    std::fs::write(&times, "30000\n20000\n").unwrap();
+    let o = polfuse()
+        .args(at)
+        .arg("--out")
+        .arg(dir.path().join("bad"))
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(!o.status.success() && err.contains("must increase"), "{err}");
+}

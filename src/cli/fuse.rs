@@ -35,6 +35,10 @@ pub struct FuseArgs {
     /// readout on the events since the last.
     #[arg(long, default_value = "50ms", allow_hyphen_values = true)]
     pub every: WindowSpec,
+    /// Read out at the times in this file instead (µs, one per line, increasing; the first field of a
+    /// CSV line; `#` comments and a header line are skipped), each before anything at its time.
+    #[arg(long, value_name = "FILE")]
+    pub at: Option<PathBuf>,
     /// Stop after this many seconds of recording.
     #[arg(long, allow_negative_numbers = true, value_parser = super::values::positive)]
     pub seconds: Option<f64>,
@@ -75,7 +79,7 @@ pub struct Setup {
 /// Opens the recording and builds the fuser that `args` ask for (thresholds calibrated on a first pass
 /// with `--thresholds auto`).
 pub fn setup(args: &FuseArgs) -> anyhow::Result<Setup> {
-    let readouts = Readouts::from_spec(args.every)?;
+    let readouts = readouts(args)?;
     let reader = args.reader.open(args.file.as_deref())?;
     let info = reader.info().clone();
     let cf = args
@@ -97,6 +101,40 @@ pub fn setup(args: &FuseArgs) -> anyhow::Result<Setup> {
         filter_settings,
         noise_filter_us,
     })
+}
+
+/// When `args` ask to read out: `--at FILE`, else `--every`.
+fn readouts(args: &FuseArgs) -> anyhow::Result<Readouts> {
+    let Some(p) = &args.at else {
+        return Readouts::from_spec(args.every);
+    };
+    let text = std::fs::read_to_string(p).with_context(|| format!("cannot read {}", p.display()))?;
+    let mut times = Vec::new();
+    for (k, line) in text.lines().enumerate() {
+        let field = line.split([',', ' ', '\t']).find(|f| !f.is_empty()).unwrap_or("");
+        if field.is_empty() || field.starts_with('#') {
+            continue;
+        }
+        match field.parse::<i64>() {
+            Ok(t) => times.push(t),
+            Err(_) if times.is_empty() && k == 0 => {} // a header
+            Err(_) => anyhow::bail!(
+                "{} line {}: expected a time in µs (an integer), found '{field}'",
+                p.display(),
+                k + 1
+            ),
+        }
+    }
+    anyhow::ensure!(!times.is_empty(), "{}: no readout time in it", p.display());
+    if let Some(k) = (1..times.len()).find(|&k| times[k] <= times[k - 1]) {
+        anyhow::bail!(
+            "{}: readout times must increase: {} after {}",
+            p.display(),
+            times[k],
+            times[k - 1]
+        );
+    }
+    Ok(Readouts::At(times.into()))
 }
 
 /// The fuser that `args` ask for on a sensor of `geometry` and `mosaic`, with the filter settings `cf`;
@@ -131,7 +169,7 @@ pub fn build_fuser(
 /// Runs `polfuse fuse`.
 pub fn run(args: &FuseArgs) -> anyhow::Result<()> {
     // Refused before the output folder is touched.
-    Readouts::from_spec(args.every)?;
+    readouts(args)?;
     let outputs = super::out_dir::Outputs::fuse();
     outputs.prepare(&args.out, args.checkpoint.resume, args.checkpoint.overwrite)?;
     let Setup {
@@ -153,7 +191,7 @@ pub fn run(args: &FuseArgs) -> anyhow::Result<()> {
         &info.path,
         (
             &methods,
-            readouts,
+            &readouts,
             args.seconds,
             &args.arbiter,
             &args.filter,
@@ -181,13 +219,14 @@ pub fn run(args: &FuseArgs) -> anyhow::Result<()> {
         &info,
         serde_json::json!({
             "methods": methods.iter().map(|m| m.name()).collect::<Vec<_>>(),
-            "every_us": match readouts {
-                Readouts::Every(us) => Some(us),
-                Readouts::AtFrames => None,
+            "every_us": match &readouts {
+                Readouts::Every(us) => Some(*us),
+                _ => None,
             },
-            "readouts": match readouts {
-                Readouts::Every(_) => "grid",
-                Readouts::AtFrames => "at every frame, before it is taken",
+            "readouts": match &readouts {
+                Readouts::Every(_) => "grid".to_string(),
+                Readouts::AtFrames => "at every frame, before it is taken".to_string(),
+                Readouts::At(t) => format!("at the {} times of {}", t.len(), args.at.as_ref().expect("--at").display()),
             },
             "seconds": args.seconds,
             "noise_filter_us": noise_filter_us,
@@ -229,9 +268,10 @@ pub fn run(args: &FuseArgs) -> anyhow::Result<()> {
     let mut written = resume.map_or(0, |g| g.written);
     let span = super::progress::span(&args.reader, args.file.as_deref());
     let t0 = span.map(|s| s.0);
-    let steps = match readouts {
-        Readouts::Every(us) => super::progress::steps(span, args.seconds, us),
+    let steps = match &readouts {
+        Readouts::Every(us) => super::progress::steps(span, args.seconds, *us),
         Readouts::AtFrames => None,
+        Readouts::At(t) => Some(t.len() as u64),
     };
     let bar = super::progress::bar(steps);
     let started = Instant::now();
@@ -239,7 +279,7 @@ pub fn run(args: &FuseArgs) -> anyhow::Result<()> {
     let run = crate::fuse::run(
         &mut rec,
         &mut fuser,
-        readouts,
+        readouts.clone(),
         args.seconds,
         resume,
         |r, fuser, state| {
@@ -311,9 +351,10 @@ pub fn run(args: &FuseArgs) -> anyhow::Result<()> {
     println!(
         "{}: {written} readouts {} -> {} ({}; {mw}x{mh}); {:.1} ms per readout",
         info.path.display(),
-        match readouts {
-            Readouts::Every(us) => format!("every {:.1} ms", us as f64 / 1e3),
+        match &readouts {
+            Readouts::Every(us) => format!("every {:.1} ms", *us as f64 / 1e3),
             Readouts::AtFrames => "at the frames".to_string(),
+            Readouts::At(_) => "at the given times".to_string(),
         },
         args.out.display(),
         methods.iter().map(|m| m.name()).collect::<Vec<_>>().join(", "),

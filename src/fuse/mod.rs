@@ -32,18 +32,22 @@ pub const NO_MOSAIC: &str = "the mosaic is 'none' (a plain DAVIS, or --mosaic no
      alone: `polfuse eval` and `polfuse calibrate` take --mosaic none)";
 
 pub mod at_frames;
+pub mod at_times;
 pub mod grid;
 
 pub use at_frames::run_at_frames;
+pub use at_times::run_at_times;
 pub use grid::{run_grid, GridState};
 
 /// When a run over a recording reads the methods out.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[derive(Debug, Clone, PartialEq, Eq)]
 pub enum Readouts {
     /// On a regular grid of this many µs from the first item ([`run_grid`]).
     Every(i64),
     /// At every frame's timestamp, before the frame is taken ([`run_at_frames`]).
     AtFrames,
+    /// At these times, µs, increasing ([`run_at_times`]).
+    At(std::sync::Arc<[i64]>),
 }
 
 impl Readouts {
@@ -72,6 +76,7 @@ pub fn run(
     match readouts {
         Readouts::Every(us) => run_grid(rec, fuser, us, seconds, resume, on),
         Readouts::AtFrames => run_at_frames(rec, fuser, seconds, resume, on),
+        Readouts::At(times) => run_at_times(rec, fuser, &times, seconds, resume, on),
     }
 }
 

@@ -95,20 +95,27 @@ fn fuse(
             let mut times = Vec::new();
             let mut rec = Recording::new(s.reader);
             let plane = (s.info.geometry.width as usize / 2) * (s.info.geometry.height as usize / 2);
-            polfuse::fuse::run(&mut rec, &mut s.fuser, s.readouts, a.seconds, None, |r, _, _| {
-                times.push(r.t_us);
-                for ((_, img), out) in r.images.iter().zip(images.iter_mut()) {
-                    out[0].extend_from_slice(&img.intensity);
-                    out[1].extend_from_slice(&img.aolp);
-                    out[2].extend_from_slice(&img.dolp);
-                }
-                if let Some(w) = &r.candidate_weights {
-                    for (out, p) in weights.iter_mut().zip(w.chunks_exact(plane)) {
-                        out.extend_from_slice(p);
+            polfuse::fuse::run(
+                &mut rec,
+                &mut s.fuser,
+                s.readouts.clone(),
+                a.seconds,
+                None,
+                |r, _, _| {
+                    times.push(r.t_us);
+                    for ((_, img), out) in r.images.iter().zip(images.iter_mut()) {
+                        out[0].extend_from_slice(&img.intensity);
+                        out[1].extend_from_slice(&img.aolp);
+                        out[2].extend_from_slice(&img.dolp);
                     }
-                }
-                Ok(())
-            })?;
+                    if let Some(w) = &r.candidate_weights {
+                        for (out, p) in weights.iter_mut().zip(w.chunks_exact(plane)) {
+                            out.extend_from_slice(p);
+                        }
+                    }
+                    Ok(())
+                },
+            )?;
             anyhow::ensure!(!times.is_empty(), "{}: no readout", s.info.path.display());
             let names: Vec<&'static str> = s.methods.iter().map(|m| m.name()).collect();
             let cands: Vec<&'static str> = s.fuser.arbiter_candidates().iter().map(|c| c.name()).collect();
