@@ -80,8 +80,15 @@ fn truth_of_recording(args: &EvalArgs) -> anyhow::Result<()> {
         None
     };
     let name = reader.info().path.display().to_string();
-    let bar = super::spinner(format!("scoring {name} at its truth samples"));
-    let r = crate::eval::truth::run_recording(reader, &filter, network)?;
+    // A bar over the span the file's index states, else a spinner.
+    let span = reader.indexed_span();
+    let bar = super::progress::bar(span.map(|(a, b)| (b - a).max(1) as u64));
+    bar.set_message(format!("µs of {name} scored at its truth samples"));
+    let progress = {
+        let bar = bar.clone();
+        Box::new(move |t: i64| bar.set_position(span.map_or(0, |(a, _)| (t - a).max(0) as u64)))
+    };
+    let r = crate::eval::truth::run_recording(reader, &filter, network, Some(progress))?;
     bar.finish_and_clear();
     if args.json {
         println!("{}", serde_json::to_string_pretty(&r)?);
@@ -170,14 +177,21 @@ pub fn run(args: &EvalArgs) -> anyhow::Result<()> {
         } else {
             None
         };
-        let bar = super::spinner(format!("simulating and scoring {}", args.scene));
+        let total = (args.seconds * 1e6).round() as u64;
+        let bar = super::progress::bar(Some(total.max(1)));
+        bar.set_message(format!("µs of {} simulated and scored", args.scene));
+        let progress = {
+            let bar = bar.clone();
+            Box::new(move |t: i64| bar.set_position(t.max(0) as u64))
+        };
         let at = if args.at_frames {
             ScoreAt::Samples
         } else {
             ScoreAt::Grid((args.truth_every_ms * 1000.0).round() as i64)
         };
         let p = polfuse_sim::preset(&args.scene, args.seed, polfuse_io::SensorGeometry::DAVIS346)?;
-        let mut r = crate::eval::truth::run_preset_at(p, args.seconds, args.seed, &filter, at, network)?;
+        let mut r =
+            crate::eval::truth::run_preset_with(p, args.seconds, args.seed, &filter, at, network, Some(progress))?;
         bar.finish_and_clear();
         r.calibration = calibration;
         if args.json {

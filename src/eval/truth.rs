@@ -144,7 +144,12 @@ struct Scorer {
     /// sample falls at its time.
     held: Option<polfuse_io::Frame>,
     span: Option<(i64, i64)>,
+    /// Told the time of every item (for a progress bar).
+    progress: Option<Progress>,
 }
+
+/// A callback told the time (µs) of every item scored, for a progress bar.
+pub type Progress = Box<dyn FnMut(i64)>;
 
 impl Scorer {
     fn item(&mut self, item: Item) -> anyhow::Result<()> {
@@ -155,6 +160,9 @@ impl Scorer {
         if let (Some(t0), Some(t1)) = (item.first_t(), last) {
             let (a, b) = self.span.get_or_insert((t0, t1));
             (*a, *b) = ((*a).min(t0), (*b).max(t1));
+            if let Some(p) = &mut self.progress {
+                p(t1);
+            }
         }
         match item {
             Item::Events(b) => {
@@ -318,6 +326,7 @@ fn scorer(
         events: 0,
         held: None,
         span: None,
+        progress: None,
     };
     Ok((s, methods))
 }
@@ -344,6 +353,19 @@ pub fn run_preset_at(
     at: ScoreAt,
     network: Option<NetworkSetup>,
 ) -> anyhow::Result<TruthResult> {
+    run_preset_with(p, seconds, seed, filter, at, network, None)
+}
+
+/// [`run_preset_at`] with a [`Progress`] callback.
+pub fn run_preset_with(
+    p: Preset,
+    seconds: f64,
+    seed: u64,
+    filter: &CfConfig,
+    at: ScoreAt,
+    network: Option<NetworkSetup>,
+    progress: Option<Progress>,
+) -> anyhow::Result<TruthResult> {
     let g = polfuse_io::SensorGeometry::DAVIS346;
     let scene = p.name.clone();
     let cfg = SimConfig {
@@ -355,6 +377,7 @@ pub fn run_preset_at(
     };
     let mut sim = Simulator::new(p.scene.as_ref(), cfg)?;
     let (mut sc, methods) = scorer(g, filter, at, network)?;
+    sc.progress = progress;
     let mut failure: Option<anyhow::Error> = None;
     let run = sim.run((seconds * 1e6).round() as i64, &mut |item| {
         // Stop simulating at the first failure; the failure itself is reported below.
@@ -378,6 +401,7 @@ pub fn run_recording(
     mut reader: Box<dyn polfuse_io::RecordingReader>,
     filter: &CfConfig,
     network: Option<NetworkSetup>,
+    progress: Option<Progress>,
 ) -> anyhow::Result<TruthResult> {
     let info = reader.info().clone();
     let name = info.path.display().to_string();
@@ -391,6 +415,7 @@ pub fn run_recording(
         "{name} carries no ground truth ({why}); score it with --protocol holdout-frames"
     );
     let (mut sc, methods) = scorer(info.geometry, filter, ScoreAt::Samples, network)?;
+    sc.progress = progress;
     while let Some(item) = reader.next_item()? {
         sc.item(item)?;
     }
