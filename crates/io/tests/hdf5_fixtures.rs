@@ -43,10 +43,14 @@ fn event_cnn_layout_sample() {
         (346, 260),
         "sensor_resolution is (H, W) here"
     );
+    let span = r.indexed_span();
     let items = read_all(r.as_mut()).unwrap();
     common::assert_time_ordered(&items);
     let (ev, frames, _) = common::collect(&items);
     assert_eq!(ev.len(), 5000);
+    // The span from the first and last event rows and the image times, before any item was read.
+    let last = ev.t[ev.len() - 1].max(frames.last().unwrap().timestamp_us);
+    assert_eq!(span, Some((ev.t[0].min(frames[0].timestamp_us), last)));
     // h5py reads 2454 ON events from events/ps; the file's num_pos attribute (2500) disagrees with its own data.
     assert_eq!(ev.on_count(), 2454);
     assert_eq!(

@@ -190,6 +190,26 @@ impl RecordingReader for EventCnnReader {
         &self.info
     }
 
+    /// The first and last rows of `events/ts` (two small reads) and the image timestamps, which are read
+    /// on opening.
+    fn indexed_span(&self) -> Option<(i64, i64)> {
+        let path = &self.info.path;
+        let row = |k: u64| {
+            let v = self.columns[2].read_f64_rows(k, 1).ok()?;
+            seconds_to_us(path, "/events/ts", k, *v.first()?).ok()
+        };
+        let events = if self.n_events > 0 {
+            Some((row(0)?, row(self.n_events - 1)?))
+        } else {
+            None
+        };
+        let images = self.images.first().zip(self.images.last()).map(|(a, b)| (a.0, b.0));
+        match (events, images) {
+            (Some((a, b)), Some((c, d))) => Some((a.min(c), b.max(d))),
+            (one, other) => one.or(other),
+        }
+    }
+
     fn next_item(&mut self) -> Result<Option<Item>> {
         if self.pending.is_empty() && self.next_row < self.n_events && self.error.is_none() {
             if let Err(e) = self.refill() {
