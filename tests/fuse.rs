@@ -386,26 +386,59 @@ fn the_noise_filter_lets_sparse_e2p_skip_a_still_scene() {
         "3",
     ];
     run_ok(&args, &whole);
+    assert_resumes_to_the_same_bytes(
+        &args,
+        &whole,
+        &cut,
+        "4",
+        &[
+            "e2p/intensity.npy",
+            "e2p/dolp.npy",
+            "arbiter/aolp.npy",
+            "arbiter/weight.npy",
+        ],
+    );
+}
+
+/// Simulates `scene` for `seconds` with `seed` into an E2PD file in `dir`.
+fn simulate_h5(dir: &Path, scene: &str, seconds: &str, seed: &str) -> std::path::PathBuf {
+    let h5 = dir.join(format!("{scene}.h5"));
     let o = polfuse()
-        .args(args)
-        .args(["--abort-after", "4", "--out"])
-        .arg(&cut)
-        .output()
-        .unwrap();
-    assert!(!o.status.success());
-    let o = polfuse()
-        .args(args)
-        .args(["--resume", "--out"])
-        .arg(&cut)
+        .args([
+            "simulate",
+            "--scene",
+            scene,
+            "--seconds",
+            seconds,
+            "--seed",
+            seed,
+            "--out",
+        ])
+        .arg(&h5)
         .output()
         .unwrap();
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
-    for f in [
-        "e2p/intensity.npy",
-        "e2p/dolp.npy",
-        "arbiter/aolp.npy",
-        "arbiter/weight.npy",
-    ] {
+    h5
+}
+
+/// `args` (already run into `whole`) killed after `abort` readouts into `cut` and resumed there give
+/// the same bytes in `files`.
+fn assert_resumes_to_the_same_bytes(args: &[&str], whole: &Path, cut: &Path, abort: &str, files: &[&str]) {
+    let o = polfuse()
+        .args(args)
+        .args(["--abort-after", abort, "--out"])
+        .arg(cut)
+        .output()
+        .unwrap();
+    assert!(!o.status.success(), "the run was not stopped");
+    let o = polfuse()
+        .args(args)
+        .args(["--resume", "--out"])
+        .arg(cut)
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    for f in files {
         assert_eq!(
             std::fs::read(whole.join(f)).unwrap(),
             std::fs::read(cut.join(f)).unwrap(),
@@ -414,29 +447,27 @@ fn the_noise_filter_lets_sparse_e2p_skip_a_still_scene() {
     }
 }
 
+/// The `t_us` column of a run's readouts.csv.
+fn readout_times(dir: &Path) -> Vec<i64> {
+    let csv = std::fs::read_to_string(dir.join("readouts.csv")).unwrap();
+    csv.lines()
+        .skip(1)
+        .map(|l| l.split(',').nth(1).unwrap().parse().unwrap())
+        .collect()
+}
+
 /// `--every frames` reads out at every frame's timestamp (from the second frame: the methods that need
 /// frames have none before), before the frame is taken: the frame baseline there is the previous
 /// frame, as `eval FILE --protocol truth` scores it; an interrupted run resumes to the same bytes.
 #[test]
 fn readouts_at_the_frames_predict_each_frame_and_resume() {
     let dir = tempfile::tempdir().unwrap();
-    let h5 = dir.path().join("slow.h5");
-    let o = polfuse()
-        .args([
-            "simulate",
-            "--scene",
-            "slow-pan",
-            "--seconds",
-            "0.5",
-            "--seed",
-            "4",
-            "--out",
-        ])
-        .arg(&h5)
-        .output()
-        .unwrap();
-    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
-    let (whole, cut) = (dir.path().join("whole"), dir.path().join("cut"));
+    let h5 = simulate_h5(dir.path(), "slow-pan", "0.5", "4");
+    let (whole, cut, grid) = (
+        dir.path().join("whole"),
+        dir.path().join("cut"),
+        dir.path().join("grid"),
+    );
     let h5s = h5.to_str().unwrap();
     let base = [
         "fuse",
@@ -451,17 +482,10 @@ fn readouts_at_the_frames_predict_each_frame_and_resume() {
     let text = run_ok(&base, &whole);
     assert!(text.contains("readouts at the frames"), "{text}");
     // The simulator's frames: every 40 ms from 20 ms, the last at 500 ms.
-    let csv = std::fs::read_to_string(whole.join("readouts.csv")).unwrap();
-    let times: Vec<i64> = csv
-        .lines()
-        .skip(1)
-        .map(|l| l.split(',').nth(1).unwrap().parse().unwrap())
-        .collect();
     let frame_times: Vec<i64> = (1..13).map(|k| 20_000 + 40_000 * k).collect();
-    assert_eq!(times, frame_times, "readouts at frames 1..");
+    assert_eq!(readout_times(&whole), frame_times, "readouts at frames 1..");
     // The frame baseline at readout k is frame k − 1's polarization: readout 1 equals what a grid
     // readout just after frame 1 (and before frame 2) holds.
-    let grid = dir.path().join("grid");
     run_ok(
         &["fuse", h5s, "--every", "70ms", "--method", "frames", "--seconds", "0.1"],
         &grid,
@@ -474,33 +498,14 @@ fn readouts_at_the_frames_predict_each_frame_and_resume() {
         on_grid[..plane],
         "readout at frame 2 holds frame 1"
     );
-    let o = polfuse()
-        .args(base)
-        .args(["--abort-after", "7", "--out"])
-        .arg(&cut)
-        .output()
-        .unwrap();
-    assert!(!o.status.success());
-    let o = polfuse()
-        .args(base)
-        .args(["--resume", "--out"])
-        .arg(&cut)
-        .output()
-        .unwrap();
-    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
-    for f in [
+    let files = [
         "frames/aolp.npy",
         "cf/dolp.npy",
         "e2p/intensity.npy",
         "arbiter/aolp.npy",
         "readouts.csv",
-    ] {
-        assert_eq!(
-            std::fs::read(whole.join(f)).unwrap(),
-            std::fs::read(cut.join(f)).unwrap(),
-            "{f}"
-        );
-    }
+    ];
+    assert_resumes_to_the_same_bytes(&base, &whole, &cut, "7", &files);
 }
 
 /// `--at FILE` reads out at the listed times that the recording reaches, each before anything at its
@@ -509,22 +514,7 @@ fn readouts_at_the_frames_predict_each_frame_and_resume() {
 #[test]
 fn readouts_at_listed_times() {
     let dir = tempfile::tempdir().unwrap();
-    let h5 = dir.path().join("slow.h5");
-    let o = polfuse()
-        .args([
-            "simulate",
-            "--scene",
-            "slow-pan",
-            "--seconds",
-            "0.3",
-            "--seed",
-            "4",
-            "--out",
-        ])
-        .arg(&h5)
-        .output()
-        .unwrap();
-    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let h5 = simulate_h5(dir.path(), "slow-pan", "0.3", "4");
     let times = dir.path().join("times.csv");
     std::fs::write(
         &times,
@@ -548,11 +538,9 @@ fn readouts_at_listed_times() {
         dir.path().join("frames"),
     );
     run_ok(&at, &whole);
-    let csv = std::fs::read_to_string(whole.join("readouts.csv")).unwrap();
-    let t: Vec<&str> = csv.lines().skip(1).map(|l| l.split(',').nth(1).unwrap()).collect();
     assert_eq!(
-        t,
-        ["30000", "60000", "75000", "100000"],
+        readout_times(&whole),
+        [30000, 60000, 75000, 100000],
         "the time past the end is not read out"
     );
     run_ok(
@@ -576,27 +564,13 @@ fn readouts_at_listed_times() {
         cf_frames[..plane],
         "at 60 ms, before frame 1, as --every frames"
     );
-    let o = polfuse()
-        .args(at)
-        .args(["--abort-after", "3", "--out"])
-        .arg(&cut)
-        .output()
-        .unwrap();
-    assert!(!o.status.success());
-    let o = polfuse()
-        .args(at)
-        .args(["--resume", "--out"])
-        .arg(&cut)
-        .output()
-        .unwrap();
-    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
-    for f in ["frames/aolp.npy", "cf/dolp.npy", "readouts.csv"] {
-        assert_eq!(
-            std::fs::read(whole.join(f)).unwrap(),
-            std::fs::read(cut.join(f)).unwrap(),
-            "{f}"
-        );
-    }
+    assert_resumes_to_the_same_bytes(
+        &at,
+        &whole,
+        &cut,
+        "3",
+        &["frames/aolp.npy", "cf/dolp.npy", "readouts.csv"],
+    );
     std::fs::write(&times, "30000\n20000\n").unwrap();
     let o = polfuse()
         .args(at)

@@ -5,6 +5,7 @@
 //! windows). This is how `eval FILE --protocol truth` scores a recording's truth, which E2PD stores at
 //! the frame times.
 
+use super::grid::emit_readout;
 use super::{Fuser, GridState, Readout};
 use polfuse_io::format::Recording;
 use polfuse_io::{EventBatch, Item};
@@ -55,18 +56,7 @@ pub fn run_at_frames(
                 let before = held.split_before(t);
                 fuser.events(&before)?;
                 if done_at.take() != Some(t) {
-                    let mut r = fuser.readout(t, true)?;
-                    if !r.images.is_empty() {
-                        r.index = written;
-                        written += 1;
-                        let state = GridState {
-                            at: t,
-                            next: t,
-                            end: stop,
-                            written,
-                        };
-                        on(r, fuser, &state)?;
-                    }
+                    emit_readout(fuser, t, t, stop, &mut written, &mut on)?;
                 }
                 fuser.events(&held)?;
                 held.clear();

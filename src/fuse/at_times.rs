@@ -2,6 +2,7 @@
 //! ground truth kept elsewhere), resumable from a checkpoint: the readout at t comes after every event
 //! and frame before t and before anything at or after t, so that a frame at t is predicted, not copied.
 
+use super::grid::emit_readout;
 use super::{Fuser, GridState, Readout};
 use polfuse_io::format::Recording;
 use polfuse_io::Item;
@@ -35,21 +36,8 @@ pub fn run_at_times(
     if let Some(g) = resume {
         rec.seek(g.at)?;
     }
-    let mut emit = |fuser: &mut Fuser, k: usize, stop: i64| -> anyhow::Result<()> {
-        let t = times[k];
-        let mut r = fuser.readout(t, true)?;
-        if r.images.is_empty() {
-            return Ok(());
-        }
-        r.index = written;
-        written += 1;
-        let state = GridState {
-            at: t,
-            next: k as i64 + 1,
-            end: stop,
-            written,
-        };
-        on(r, fuser, &state)
+    let mut emit = |fuser: &mut Fuser, k: usize, stop: i64| {
+        emit_readout(fuser, times[k], k as i64 + 1, stop, &mut written, &mut on)
     };
     let stop_after = |t0: i64| seconds.map_or(i64::MAX, |s| t0.saturating_add((s * 1e6) as i64));
     while let Some(item) = rec.next_item()? {

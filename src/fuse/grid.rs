@@ -34,6 +34,31 @@ impl GridState {
     }
 }
 
+/// Reads `fuser` out at `t` (the networks stepping); a readout with images goes to `on`, numbered
+/// `*written` (then counted), with the state to checkpoint (`next` and `end` as the run keeps them).
+pub(super) fn emit_readout(
+    fuser: &mut Fuser,
+    t: i64,
+    next: i64,
+    end: i64,
+    written: &mut usize,
+    on: &mut impl FnMut(Readout, &Fuser, &GridState) -> anyhow::Result<()>,
+) -> anyhow::Result<()> {
+    let mut r = fuser.readout(t, true)?;
+    if r.images.is_empty() {
+        return Ok(());
+    }
+    r.index = *written;
+    *written += 1;
+    let state = GridState {
+        at: t,
+        next,
+        end,
+        written: *written,
+    };
+    on(r, fuser, &state)
+}
+
 /// Feeds a whole recording to `fuser` in time order and reads it out every `every_us` from the first
 /// item on, plus once at the last item when anything came after the last grid time; stops after
 /// `seconds` of recording when given. Readouts with images (after the first frame where a method needs
@@ -54,21 +79,8 @@ pub fn run_grid(
     if let Some(g) = resume {
         rec.seek(g.at)?;
     }
-    let mut emit = |fuser: &mut Fuser, t: i64, end: i64| -> anyhow::Result<()> {
-        let mut r = fuser.readout(t, true)?;
-        if r.images.is_empty() {
-            return Ok(());
-        }
-        r.index = written;
-        written += 1;
-        let state = GridState {
-            at: t,
-            next: t + every_us,
-            end,
-            written,
-        };
-        on(r, fuser, &state)
-    };
+    let mut emit =
+        |fuser: &mut Fuser, t: i64, end: i64| emit_readout(fuser, t, t + every_us, end, &mut written, &mut on);
     let mut pending = false;
     let mut last_t = i64::MIN;
     let stop_after = |t0: i64| seconds.map_or(i64::MAX, |s| t0.saturating_add((s * 1e6) as i64));
