@@ -87,8 +87,8 @@ pub fn run(args: &CalibrateArgs) -> anyhow::Result<()> {
     );
     let fmt = |e: &Option<polfuse_fusion::calibration::Estimate>| match e {
         Some(e) => format!(
-            "{:.4} ± {:.4} ({} px, {} rejected)",
-            e.value, e.stderr, e.samples, e.rejected
+            "{:.4} ± {:.4} stat ± {:.4} sys ({} px, {} rejected)",
+            e.value, e.stderr, e.systematic, e.samples, e.rejected
         ),
         None => format!(
             "too few samples (default {})",

@@ -57,9 +57,22 @@ impl Default for CalibrationOptions {
 #[derive(Debug, Clone, Copy, PartialEq, Serialize)]
 pub struct Estimate {
     pub value: f64,
+    /// The statistical uncertainty (standard error of the median).
     pub stderr: f64,
     pub samples: usize,
     pub rejected: usize,
+    /// A systematic uncertainty from the data itself: half the larger of the differences between the
+    /// estimates from the darker and the brighter half of the samples and from the smaller and the
+    /// larger half of their log changes (a model that fitted would give the same value from either
+    /// half; 0 where no split could be estimated). Not included in `stderr`.
+    pub systematic: f64,
+}
+
+impl Estimate {
+    /// The statistical and systematic uncertainties together, √(stderr² + systematic²).
+    pub fn total_uncertainty(&self) -> f64 {
+        self.stderr.hypot(self.systematic)
+    }
 }
 
 /// ON and OFF estimates of one channel (`angle` None for a plain sensor).
@@ -120,6 +133,8 @@ pub struct Calibrator {
     off: Vec<u32>,
     prev: Option<(Vec<f32>, Vec<f32>)>,
     samples: Vec<[Vec<f32>; 2]>,
+    /// Per sample: the pair's mean level (DN₈) and its |Δ log|, for the systematic term.
+    sample_conditions: Vec<[Vec<(f32, f32)>; 2]>,
     /// With a per-pixel map: the pixel of each sample.
     sample_pixels: Vec<[Vec<u32>; 2]>,
     pairs: usize,
@@ -149,6 +164,7 @@ impl Calibrator {
             off: vec![0; geometry.pixels()],
             prev: None,
             samples: (0..n).map(|_| [Vec::new(), Vec::new()]).collect(),
+            sample_conditions: (0..n).map(|_| [Vec::new(), Vec::new()]).collect(),
             sample_pixels: (0..n).map(|_| [Vec::new(), Vec::new()]).collect(),
             pairs: 0,
             channel,
@@ -219,6 +235,7 @@ impl Calibrator {
                     self.offered[ch][sign] += 1;
                     let slot = if (seen as usize) < o.max_samples {
                         self.samples[ch][sign].push(0.0);
+                        self.sample_conditions[ch][sign].push((0.0, 0.0));
                         if o.per_pixel {
                             self.sample_pixels[ch][sign].push(0);
                         }
@@ -231,6 +248,7 @@ impl Calibrator {
                         }
                     };
                     self.samples[ch][sign][slot] = v as f32;
+                    self.sample_conditions[ch][sign][slot] = (0.5 * (pdn[i] + dn8[i]), dl.abs() as f32);
                     if o.per_pixel {
                         self.sample_pixels[ch][sign][slot] = i as u32;
                     }
@@ -254,7 +272,10 @@ impl Calibrator {
             let mut fits = [None, None];
             let mut spreads = [None, None];
             for (sign, map) in maps.iter_mut().enumerate() {
-                let fit = robust_fit(&s[sign]);
+                let fit = robust_fit(&s[sign]).map(|(mut e, keep)| {
+                    e.systematic = systematic(&s[sign], &self.sample_conditions[i][sign]);
+                    (e, keep)
+                });
                 if per_pixel {
                     let value = fit.map_or(crate::thresholds::DEFAULT_THRESHOLD, |f| f.0.value);
                     for (m, &ch) in map.iter_mut().zip(&self.channel) {
@@ -298,6 +319,28 @@ fn median(v: &mut [f32]) -> f64 {
     }
 }
 
+/// Half the larger difference between the estimates of complementary halves of `samples`: split at
+/// the median level, then at the median |Δ log| of `conditions` (one per sample).
+fn systematic(samples: &[f32], conditions: &[(f32, f32)]) -> f64 {
+    let mut worst = 0f64;
+    for key in [|c: &(f32, f32)| c.0, |c: &(f32, f32)| c.1] {
+        let mut k: Vec<f32> = conditions.iter().map(key).collect();
+        let split = median(&mut k) as f32;
+        let (mut lo, mut hi) = (Vec::new(), Vec::new());
+        for (v, c) in samples.iter().zip(conditions) {
+            if key(c) < split {
+                lo.push(*v);
+            } else {
+                hi.push(*v);
+            }
+        }
+        if let (Some(a), Some(b)) = (robust(&lo), robust(&hi)) {
+            worst = worst.max((a.value - b.value).abs() / 2.0);
+        }
+    }
+    worst
+}
+
 /// Median with 3-MAD outlier rejection; None below 10 samples.
 pub fn robust(samples: &[f32]) -> Option<Estimate> {
     robust_fit(samples).map(|f| f.0)
@@ -326,6 +369,7 @@ fn robust_fit(samples: &[f32]) -> Option<(Estimate, (f64, f64))> {
         stderr: 1.2533 * sigma / (kept.len() as f64).sqrt(),
         samples: kept.len(),
         rejected,
+        systematic: 0.0,
     };
     let r = 3.0 * 1.4826 * mad;
     Some((estimate, (m - r, m + r)))
@@ -334,6 +378,30 @@ fn robust_fit(samples: &[f32]) -> Option<(Estimate, (f64, f64))> {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn the_systematic_term_is_half_the_split_between_halves() {
+        // Dark samples read 0.18, bright ones 0.22; the change sizes do not matter.
+        let (mut v, mut c) = (Vec::new(), Vec::new());
+        for k in 0..200 {
+            let bright = k % 2 == 1;
+            v.push(if bright { 0.22 } else { 0.18 } + 1e-4 * (k % 7) as f32);
+            c.push((if bright { 150.0 } else { 20.0 }, 0.2 + 0.001 * (k % 5) as f32));
+        }
+        let s = systematic(&v, &c);
+        assert!((s - 0.02).abs() < 1e-3, "{s}");
+        // Samples that agree across both splits give (nearly) nothing.
+        let flat: Vec<f32> = (0..200).map(|k| 0.2 + 1e-4 * (k % 7) as f32).collect();
+        assert!(systematic(&flat, &c) < 1e-3);
+        let e = Estimate {
+            value: 0.2,
+            stderr: 0.003,
+            samples: 200,
+            rejected: 0,
+            systematic: 0.004,
+        };
+        assert!((e.total_uncertainty() - 0.005).abs() < 1e-12);
+    }
 
     #[test]
     fn robust_ignores_outliers() {
