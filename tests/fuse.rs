@@ -581,3 +581,34 @@ fn readouts_at_listed_times() {
     let err = String::from_utf8_lossy(&o.stderr);
     assert!(!o.status.success() && err.contains("must increase"), "{err}");
 }
+
+/// `--start` sets the grid's origin: readouts at the start plus whole intervals (here on the frame
+/// times, where a frame is predicted, not copied), instead of one interval after the first item.
+#[test]
+fn the_grid_can_start_where_the_user_says() {
+    let dir = tempfile::tempdir().unwrap();
+    let h5 = simulate_h5(dir.path(), "static", "0.25", "2");
+    let h5s = h5.to_str().unwrap();
+    let (aligned, plain) = (dir.path().join("aligned"), dir.path().join("shifted"));
+    run_ok(
+        &["fuse", h5s, "--method", "frames", "--every", "40ms", "--start", "20000"],
+        &aligned,
+    );
+    // The readout at 20 ms comes before frame 0 and has nothing to show.
+    assert_eq!(readout_times(&aligned)[..5], [60000, 100000, 140000, 180000, 220000]);
+    // Any origin, before the recording included: the grid passes through it.
+    run_ok(
+        &[
+            "fuse", h5s, "--method", "frames", "--every", "40ms", "--start", "-35000",
+        ],
+        &plain,
+    );
+    assert_eq!(readout_times(&plain)[..3], [45000, 85000, 125000]);
+    let o = polfuse()
+        .args(["fuse", h5s, "--every", "frames", "--start", "0", "--out"])
+        .arg(dir.path().join("bad"))
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(!o.status.success() && err.contains("--start"), "{err}");
+}

@@ -50,7 +50,7 @@ pub fn start(
                 ArbiterConfig::default(),
             )?;
             let mut rec = polfuse_io::format::Recording::new(r);
-            run_grid(&mut rec, &mut fuser, every_us, None, None, |readout, _, _| {
+            run_grid(&mut rec, &mut fuser, every_us, None, None, None, |readout, _, _| {
                 tx.send(Message::Readout(Box::new(readout)))
                     .map_err(|_| anyhow::anyhow!("the viewer closed"))?;
                 wake();

@@ -35,6 +35,11 @@ pub struct FuseArgs {
     /// readout on the events since the last.
     #[arg(long, default_value = "50ms", allow_hyphen_values = true)]
     pub every: WindowSpec,
+    /// The grid's origin, µs: readouts at this time plus whole multiples of --every (those at or after
+    /// the recording's first item). Without it the grid starts at the first item: the first readout is
+    /// one interval after it, so that every readout has a full interval of events behind it.
+    #[arg(long = "start", value_name = "US", allow_negative_numbers = true)]
+    pub start_us: Option<i64>,
     /// Read out at the times in this file instead (µs, one per line, increasing; the first field of a
     /// CSV line; `#` comments and a header line are skipped), each before anything at its time.
     #[arg(long, value_name = "FILE")]
@@ -106,8 +111,18 @@ pub fn setup(args: &FuseArgs) -> anyhow::Result<Setup> {
 /// When `args` ask to read out: `--at FILE`, else `--every`.
 fn readouts(args: &FuseArgs) -> anyhow::Result<Readouts> {
     let Some(p) = &args.at else {
-        return Readouts::from_spec(args.every);
+        return match (Readouts::from_spec(args.every)?, args.start_us) {
+            (Readouts::Every { every_us, .. }, start_us) => Ok(Readouts::Every { every_us, start_us }),
+            (_, Some(_)) => {
+                anyhow::bail!("--start sets the origin of a duration grid (--every 50ms), not of --every frames")
+            }
+            (r, None) => Ok(r),
+        };
     };
+    anyhow::ensure!(
+        args.start_us.is_none(),
+        "--start sets the origin of a duration grid, not of --at"
+    );
     let text = std::fs::read_to_string(p).with_context(|| format!("cannot read {}", p.display()))?;
     let mut times = Vec::new();
     for (k, line) in text.lines().enumerate() {
@@ -220,11 +235,12 @@ pub fn run(args: &FuseArgs) -> anyhow::Result<()> {
         serde_json::json!({
             "methods": methods.iter().map(|m| m.name()).collect::<Vec<_>>(),
             "every_us": match &readouts {
-                Readouts::Every(us) => Some(*us),
+                Readouts::Every { every_us, .. } => Some(*every_us),
                 _ => None,
             },
             "readouts": match &readouts {
-                Readouts::Every(_) => "grid".to_string(),
+                Readouts::Every { start_us: None, .. } => "grid from the first item".to_string(),
+                Readouts::Every { start_us: Some(s), .. } => format!("grid through {s} µs"),
                 Readouts::AtFrames => "at every frame, before it is taken".to_string(),
                 Readouts::At(t) => format!("at the {} times of {}", t.len(), args.at.as_ref().expect("--at").display()),
             },
@@ -269,7 +285,7 @@ pub fn run(args: &FuseArgs) -> anyhow::Result<()> {
     let span = super::progress::span(&args.reader, args.file.as_deref());
     let t0 = span.map(|s| s.0);
     let steps = match &readouts {
-        Readouts::Every(us) => super::progress::steps(span, args.seconds, *us),
+        Readouts::Every { every_us, .. } => super::progress::steps(span, args.seconds, *every_us),
         Readouts::AtFrames => None,
         Readouts::At(t) => Some(t.len() as u64),
     };
@@ -352,7 +368,7 @@ pub fn run(args: &FuseArgs) -> anyhow::Result<()> {
         "{}: {written} readouts {} -> {} ({}; {mw}x{mh}); {:.1} ms per readout",
         info.path.display(),
         match &readouts {
-            Readouts::Every(us) => format!("every {:.1} ms", *us as f64 / 1e3),
+            Readouts::Every { every_us, .. } => format!("every {:.1} ms", *every_us as f64 / 1e3),
             Readouts::AtFrames => "at the frames".to_string(),
             Readouts::At(_) => "at the given times".to_string(),
         },

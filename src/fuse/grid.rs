@@ -34,6 +34,17 @@ impl GridState {
     }
 }
 
+/// The grid's first readout for a recording whose first item is at `t0`: `t0 + every_us`, or with a
+/// `start` the first time start + k·every_us (k any integer) at or after `t0`.
+fn first_readout(t0: i64, every_us: i64, start: Option<i64>) -> i64 {
+    match start {
+        None => t0.saturating_add(every_us),
+        Some(s) if s >= t0 => s,
+        // t0 > s here: whole intervals from s to the first grid time at or after t0.
+        Some(s) => s + ((t0 - s) as u64).div_ceil(every_us.max(1) as u64) as i64 * every_us,
+    }
+}
+
 /// Reads `fuser` out at `t` (the networks stepping); a readout with images goes to `on`, numbered
 /// `*written` (then counted), with the state to checkpoint (`next` and `end` as the run keeps them).
 pub(super) fn emit_readout(
@@ -60,7 +71,7 @@ pub(super) fn emit_readout(
 }
 
 /// Feeds a whole recording to `fuser` in time order and reads it out every `every_us` from the first
-/// item on, plus once at the last item when anything came after the last grid time; stops after
+/// item on (or on the grid through `start_us`, from the first item on), plus once at the last item when anything came after the last grid time; stops after
 /// `seconds` of recording when given. Readouts with images (after the first frame where a method needs
 /// frames) go to `on`, numbered from 0, with the fuser and the grid state (for checkpoints). With
 /// `resume` (a state saved by an earlier run, the fuser restored to it) the recording is sought to
@@ -69,6 +80,7 @@ pub fn run_grid(
     rec: &mut Recording,
     fuser: &mut Fuser,
     every_us: i64,
+    start_us: Option<i64>,
     seconds: Option<f64>,
     resume: Option<GridState>,
     mut on: impl FnMut(Readout, &Fuser, &GridState) -> anyhow::Result<()>,
@@ -90,7 +102,7 @@ pub fn run_grid(
                 let Some(t0) = b.first_t() else { continue };
                 let stop = *end.get_or_insert_with(|| stop_after(t0));
                 while !b.is_empty() {
-                    let nt = *next.get_or_insert(t0 + every_us);
+                    let nt = *next.get_or_insert_with(|| first_readout(t0, every_us, start_us));
                     let head = b.split_before(nt.min(stop));
                     if let Some(t) = head.last_t() {
                         (last_t, pending) = (t, true);
@@ -112,7 +124,7 @@ pub fn run_grid(
                 if t >= stop {
                     break;
                 }
-                let mut nt = *next.get_or_insert(t + every_us);
+                let mut nt = *next.get_or_insert_with(|| first_readout(t, every_us, start_us));
                 while t >= nt {
                     emit(fuser, nt, stop)?;
                     nt += every_us;

@@ -42,8 +42,9 @@ pub use grid::{run_grid, GridState};
 /// When a run over a recording reads the methods out.
 #[derive(Debug, Clone, PartialEq, Eq)]
 pub enum Readouts {
-    /// On a regular grid of this many µs from the first item ([`run_grid`]).
-    Every(i64),
+    /// On a regular grid of `every_us` ([`run_grid`]): through `start_us` when given (the readouts at
+    /// or after the first item), else from the first item on.
+    Every { every_us: i64, start_us: Option<i64> },
     /// At every frame's timestamp, before the frame is taken ([`run_at_frames`]).
     AtFrames,
     /// At these times, µs, increasing ([`run_at_times`]).
@@ -55,7 +56,10 @@ impl Readouts {
     pub fn from_spec(spec: polfuse_io::window::WindowSpec) -> anyhow::Result<Self> {
         use polfuse_io::window::WindowSpec;
         match spec {
-            WindowSpec::Duration(us) => Ok(Readouts::Every(us)),
+            WindowSpec::Duration(us) => Ok(Readouts::Every {
+                every_us: us,
+                start_us: None,
+            }),
             WindowSpec::BetweenFrames => Ok(Readouts::AtFrames),
             WindowSpec::EventCount(_) => anyhow::bail!(
                 "--every must be a duration such as 50ms or 20000us, or frames (at every frame's timestamp)"
@@ -74,7 +78,7 @@ pub fn run(
     on: impl FnMut(Readout, &Fuser, &GridState) -> anyhow::Result<()>,
 ) -> anyhow::Result<usize> {
     match readouts {
-        Readouts::Every(us) => run_grid(rec, fuser, us, seconds, resume, on),
+        Readouts::Every { every_us, start_us } => run_grid(rec, fuser, every_us, start_us, seconds, resume, on),
         Readouts::AtFrames => run_at_frames(rec, fuser, seconds, resume, on),
         Readouts::At(times) => run_at_times(rec, fuser, &times, seconds, resume, on),
     }
