@@ -109,6 +109,13 @@ fn truth_of_recording(args: &EvalArgs) -> anyhow::Result<()> {
     Ok(())
 }
 
+/// A method's compute per second of recording as printed (empty when it was not timed).
+fn cost_of(r: &crate::eval::truth::TruthResult, name: &str) -> String {
+    r.compute_ms_per_s
+        .get(name)
+        .map_or(String::new(), |c| format!("{c:.1}"))
+}
+
 /// One row per method with every metric.
 fn print_full_table(r: &crate::eval::truth::TruthResult) {
     println!(
@@ -116,10 +123,7 @@ fn print_full_table(r: &crate::eval::truth::TruthResult) {
         "method", "I |Δln|", "AoLP(w)", "DoLP", "MSE i", "MSE a", "MSE d", "SSIM i", "SSIM a", "SSIM d", "ms / s"
     );
     let row = |name: &str, e: &crate::eval::truth::Errors| {
-        let cost = r
-            .compute_ms_per_s
-            .get(name)
-            .map_or(String::new(), |c| format!("{c:.1}"));
+        let cost = cost_of(r, name);
         println!(
             "{name:<8} {:>9.4} {:>8.2} {:>8.4} {:>8.5} {:>8.5} {:>8.5} {:>7.4} {:>7.4} {:>7.4} {cost:>10}",
             e.intensity_log_mae,
@@ -231,10 +235,7 @@ pub fn run(args: &EvalArgs) -> anyhow::Result<()> {
                 }
             );
             let row = |name: &str, e: crate::eval::truth::Errors| {
-                let cost = r
-                    .compute_ms_per_s
-                    .get(name)
-                    .map_or(String::new(), |c| format!("{c:.1}"));
+                let cost = cost_of(&r, name);
                 println!(
                     "{name:<8} {:>16.4} {:>16.2} {:>10.4} {cost:>16}",
                     e.intensity_log_mae, e.aolp_weighted_mae_deg, e.dolp_mae
