@@ -21,6 +21,12 @@ pub struct FilterSettings {
     /// In contrast thresholds; 0 is off. It acts on the polarization readout only, not on the log
     /// estimates that the hold-out protocol scores.
     pub polarization_deadband: f64,
+    /// How the frames correct the events: "kalman" (the gain fitted online), "kalman-fixed" (with
+    /// `kalman_noise` held) or "crossover" (the paper's α).
+    pub frame_gain: &'static str,
+    /// The Kalman gain's noise model (a, b, u, v, w, w_c, h) when held fixed, or where its fit starts.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub kalman_noise: Option<[f64; polfuse_fusion::KALMAN_PARAMETERS]>,
 }
 
 impl From<&CfConfig> for FilterSettings {
@@ -33,6 +39,12 @@ impl From<&CfConfig> for FilterSettings {
             per_pixel_thresholds: !c.thresholds.per_pixel.is_empty(),
             log_offset: c.thresholds.domain.offset,
             polarization_deadband: c.polarization_deadband,
+            frame_gain: match c.kalman {
+                None => "crossover",
+                Some(k) if k.fixed.is_some() => "kalman-fixed",
+                Some(_) => "kalman",
+            },
+            kalman_noise: c.kalman.map(|k| k.fixed.unwrap_or(polfuse_fusion::KalmanGain::PRIOR)),
         }
     }
 }

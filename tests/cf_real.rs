@@ -55,11 +55,11 @@ fn calibrated_settings_beat_the_zero_order_hold() {
     assert!((0.2..0.4).contains(&on), "calibrated ON threshold {on}");
 }
 
-/// The setting under which the filter also beats the frames in simulated fast motion
-/// (`tests/cf_sim.rs`): one setting meets every criterion.
+/// The paper's crossover at the setting that beat the frames in simulated fast motion before the
+/// Kalman gain (`tests/cf_sim.rs`).
 #[test]
 fn the_fast_motion_setting_beats_the_zero_order_hold() {
-    let Some(v) = eval(&["--thresholds", "auto", "--alpha", "15"]) else {
+    let Some(v) = eval(&["--thresholds", "auto", "--alpha", "15", "--frame-gain", "crossover"]) else {
         return;
     };
     assert!(v["ratio"].as_f64().unwrap() < 0.6, "{v}");
@@ -69,14 +69,20 @@ fn the_fast_motion_setting_beats_the_zero_order_hold() {
 #[test]
 fn reference_setting_reproduces_cf_md() {
     // cf.md (verified): ln(DN + 10), c = 0.3, constant α = 2π: CF MAE 0.187, ZOH MAE 0.334.
-    let Some(v) = eval(&["--thresholds", "0.3", "--no-adaptive-gain"]) else {
+    let Some(v) = eval(&["--thresholds", "0.3", "--no-adaptive-gain", "--frame-gain", "crossover"]) else {
         return;
     };
     let (cf, zoh) = (v["cf_error"].as_f64().unwrap(), v["zoh_error"].as_f64().unwrap());
     assert!((cf - 0.187).abs() < 0.002, "cf {cf}");
     assert!((zoh - 0.334).abs() < 0.002, "zoh {zoh}");
     // And without events (c → tiny) the filter is only a blur of frames: no better than the hold.
-    let Some(v) = eval(&["--thresholds", "1e-6", "--no-adaptive-gain"]) else {
+    let Some(v) = eval(&[
+        "--thresholds",
+        "1e-6",
+        "--no-adaptive-gain",
+        "--frame-gain",
+        "crossover",
+    ]) else {
         return;
     };
     assert!(v["ratio"].as_f64().unwrap() > 0.9, "{v}");

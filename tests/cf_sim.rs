@@ -1,14 +1,15 @@
 //! The complementary filter against exact ground truth on simulated PDAVIS data, through
-//! `polfuse eval --protocol truth`. With the simulator's nominal contrast threshold (0.2) and the
-//! default crossover: on the HDR preset it beats the frame-only baseline on intensity, AoLP and DoLP;
-//! on the static preset it is no worse than the frames. With thresholds calibrated on the simulated
-//! frames and events and a crossover for fast motion (α = 15 rad/s), it beats the frames on all three
-//! in fast motion, and still on HDR and static.
+//! `polfuse eval --protocol truth`. With its defaults (thresholds calibrated on the simulated frames
+//! and events, the Kalman frame gain fitted online) it beats the frame-only baseline on intensity, AoLP
+//! and DoLP on every preset, read out every 10 ms. The paper's crossover, with the simulator's
+//! nominal contrast threshold (0.2): on the HDR preset it beats the frames on all three, on the static
+//! preset it is no worse; with calibrated thresholds and α = 15 rad/s it beats them in fast motion, and
+//! still on HDR and static.
 
 use std::process::Command;
 
 fn eval(scene: &str) -> serde_json::Value {
-    eval_with(scene, &["--thresholds", "0.2"])
+    eval_with(scene, &["--thresholds", "0.2", "--frame-gain", "crossover"])
 }
 
 fn eval_with(scene: &str, flags: &[&str]) -> serde_json::Value {
@@ -60,7 +61,7 @@ fn filter_is_no_worse_than_frames_on_a_static_scene() {
 /// The fast-motion settings: calibrated thresholds (`auto`: from the simulated frames and events, never
 /// the truth) and a crossover that follows the motion; the polarization deadband is on by default.
 /// The same settings meet the real-data criterion (`tests/cf_real.rs`).
-const FAST: [&str; 4] = ["--thresholds", "auto", "--alpha", "15"];
+const FAST: [&str; 6] = ["--thresholds", "auto", "--alpha", "15", "--frame-gain", "crossover"];
 
 #[test]
 fn filter_beats_frames_in_fast_motion() {
@@ -84,5 +85,26 @@ fn the_fast_motion_settings_keep_the_hdr_and_static_results() {
             metric(&still, "cf", k) <= metric(&still, "frames", k) * 1.05,
             "{k}: {still}"
         );
+    }
+}
+
+/// The defaults on every preset (seed 0, the development seed; the held-out seeds' figures are in the
+/// README): strictly better than the frames on all three errors, and the result says how it was set.
+#[test]
+fn the_default_filter_beats_the_frames_on_every_preset() {
+    for scene in [
+        "static",
+        "slow-pan",
+        "fast-motion",
+        "hdr",
+        "polarized-objects",
+        "mixed",
+        "low-light",
+    ] {
+        let v = eval_with(scene, &["--truth-every-ms", "10"]);
+        assert_eq!(v["filter"]["frame_gain"], "kalman", "{v}");
+        for k in KEYS {
+            assert!(metric(&v, "cf", k) < metric(&v, "frames", k), "{scene} {k}: {v}");
+        }
     }
 }

@@ -191,5 +191,9 @@ fn results_say_how_to_look_at_them() {
     let o = polfuse(&["eval"]);
     let text = String::from_utf8_lossy(&o.stdout);
     assert!(text.contains("lower is better") && text.contains("zoh ="), "{text}");
-    assert!(text.contains("on [0.250, "), "thresholds to 3 decimals: {text}");
+    let on = text.split("on [").nth(1).unwrap_or("");
+    assert!(
+        on.len() > 6 && on.as_bytes()[1] == b'.' && on[2..5].bytes().all(|b| b.is_ascii_digit()) && &on[5..7] == ", ",
+        "thresholds to 3 decimals: {text}"
+    );
 }

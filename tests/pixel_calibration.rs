@@ -128,9 +128,12 @@ fn truth_eval(thresholds: &str) -> serde_json::Value {
             "--seconds",
             "0.3",
             "--json",
-            // The deadband hides much of what wrong thresholds do to DoLP; this measures the thresholds.
+            // The deadband hides much of what wrong thresholds do to DoLP, and the Kalman gain's fit
+            // much of the rest; this measures the thresholds, so through the paper's crossover.
             "--polarization-deadband",
             "0",
+            "--frame-gain",
+            "crossover",
         ])
         .args(["--thresholds", thresholds])
         .output()

@@ -32,11 +32,31 @@ pub fn calibrate_pass(
     r: &mut dyn polfuse_io::RecordingReader,
     opts: CalibrationOptions,
 ) -> anyhow::Result<polfuse_fusion::calibration::Calibration> {
+    calibrate_pass_with(r, opts, false)
+}
+
+/// [`calibrate_pass`], and with `tolerant` a recording that turns bad after two frames is calibrated
+/// on what came before (with a warning): the pass that follows reports the error where it is, after
+/// it has kept what it could.
+pub fn calibrate_pass_with(
+    r: &mut dyn polfuse_io::RecordingReader,
+    opts: CalibrationOptions,
+    tolerant: bool,
+) -> anyhow::Result<polfuse_fusion::calibration::Calibration> {
     let info = r.info().clone();
     let mut cal = Calibrator::new(info.geometry, info.mosaic, opts);
     let bar = super::spinner("calibrating");
     let mut frames = 0u64;
-    while let Some(item) = r.next_item()? {
+    loop {
+        let item = match r.next_item() {
+            Ok(Some(item)) => item,
+            Ok(None) => break,
+            Err(e) if tolerant && frames >= 2 => {
+                tracing::warn!("calibrating on the {frames} frames before the error: {e}");
+                break;
+            }
+            Err(e) => return Err(e.into()),
+        };
         if matches!(item, polfuse_io::Item::Frame(_)) {
             frames += 1;
             bar.set_message(format!("calibrating: {frames} frames"));

@@ -272,7 +272,7 @@ impl Fuser {
             .parse()
             .map_err(|e: polfuse::io::Error| PolfuseError::new_err(e.to_string()))?;
         let geometry = polfuse::io::SensorGeometry { width, height };
-        let (cf, auto) = a.filter.config(mosaic).map_err(error)?;
+        let (cf, auto) = a.filter.config_streaming(mosaic).map_err(error)?;
         if auto.is_some() {
             return Err(PolfuseError::new_err(
                 "--thresholds auto calibrates on a whole recording: give numbers or a thresholds file \

@@ -30,7 +30,7 @@ pub mod polarization_readout;
 pub mod thresholds;
 
 pub use arbiter::{Arbiter, ArbiterConfig, Candidate};
-pub use complementary_filter::{AdaptiveGain, CfConfig, ComplementaryFilter};
+pub use complementary_filter::{AdaptiveGain, CfConfig, ComplementaryFilter, KalmanGain, KALMAN_PARAMETERS};
 pub use error::{Error, Result};
 pub use log_domain::LogDomain;
 pub use thresholds::{OnOff, Thresholds};

@@ -21,8 +21,9 @@
 //! The frame baseline is special: measured at a frame time it is one whole frame interval old, and its
 //! residual holds two frames' noise and the motion D² of an interval: M_FF = 2σ² + D². At a readout a
 //! fraction φ of the interval after its frame it has moved for φ of it, so its moment is read as
-//! 2σ² + φ·max(M_FF − 2σ², 0) (σ²: the cell's mean frame noise), its other moments scaled to keep their
-//! correlation. So right after a frame, where the fresh frame is nearly the truth, the frame baseline
+//! 2σ² + φ·max(M_FF − 2σ², 0) (σ²: the cell's mean frame noise), and its moments with the others as σ²
+//! plus their covariance part scaled with its own error's standard deviation (the σ² every residual
+//! shares does not age). So right after a frame, where the fresh frame is nearly the truth, the frame baseline
 //! weighs more than at the end of the interval.
 
 // Candidate and quantity indices address several small arrays at once (weights, moments, images).
@@ -240,14 +241,24 @@ pub fn weights(
 ) -> [f32; MAX_CANDIDATES] {
     let mut m = *c;
     if let Some((f, phi, noise)) = frames {
+        // Every moment holds the new frame's noise σ² once, shared; only the frame baseline's own
+        // error (the previous frame's noise and the motion, σ² + D²) ages with the phase, and its
+        // covariances with the others scale with its standard deviation. Scaling the shared part
+        // too would, where the frames are noisy, make the frame baseline look uncorrelated with the
+        // rest and buy it weight it has not earned.
         let old = m[f * MAX_CANDIDATES + f].max(1e-12);
+        let own = (old - noise).max(1e-12);
         let motion = (old - 2.0 * noise).max(0.0);
-        let new = (old - (1.0 - phi.min(1.0)) * motion).max(1e-12);
-        let s = (new / old).sqrt();
+        let aged = (own - (1.0 - phi.min(1.0)) * motion).max(1e-12);
+        let s = (aged / own).sqrt();
         for j in 0..k {
-            m[f * MAX_CANDIDATES + j] *= s;
-            m[j * MAX_CANDIDATES + f] *= s;
+            if j != f {
+                let c = noise + (m[f * MAX_CANDIDATES + j] - noise) * s;
+                m[f * MAX_CANDIDATES + j] = c;
+                m[j * MAX_CANDIDATES + f] = c;
+            }
         }
+        m[f * MAX_CANDIDATES + f] = noise + aged;
     }
     // Only the present candidates, each variance kept positive and a small ridge for a
     // well-conditioned solve.

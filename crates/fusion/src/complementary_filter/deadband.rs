@@ -42,11 +42,17 @@ impl ComplementaryFilter {
             t,
             since_frame: t.saturating_sub(self.t_frame).max(0) as f64,
             // The α a well-exposed pixel holds, as stored (so that its ratio to it is exactly 1).
-            alpha: (self.config.alpha_rad_s * 1e-6) as f32 as f64,
+            // Under the Kalman gain no pixel decays, and the deadband keeps its full width.
+            alpha: if self.kalman.is_some() {
+                0.0
+            } else {
+                (self.config.alpha_rad_s * 1e-6) as f32 as f64
+            },
             k,
             offset: self.config.thresholds.domain.offset,
             exposure: self.exposure_term,
             scale,
+            shift: self.shift,
         };
         #[cfg(target_arch = "x86_64")]
         {
@@ -80,6 +86,7 @@ struct Deadband<'a> {
     offset: f64,
     exposure: f64,
     scale: f64,
+    shift: f64,
 }
 
 impl Deadband<'_> {
@@ -101,7 +108,7 @@ impl Deadband<'_> {
             {
                 let beta = decay(c.alpha as f64 * self.since_frame);
                 *f = beta * a as f64 + (1.0 - beta) * c.lf as f64;
-                *e = c.toward(p.l, self.t) - *f;
+                *e = c.estimate(p, self.t, self.shift) - *f;
             }
             for u in 0..w / 2 {
                 let px = [2 * u, 2 * u + 1, w + 2 * u, w + 2 * u + 1];

@@ -82,6 +82,8 @@ pub(super) struct Readout {
     pub(super) exposure: f64,
     /// None: the log estimate; else the linear one times this.
     pub(super) scale: Option<f64>,
+    /// h of [`Clock::estimate`].
+    pub(super) shift: f64,
 }
 
 impl Readout {
@@ -89,7 +91,7 @@ impl Readout {
     fn pixels<const LINEAR: bool>(&self, clock: &[Clock], level: &[Level], out: &mut [f32]) {
         let scale = self.scale.unwrap_or(1.0);
         for ((c, p), o) in clock.iter().zip(level).zip(out.iter_mut()) {
-            let l = c.toward(p.l, self.t);
+            let l = c.estimate(p, self.t, self.shift);
             *o = if LINEAR {
                 // exp_fast is finite, so the DN is the clamp of dn8_of without its non-finite cases.
                 ((exp_fast(l + self.exposure) - self.offset).max(0.0) * scale) as f32

@@ -14,13 +14,17 @@
 //! backwards is an error, never a silent reset.
 
 use crate::error::{Error, Result};
+use crate::log_domain::LogDomain;
 use crate::thresholds::Thresholds;
 use polfuse_io::format::snapshot::{SnapshotReader, SnapshotWriter};
 use polfuse_io::{EventBatch, Frame, MosaicLayout, SensorGeometry};
 use std::f64::consts::PI;
 
 mod deadband;
+mod kalman;
 mod kernels;
+
+pub use kalman::{KalmanGain, PARAMETERS as KALMAN_PARAMETERS};
 
 pub use kernels::{decay, exp_fast};
 use kernels::{decay_chunk, FrameSwap, Readout};
@@ -78,6 +82,9 @@ pub struct CfConfig {
     /// event-driven change of polarization smaller than this is taken as quantisation noise (see
     /// [`ComplementaryFilter::readout_linear_deadband`]).
     pub polarization_deadband: f64,
+    /// The frames' gain per pixel and frame from a fitted noise model (`kalman.rs`) instead of the
+    /// paper's crossover: α and the adaptive gain then serve only before the first frame.
+    pub kalman: Option<KalmanGain>,
 }
 
 impl Default for CfConfig {
@@ -89,6 +96,7 @@ impl Default for CfConfig {
             mosaic: MosaicLayout::E2P,
             settle_tolerance: 1e-6,
             polarization_deadband: 1.0,
+            kalman: None,
         }
     }
 }
@@ -109,6 +117,19 @@ impl Clock {
     fn toward(&self, l: f64, t: i64) -> f64 {
         let beta = decay(self.alpha as f64 * (t - self.t_last).max(0) as f64);
         beta * l + (1.0 - beta) * self.lf as f64
+    }
+
+    /// The estimate read out at `t`: [`Clock::toward`], less `h` times the overstatement of the
+    /// events' first step since the latest frame under the Kalman gain (`kalman.rs`; `h` is 0 for the
+    /// crossover, where `lf` is the frame and not the estimate after it).
+    #[inline(always)]
+    fn estimate(&self, p: &Level, t: i64, h: f64) -> f64 {
+        let l = self.toward(p.l, t);
+        if h == 0.0 {
+            l
+        } else {
+            l - h * kalman::overstatement(p, p.l - self.lf as f64)
+        }
     }
 }
 
@@ -180,6 +201,9 @@ pub struct ComplementaryFilter {
     touched: Vec<u32>,
     all_dirty: bool,
     events_seen: u64,
+    kalman: Option<kalman::KalmanState>,
+    /// h of the Kalman gain's readout (0 for the crossover and before the first frame).
+    shift: f64,
 }
 
 impl ComplementaryFilter {
@@ -229,6 +253,10 @@ impl ComplementaryFilter {
             touched: Vec::new(),
             all_dirty: false,
             events_seen: 0,
+            kalman: config
+                .kalman
+                .map(|k| kalman::KalmanState::new(k, geometry.width as usize, geometry.height as usize)),
+            shift: 0.0,
             config,
         })
     }
@@ -246,6 +274,11 @@ impl ComplementaryFilter {
     /// Latest time the filter has seen, µs.
     pub fn time_us(&self) -> i64 {
         self.t_latest
+    }
+
+    /// The Kalman gain's noise model in use, (a, b, u, v, w, h) of `kalman.rs`; None with the crossover.
+    pub fn kalman_noise(&self) -> Option<[f64; KALMAN_PARAMETERS]> {
+        self.kalman.as_ref().map(|k| k.theta())
     }
 
     /// Events processed so far.
@@ -395,7 +428,23 @@ impl ComplementaryFilter {
             log: &log,
             alpha: &gain_lut,
         };
-        swap.run(&mut self.clock, &mut self.level, &mut self.anchor, &frame.pixels);
+        match &mut self.kalman {
+            Some(k) => k.frame(
+                t,
+                self.has_frame
+                    .then(|| t.saturating_sub(self.t_frame).max(0) as f64 * 1e-6),
+                &log,
+                self.exposure_term,
+                LogDomain::dn8_scale(frame),
+                domain.offset,
+                &mut self.clock,
+                &mut self.level,
+                &mut self.anchor,
+                &frame.pixels,
+            ),
+            None => swap.run(&mut self.clock, &mut self.level, &mut self.anchor, &frame.pixels),
+        }
+        self.shift = self.kalman.as_ref().map_or(0.0, |k| k.theta()[6]);
         self.t_frame = t;
         self.frame_luts = (log, gain_lut);
         self.has_frame = true;
@@ -422,6 +471,9 @@ impl ComplementaryFilter {
         w.f64(self.exposure_term);
         w.bool(self.has_frame);
         w.u64(self.events_seen);
+        if let Some(k) = &self.kalman {
+            k.save(w);
+        }
     }
 
     /// Restores what [`ComplementaryFilter::save`] wrote into a filter made with the same geometry
@@ -452,6 +504,12 @@ impl ComplementaryFilter {
         self.exposure_term = r.f64()?;
         self.has_frame = r.bool()?;
         self.events_seen = r.u64()?;
+        if let Some(k) = &mut self.kalman {
+            k.restore(r)?;
+            if self.has_frame {
+                self.shift = k.theta()[6];
+            }
+        }
         self.touched.clear();
         self.all_dirty = true;
         Ok(())
@@ -465,7 +523,7 @@ impl ComplementaryFilter {
     /// L̂ of pixel `idx` at time `t` (≥ its last update), without changing the state.
     #[inline]
     pub fn log_at(&self, idx: usize, t: i64) -> f64 {
-        self.clock[idx].toward(self.level[idx].l, t)
+        self.clock[idx].estimate(&self.level[idx], t, self.shift)
     }
 
     /// The log estimate of every pixel at `t` into `out` (resized); each value is
@@ -502,7 +560,9 @@ impl ComplementaryFilter {
             let idx = self.active[k] as usize;
             let v = self.log_at(idx, t);
             out[idx] = v as f32;
-            if (v - self.clock[idx].lf as f64).abs() > tol {
+            // A pixel that does not decay (α = 0) holds its value until the next event or frame.
+            let c = &self.clock[idx];
+            if c.alpha != 0.0 && (v - c.lf as f64).abs() > tol {
                 self.active[keep] = idx as u32;
                 keep += 1;
             } else {
@@ -543,6 +603,7 @@ impl ComplementaryFilter {
             offset: self.config.thresholds.domain.offset,
             exposure: self.exposure_term,
             scale,
+            shift: self.shift,
         };
         #[cfg(target_arch = "x86_64")]
         {
