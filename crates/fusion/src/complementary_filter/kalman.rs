@@ -5,7 +5,8 @@
 //! both ways: in slow scenes the events' quantisation makes the frames the better estimate and α is
 //! too small, in fast scenes the pull drags the estimate back toward a stale frame, and in the dark the
 //! frames are noisy and should be averaged over many. Here each pixel carries the variance P of its
-//! estimate instead, in the filter's log domain:
+//! estimate instead, in the filter's log domain (and each 2x2 block the variance of what its pixels
+//! share):
 //!
 //! - **Between frames** only the events move the estimate (no pull): L̂ ← L̂ + σ·c. What they add to
 //!   the variance grows with the change they made since the previous frame, Δ = L̂⁻ − L̂⁺_prev, and
@@ -23,22 +24,33 @@
 //!   on −sgn(D)·min(|D|, c). It acts on the readout and on the frame update alike.
 //! - **A frame** measures L with variance R = (a + b·DN₈) / (DN₈ + o)² (read noise a and shot noise b,
 //!   in 8-bit DN², carried through ln(DN₈ + o)); a clipped sample (0, or 98 % of full scale and more)
-//!   measures nothing (R = ∞). The update is K = P⁻ / (P⁻ + R), L̂⁺ = L̂⁻ + K·(L^F − L̂⁻),
-//!   P⁺ = (1 − K)·P⁻. The first frame sets L̂ = L^F and P = R.
-//! - **The fit**, in two parts, each a weighted regression whose normal equations every frame adds to
-//!   and forgets with a memory of about `memory_frames` frames:
-//!   - the frames' noise (a, b) from the pixels with no event between two frames, whose change of
-//!     frame value d has E[d²] = R(DN₈ before) + R(DN₈ after) (plus any drift, which makes it an upper
-//!     bound). It is fitted apart from the events' terms on purpose: fitted from the innovations, a
-//!     lagging estimate would read as frame noise, lower the gain and lag more;
-//!   - the events' terms (u, v, w) from every well-exposed pixel's innovation y = L^F − L̂⁻, whose
-//!     E[y²] = P⁺_prev + R + u·Δ² + v·c·|Δ| + w·T.
+//!   measures nothing (R = ∞). The first frame sets L̂ = L^F and P = R.
+//! - **Shared and own errors.** What drifts without events is mostly shared by the four pixels of a
+//!   2x2 block (a sub-threshold pan moves all four), while frame noise and the events' quantisation
+//!   are each pixel's own. So the innovation y_i = L^F_i − L̂⁻_i of a block is split into its mean ȳ
+//!   and each pixel's deviation y_i − ȳ. The mean takes the block's gain
+//!   K_c = (D⁻ + P̄/n) / (D⁻ + P̄/n + R̄/n), with D⁻ = D⁺ + w_c·T the shared drift's variance and P̄, R̄
+//!   the means over the block's n measured pixels; each deviation takes the pixel's own gain
+//!   K_i = P⁻_i / (P⁻_i + R_i). So L̂⁺_i = L̂⁻_i + K_c·ȳ + K_i·(y_i − ȳ), P⁺_i = (1 − K_i)·P⁻_i, and D⁺ is what
+//!   the shared update leaves beyond the pixels' own. Where all gains are equal this is the scalar
+//!   Kalman step K·y_i; in practice the intensity follows the frames through a drift, while the
+//!   polarization (the deviations) averages the frames' noise over many frames.
+//! - **The fit**, in parts, each a weighted regression whose normal equations every frame adds to and
+//!   forgets with a memory of about `memory_frames` frames:
+//!   - the frames' noise (a, b), from blocks with no event since the last frame: the deviation of each
+//!     pixel's change of frame value from the block's mean change has E[·] ≈ ¾·(R before + R after),
+//!     with no shared drift in it. It is fitted apart from the events' terms on purpose: fitted from
+//!     the innovations, a lagging estimate would read as frame noise, lower the gain and lag more;
+//!   - the events' terms and the own drift (u, v, w), from each pixel's deviation, whose
+//!     E[(y_i − ȳ)²] ≈ ¾·(P⁺_i + R_i + u·Δ² + v·c·|Δ| + w·T);
+//!   - the shared drift w_c, from the block means, E[ȳ²] = D⁺ + P̄/n + R̄/n + w_c·T;
+//!   - the overstatement h, from the pixels with events (above).
 //!
 //!   Each sample is weighted by 1/E[·]² (a squared Gaussian's variance is 2·E[·]², so this is the
-//!   efficient weighting), and clipped at |y| ≤ 1 so that occlusion edges do not swamp the fit. A weak
-//!   prior (worth [`PRIOR_PIXELS`] pixels at typical features) keeps θ = (a, b, u, v, w) defined where
-//!   the data say nothing (no events yet, say). θ is the non-negative least-squares solution (by
-//!   coordinate descent) and serves from the next frame on.
+//!   efficient weighting; 1/E[·] for h, a plain regression), and clipped at |y| ≤ 1 so that occlusion
+//!   edges do not swamp the fit. A weak prior (worth [`PRIOR_PIXELS`] pixels at typical features)
+//!   keeps θ = (a, b, u, v, w, w_c, h) defined where the data say nothing (no events yet, say). θ is the
+//!   non-negative least-squares solution (by coordinate descent) and serves from the next frame on.
 //!
 //! The filter stays linear between frames, so the polarization deadband's split of L̂ into a frame part
 //! and an events part holds: the frame part takes the same Kalman step.
