@@ -12,7 +12,7 @@ mod common;
 
 use common::time_best;
 use criterion::{Criterion, Throughput};
-use polfuse_fusion::{CfConfig, ComplementaryFilter};
+use polfuse_fusion::{CfConfig, ComplementaryFilter, KalmanGain};
 use polfuse_io::{EventBatch, Frame, Item, MosaicLayout, ReaderOptions, SensorGeometry};
 use std::hint::black_box;
 
@@ -208,44 +208,64 @@ fn main() {
             t_ours / t_naive
         );
     }
-    let mut cf = primed_filter(g, &frame, 1);
-    let mut t = 0;
-    let per_frame = time_best(&mut || {
-        for _ in 0..20 {
-            t += 40_000;
-            cf.frame(&Frame {
-                timestamp_us: t,
-                exposure_start_us: t - 250,
-                exposure_end_us: t + 250,
-                ..frame.clone()
-            })
-            .unwrap();
-        }
-    }) / 20.0;
+    // The frame update, the paper's crossover and the Kalman gain (with its fit) in the same run.
+    let frame_update = |cf: &mut ComplementaryFilter| {
+        let mut t = 0;
+        time_best(&mut || {
+            for _ in 0..20 {
+                t += 40_000;
+                cf.frame(&Frame {
+                    timestamp_us: t,
+                    exposure_start_us: t - 250,
+                    exposure_end_us: t + 250,
+                    ..frame.clone()
+                })
+                .unwrap();
+            }
+        }) / 20.0
+    };
+    let crossover = frame_update(&mut primed_filter(g, &frame, 1));
+    let mut kalman = ComplementaryFilter::new(
+        g,
+        CfConfig {
+            kalman: Some(KalmanGain::default()),
+            ..CfConfig::default()
+        },
+    )
+    .unwrap();
+    let kalman_frame = frame_update(&mut kalman);
     println!(
-        "  frame update 346x260: {:.0} µs (incl. the frame copy)",
-        per_frame * 1e6
+        "  frame update 346x260: {:.0} µs with the crossover, {:.0} µs with the Kalman gain and its fit (time ratio {:.2}; incl. the frame copy)",
+        crossover * 1e6,
+        kalman_frame * 1e6,
+        kalman_frame / crossover
     );
     // A polarization readout of the whole sensor (with the default deadband, and without it), against
     // the readout without it pixel by pixel through log_at and LogDomain::dn8_of (libm exp), each
     // followed by the same macro-pixel Stokes step.
     let mut head = cases[0].1.clone();
     let head = head.split_first(200_000);
-    let primed = |deadband: f64| {
+    let primed_with = |deadband: f64, kalman: Option<KalmanGain>| {
         let cfg = CfConfig {
             polarization_deadband: deadband,
+            kalman,
             ..CfConfig::default()
         };
         let mut cf = ComplementaryFilter::new(g, cfg).unwrap();
-        cf.frame(&Frame {
-            timestamp_us: head.t[0] - 1,
-            ..frame.clone()
-        })
-        .unwrap();
+        // Two frames, so that the Kalman gain has fitted its model (and reads out its h).
+        for dt in [20_000, 1] {
+            cf.frame(&Frame {
+                timestamp_us: head.t[0] - dt,
+                ..frame.clone()
+            })
+            .unwrap();
+        }
         cf.events(&head).unwrap();
         cf
     };
+    let primed = |deadband: f64| primed_with(deadband, None);
     let (cf, plain) = (primed(CfConfig::default().polarization_deadband), primed(0.0));
+    let kalman = primed_with(CfConfig::default().polarization_deadband, Some(KalmanGain::default()));
     let t = cf.time_us() + 10_000;
     let conv = polfuse_io::StokesConvention::E2p;
     let mut scratch = Vec::new();
@@ -254,7 +274,7 @@ fn main() {
             black_box(polfuse_fusion::polarization_readout::filter_polarization(cf, t, conv, &mut scratch).unwrap());
         })
     };
-    let (ours, without) = (readout(&cf), readout(&plain));
+    let (ours, without, with_kalman) = (readout(&cf), readout(&plain), readout(&kalman));
     let domain = cf.config().thresholds.domain;
     let naive = time_best(&mut || {
         let lin: Vec<f32> = (0..g.pixels())
@@ -269,5 +289,10 @@ fn main() {
         naive * 1e6,
         ours / naive,
         without / naive
+    );
+    println!(
+        "  polarization readout under the Kalman gain (its h on every pixel, the deadband): {:.0} µs, time ratio {:.2} to the crossover's",
+        with_kalman * 1e6,
+        with_kalman / ours
     );
 }
