@@ -10,6 +10,9 @@
 //! same ODE without events, updated only at frames), which the polarization readout's deadband needs
 //! (`deadband.rs`).
 //!
+//! With [`CfConfig::kalman`] the frames act through a Kalman gain per pixel and frame instead of α
+//! (`kalman.rs`): no pull between frames, and a correction at each frame from a fitted noise model.
+//!
 //! Time is integer µs; L̂ is kept in f64 so that hours of pure integration do not drift. Time going
 //! backwards is an error, never a silent reset.
 
@@ -276,7 +279,8 @@ impl ComplementaryFilter {
         self.t_latest
     }
 
-    /// The Kalman gain's noise model in use, (a, b, u, v, w, h) of `kalman.rs`; None with the crossover.
+    /// The Kalman gain's noise model in use, (a, b, u, v, w, w_c, h) of `kalman.rs`; None with the
+    /// crossover.
     pub fn kalman_noise(&self) -> Option<[f64; KALMAN_PARAMETERS]> {
         self.kalman.as_ref().map(|k| k.theta())
     }
