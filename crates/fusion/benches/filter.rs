@@ -95,6 +95,16 @@ fn repeat(ev: &EventBatch, reps: usize) -> EventBatch {
 }
 
 /// A filter on the whole sensor (plain mosaic) with `frame` entered just before time `t`.
+/// `frame` at `t`, with a 500 µs exposure around it.
+fn frame_at(frame: &Frame, t: i64) -> Frame {
+    Frame {
+        timestamp_us: t,
+        exposure_start_us: t - 250,
+        exposure_end_us: t + 250,
+        ..frame.clone()
+    }
+}
+
 fn primed_filter(g: SensorGeometry, frame: &Frame, t: i64) -> ComplementaryFilter {
     let mut cf = ComplementaryFilter::new(
         g,
@@ -160,13 +170,7 @@ fn main() {
         let mut t = 0;
         b.iter(|| {
             t += 40_000;
-            cf.frame(&Frame {
-                timestamp_us: t,
-                exposure_start_us: t - 250,
-                exposure_end_us: t + 250,
-                ..frame.clone()
-            })
-            .unwrap();
+            cf.frame(&frame_at(&frame, t)).unwrap();
         })
     });
     grp.finish();
@@ -214,13 +218,7 @@ fn main() {
         time_best(&mut || {
             for _ in 0..20 {
                 t += 40_000;
-                cf.frame(&Frame {
-                    timestamp_us: t,
-                    exposure_start_us: t - 250,
-                    exposure_end_us: t + 250,
-                    ..frame.clone()
-                })
-                .unwrap();
+                cf.frame(&frame_at(&frame, t)).unwrap();
             }
         }) / 20.0
     };

@@ -441,7 +441,11 @@ impl KalmanState {
             fits.shared.add([t], target, 1.0 / (e * e));
             let full = nv == 4.0;
             let quiet = full && block.iter().all(|q| q.delta == 0.0);
-            let d_mean = block.iter().map(|q| q.new - q.last).sum::<f64>() / block.len() as f64;
+            let d_mean = if quiet {
+                block.iter().map(|q| q.new - q.last).sum::<f64>() / 4.0
+            } else {
+                0.0
+            };
             for q in valid() {
                 let e = q.predicted + q.r;
                 if q.shift != 0.0 {
