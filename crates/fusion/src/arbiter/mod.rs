@@ -23,6 +23,12 @@
 //! candidates rank otherwise than on the weakly polarized rest (on slow pans the filter's AoLP beats the
 //! frames' on polarized objects while the frames' DoLP wins on the background).
 //!
+//! **Significance.** The filter is read unless a cell's evidence shows another single candidate or a
+//! blend significantly better: [`reliability::weights`] moves from the filter toward the
+//! minimum-variance blend only as far as the blend's estimated gain exceeds two standard errors of that
+//! estimate. A blend that follows its estimation noise costs more than it gains (weights clipped at
+//! zero are pushed only upward by noise).
+//!
 //! **The blend.** At a readout each macro-pixel takes its cell's weights (per quantity): the log intensity
 //! and the normalized Stokes vector are blended as Σ w_k x_k, a convex combination, so DoLP stays in [0, 1]
 //! and angles are never averaged. Where the latest frame is clipped, or so dark that its own noise in a
@@ -33,8 +39,9 @@
 //! networks never enter the intensity blend: their intensity is an encoding clipped to [0, 1] of full
 //! scale, normalised as their training truth was, not a radiometric level. Each macro-pixel's
 //! frame-baseline precision is corrected from the cell's mean frame noise to its own (dark macro-pixels are
-//! noisier). A macro-pixel whose weights are all on one candidate copies it. Before any evidence the prior
-//! trusts the frames where still and the filter elsewhere.
+//! noisier). A macro-pixel whose weights are all on one candidate copies it. Before any evidence the
+//! filter is read (the prior, which trusts the frames where still and the filter elsewhere, only
+//! shrinks thin evidence; it is not evidence).
 
 // Candidate and quantity indices address several small arrays at once (weights, moments, images).
 #![allow(clippy::needless_range_loop)]
@@ -471,6 +478,7 @@ impl Arbiter {
     fn cell_weights(&self, phi: f64, used: &[u8]) -> (Vec<CellWeights>, Vec<CellWeights>) {
         let k = self.candidates.len();
         let frames = self.candidates.iter().position(|&c| c == Candidate::Frames);
+        let filter = self.candidates.iter().position(|&c| c == Candidate::Filter);
         let n_tiles = self.tiles_w * self.geometry.macro_size().1.div_ceil(self.config.tile);
         let mut all = vec![CellWeights::default(); n_tiles * REGIMES];
         let mut without = all.clone();
@@ -508,20 +516,30 @@ impl Arbiter {
                     continue;
                 }
                 for q in 0..QUANTITIES {
-                    let (c, noise) = self.rel.moments(t, b, q, &self.global);
-                    let fr = frames.map(|f| (f, phi, noise));
+                    let (c, noise, samples) = self.rel.moments(t, b, q, &self.global);
+                    // The filter is read unless the evidence shows a blend significantly better.
+                    let evidence = reliability::Evidence {
+                        samples,
+                        default: filter,
+                    };
+                    // The frame baseline ages in the polarization only: the filter takes in each
+                    // frame's intensity as well (its gain, Kalman or crossover) and is never staler
+                    // than the frame there, so an intensity weight bought by a fresh frame is not
+                    // earned (on slow pans it cost 2.5 %, seed 0).
+                    let phase = if q == 0 { 1.0 } else { phi };
+                    let fr = frames.map(|f| (f, phase, noise));
                     if u & 1 != 0 {
                         let mask = if q == 0 { &present_l } else { &present };
-                        all[t * REGIMES + b].w[q] = reliability::weights(&c, k, mask, fr);
+                        all[t * REGIMES + b].w[q] = reliability::weights(&c, k, mask, fr, evidence);
                         if let Some(f) = frames {
                             let m_ff = c[f * MAX_CANDIDATES + f];
-                            let motion = (m_ff - 2.0 * noise).max(0.0) * phi.min(1.0);
+                            let motion = (m_ff - 2.0 * noise).max(0.0) * phase.min(1.0);
                             all[t * REGIMES + b].frames[q] = (noise as f32, motion as f32);
                         }
                     }
                     if u & 2 != 0 {
                         let mask = if q == 0 { &absent_l } else { &absent };
-                        without[t * REGIMES + b].w[q] = reliability::weights(&c, k, mask, None);
+                        without[t * REGIMES + b].w[q] = reliability::weights(&c, k, mask, None, evidence);
                     }
                 }
             }

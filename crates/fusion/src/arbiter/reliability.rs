@@ -18,13 +18,18 @@
 //! (the best linear unbiased combination of correlated estimates): w = Ĉ⁻¹·1 / (1ᵀ·Ĉ⁻¹·1), then
 //! clipped to w ≥ 0 and renormalised, so that the blend is convex (DoLP stays in [0, 1]).
 //!
+//! Those weights are then pulled toward a reference (the filter, unless another single candidate is
+//! significantly better) as far as their estimated gain over it is not significant: see
+//! [`significant`] for the standard error of the gain and the rule.
+//!
 //! The frame baseline is special: measured at a frame time it is one whole frame interval old, and its
 //! residual holds two frames' noise and the motion D² of an interval: M_FF = 2σ² + D². At a readout a
 //! fraction φ of the interval after its frame it has moved for φ of it, so its moment is read as
 //! 2σ² + φ·max(M_FF − 2σ², 0) (σ²: the cell's mean frame noise), and its moments with the others as σ²
 //! plus their covariance part scaled with its own error's standard deviation (the σ² every residual
 //! shares does not age). So right after a frame, where the fresh frame is nearly the truth, the frame baseline
-//! weighs more than at the end of the interval.
+//! weighs more than at the end of the interval (in the polarization: the arbiter does not age it in the
+//! intensity, where the filter has taken in the same frame).
 
 // Candidate and quantity indices address several small arrays at once (weights, moments, images).
 #![allow(clippy::needless_range_loop)]
@@ -172,8 +177,9 @@ impl Reliability {
     }
 
     /// The shrunk second moments E[r_i·r_j] of (tile, bin, q) (the error covariance plus the frame
-    /// noise that every residual shares), and the cell's mean frame noise.
-    pub fn moments(&self, tile: usize, bin: usize, q: usize, global: &[Moments]) -> ([f64; KK], f64) {
+    /// noise that every residual shares), the cell's mean frame noise, and how many independent
+    /// samples of evidence their precision is worth.
+    pub fn moments(&self, tile: usize, bin: usize, q: usize, global: &[Moments]) -> ([f64; KK], f64, f64) {
         let c = &self.cells[Self::at(tile, bin, q)];
         let g = &global[bin * QUANTITIES + q];
         let p = &self.prior[bin * QUANTITIES + q];
@@ -192,7 +198,12 @@ impl Reliability {
             }
         }
         let noise = (c.noise + PRIOR_COUNT * gnoise) / cn;
-        (out, noise)
+        // The cell's mean over c.n samples, shrunk with weight P toward the sensor-wide mean over g.n
+        // samples (nearly exact beside it), has the variance of a mean over (c.n + P)² / (c.n + P²/g.n)
+        // samples; with no sensor-wide evidence the moments are the prior's, resting on none.
+        let p2 = PRIOR_COUNT * PRIOR_COUNT;
+        let samples = if g.n > 0.0 { cn * cn / (c.n + p2 / g.n) } else { 0.0 };
+        (out, noise, samples)
     }
 
     /// The sensor-wide sums per bin and quantity (the cells summed over tiles).
@@ -230,14 +241,40 @@ impl Reliability {
     }
 }
 
+/// What the moments given to [`weights`] rest on.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Evidence {
+    /// Independent samples.
+    pub samples: f64,
+    /// The candidate read where the evidence shows no significant gain over it (present or not:
+    /// absent, the present candidate of least second moment).
+    pub default: Option<usize>,
+}
+
+impl Evidence {
+    /// Moments known exactly: the minimum-variance blend itself.
+    pub const CERTAIN: Evidence = Evidence {
+        samples: f64::INFINITY,
+        default: None,
+    };
+}
+
+/// How many standard errors the estimated gain of a blend over the best single candidate must
+/// exceed before the arbiter departs from that candidate (one-sided, about 98 %).
+pub const SIGNIFICANCE: f64 = 2.0;
+
 /// Minimum-variance convex weights of `k` candidates with error second moments `c` (row-major, stride
 /// [`MAX_CANDIDATES`]); `present[i]` false leaves candidate i out (weight 0). `frames` with phase φ
 /// rescales the frame baseline's row and column as the module doc says, with `noise` the frame noise.
+/// The blend is pulled toward a reference candidate as far as its estimated gain over it is not
+/// significant on the `evidence` ([`significant`]): [`Evidence::CERTAIN`] gives the minimum-variance
+/// blend itself.
 pub fn weights(
     c: &[f64; KK],
     k: usize,
     present: &[bool; MAX_CANDIDATES],
     frames: Option<(usize, f64, f64)>,
+    evidence: Evidence,
 ) -> [f32; MAX_CANDIDATES] {
     let mut m = *c;
     if let Some((f, phi, noise)) = frames {
@@ -317,12 +354,83 @@ pub fn weights(
         // All clipped: the candidate of least variance.
         let best = (0..n).min_by(|&x, &y| diag[x].total_cmp(&diag[y])).unwrap_or(0);
         out[idx[best]] = 1.0;
+        significant(&m, idx, &mut out, evidence);
         return out;
     }
     for (r, &i) in idx.iter().enumerate() {
         out[i] = (w[r] / sum) as f32;
     }
+    significant(&m, idx, &mut out, evidence);
     out
+}
+
+/// Pulls the convex weights `w` toward a reference candidate as far as the blend's estimated gain
+/// over it is not significant. The reference is the evidence's default (the filter) where present,
+/// unless another single candidate is significantly better than it (then that one, the present
+/// candidate of least second moment, as also where the default is absent).
+///
+/// With r the residual vector of a frame sample, e the unit vector of the reference candidate and
+/// w the blend, the gain G = E[(eᵀr)²] − E[(wᵀr)²] = E[d·s] with d = (e − w)ᵀr and s = (e + w)ᵀr.
+/// The frame noise cancels in d (its weights sum to 0), not in s. For Gaussian residuals one sample
+/// of d·s has variance E[d²]·E[s²] + G², all three read off the second moments M, so the mean over N
+/// independent samples estimates G with standard error √((E[d²]·E[s²] + G²) / N). The weights move
+/// from e toward w by λ = max(0, 1 − z·SE / G) (z = [`SIGNIFICANCE`]): the variance along that segment
+/// is convex in λ, so every λ in [0, 1] is at least as good as e by the estimate, and a gain within
+/// the noise of its own estimate (two nearly equal candidates, or residuals dominated by the frames'
+/// noise) buys nothing. Without this a blend drifts to the side its estimation noise favours:
+/// the weights are clipped to be non-negative, so noise pushes a candidate that deserves weight 0
+/// (the frame baseline beside a filter that has already weighed the same frame) only upward.
+fn significant(m: &[f64; KK], idx: &[usize], w: &mut [f32; MAX_CANDIDATES], evidence: Evidence) {
+    let n = evidence.samples;
+    let unit = |c: usize| -> [f64; MAX_CANDIDATES] { std::array::from_fn(|i| (i == c) as u8 as f64) };
+    let Some(least) = idx
+        .iter()
+        .copied()
+        .min_by(|&x, &y| m[x * MAX_CANDIDATES + x].total_cmp(&m[y * MAX_CANDIDATES + y]))
+    else {
+        return;
+    };
+    let reference = match evidence.default.filter(|d| idx.contains(d)) {
+        // Another single candidate replaces the default only when significantly better.
+        Some(d) if d == least || shrink(m, idx, &unit(d), &unit(least), n) == 0.0 => d,
+        _ => least,
+    };
+    let e = unit(reference);
+    let wv: [f64; MAX_CANDIDATES] = std::array::from_fn(|i| w[i] as f64);
+    if idx.iter().all(|&i| (wv[i] - e[i]).abs() < 1e-9) {
+        return;
+    }
+    let lambda = shrink(m, idx, &e, &wv, n);
+    for &i in idx {
+        w[i] = (e[i] + lambda * (wv[i] - e[i])) as f32;
+    }
+}
+
+/// How far (λ in [0, 1]) to move from the weights `e` toward `w` on `n` samples of the moments `m`
+/// ([`significant`]).
+fn shrink(m: &[f64; KK], idx: &[usize], e: &[f64; MAX_CANDIDATES], w: &[f64; MAX_CANDIDATES], n: f64) -> f64 {
+    let form = |a: &[f64; MAX_CANDIDATES], b: &[f64; MAX_CANDIDATES]| -> f64 {
+        let mut s = 0.0;
+        for &i in idx {
+            for &j in idx {
+                s += a[i] * m[i * MAX_CANDIDATES + j] * b[j];
+            }
+        }
+        s
+    };
+    let gain = form(e, e) - form(w, w);
+    if !(gain > 0.0 && n > 0.0) {
+        return 0.0;
+    }
+    let d: [f64; MAX_CANDIDATES] = std::array::from_fn(|i| e[i] - w[i]);
+    let s: [f64; MAX_CANDIDATES] = std::array::from_fn(|i| e[i] + w[i]);
+    let var = form(&d, &d).max(0.0) * form(&s, &s).max(0.0) + gain * gain;
+    let lambda = 1.0 - SIGNIFICANCE * (var / n).sqrt() / gain;
+    if lambda.is_finite() {
+        lambda.clamp(0.0, 1.0)
+    } else {
+        0.0
+    }
 }
 
 /// Gaussian elimination with partial pivoting on the augmented `n x (n+1)` system; false if singular.
@@ -366,10 +474,16 @@ mod tests {
 
     #[test]
     fn independent_errors_take_inverse_variance_weights() {
-        let w = weights(&cov(&[1.0, 3.0], 2), 2, &[true; 4], None);
+        let w = weights(&cov(&[1.0, 3.0], 2), 2, &[true; 4], None, Evidence::CERTAIN);
         assert!((w[0] - 0.75).abs() < 1e-4 && (w[1] - 0.25).abs() < 1e-4, "{w:?}");
         // A missing candidate gets nothing.
-        let w = weights(&cov(&[1.0, 3.0, 0.5], 3), 3, &[true, true, false, false], None);
+        let w = weights(
+            &cov(&[1.0, 3.0, 0.5], 3),
+            3,
+            &[true, true, false, false],
+            None,
+            Evidence::CERTAIN,
+        );
         assert_eq!(w[2], 0.0);
     }
 
@@ -379,7 +493,7 @@ mod tests {
         let mut c = cov(&[1.0, 4.0], 2);
         c[1] = 1.9;
         c[MAX_CANDIDATES] = 1.9;
-        let w = weights(&c, 2, &[true; 4], None);
+        let w = weights(&c, 2, &[true; 4], None, Evidence::CERTAIN);
         assert!(
             w.iter().all(|&v| v >= 0.0) && (w.iter().sum::<f32>() - 1.0).abs() < 1e-6,
             "{w:?}"
@@ -390,9 +504,105 @@ mod tests {
     #[test]
     fn the_frames_weigh_more_right_after_their_frame() {
         let c = cov(&[0.04, 0.01], 2);
-        let early = weights(&c, 2, &[true; 4], Some((0, 0.0, 0.001)));
-        let late = weights(&c, 2, &[true; 4], Some((0, 1.0, 0.001)));
+        let early = weights(&c, 2, &[true; 4], Some((0, 0.0, 0.001)), Evidence::CERTAIN);
+        let late = weights(&c, 2, &[true; 4], Some((0, 1.0, 0.001)), Evidence::CERTAIN);
         assert!(early[0] > 0.7 && late[0] < 0.3, "{early:?} {late:?}");
+    }
+
+    fn few_samples(samples: f64) -> Evidence {
+        Evidence { samples, default: None }
+    }
+
+    #[test]
+    fn the_default_candidate_is_left_only_on_significant_evidence() {
+        // Candidate 1 is the default; candidate 0 is slightly better (errors 1 and 1.05 under a
+        // shared frame noise of 4).
+        let mut c = cov(&[5.0, 5.05], 2);
+        c[1] = 4.0;
+        c[MAX_CANDIDATES] = 4.0;
+        let stay = Evidence {
+            samples: 50.0,
+            default: Some(1),
+        };
+        assert_eq!(weights(&c, 2, &[true; 4], None, stay)[..2], [0.0, 1.0]);
+        // Five times better, it takes over on more evidence.
+        c[0] = 4.2;
+        let more = Evidence {
+            samples: 2000.0,
+            ..stay
+        };
+        let w = weights(&c, 2, &[true; 4], None, more);
+        assert!(w[0] > 0.5, "{w:?}");
+        // An absent default: the best present candidate.
+        let w = weights(
+            &c,
+            2,
+            &[true, true, false, false],
+            None,
+            Evidence {
+                default: Some(2),
+                ..more
+            },
+        );
+        assert!(w[0] > 0.5, "{w:?}");
+    }
+
+    #[test]
+    fn a_blend_within_its_estimation_noise_stays_on_the_best_candidate() {
+        // Two candidates of nearly equal error (1.0 and 1.05) under a frame noise of 4 that both
+        // residuals share: the blend's gain is tiny against the noise of its estimate.
+        let mut c = cov(&[5.0, 5.05], 2);
+        c[1] = 4.0;
+        c[MAX_CANDIDATES] = 4.0;
+        let free = weights(&c, 2, &[true; 4], None, Evidence::CERTAIN);
+        assert!(free[1] > 0.4, "{free:?}");
+        let few = weights(&c, 2, &[true; 4], None, few_samples(50.0));
+        assert_eq!(few[..2], [1.0, 0.0], "{few:?}");
+        // Errors of 1 and 0.25 (the blend 0.2 / 0.8 gains 0.05): on little evidence the better
+        // candidate alone, then more of the blend as the evidence grows, all of it when certain.
+        let mut c = cov(&[5.0, 4.25], 2);
+        c[1] = 4.0;
+        c[MAX_CANDIDATES] = 4.0;
+        let few = weights(&c, 2, &[true; 4], None, few_samples(50.0));
+        assert_eq!(few[..2], [0.0, 1.0], "{few:?}");
+        let more = weights(&c, 2, &[true; 4], None, few_samples(5000.0));
+        let all = weights(&c, 2, &[true; 4], None, Evidence::CERTAIN);
+        assert!((all[0] - 0.2).abs() < 1e-4, "{all:?}");
+        assert!(
+            more[0] > 0.01 && more[0] < all[0] && (more[0] + more[1] - 1.0).abs() < 1e-6,
+            "{more:?}"
+        );
+    }
+
+    proptest::proptest! {
+        #[test]
+        fn gated_weights_are_convex_for_any_moments(
+            a in proptest::collection::vec(-1e3f64..1e3, 16),
+            scale in -30i32..30,
+            samples in proptest::prop_oneof![proptest::strategy::Just(0.0), 0.0f64..1e6, proptest::strategy::Just(f64::INFINITY)],
+            default in 0usize..5,
+            present in proptest::collection::vec(proptest::bool::ANY, 4),
+        ) {
+            // M = AᵀA·10^scale: any positive semi-definite second moments, from tiny to huge.
+            let mut c = [0.0; KK];
+            for i in 0..4 {
+                for j in 0..4 {
+                    c[i * MAX_CANDIDATES + j] =
+                        (0..4).map(|r| a[r * 4 + i] * a[r * 4 + j]).sum::<f64>() * 10f64.powi(scale);
+                }
+            }
+            let mask: [bool; MAX_CANDIDATES] = std::array::from_fn(|i| present[i]);
+            let ev = Evidence { samples, default: (default < 4).then_some(default) };
+            let w = weights(&c, 4, &mask, Some((0, 0.5, 1e-3 * c[0])), ev);
+            let sum: f32 = w.iter().sum();
+            if mask.iter().any(|&p| p) {
+                proptest::prop_assert!((sum - 1.0).abs() < 1e-4, "{:?}", w);
+            }
+            for i in 0..4 {
+                proptest::prop_assert!(w[i].is_finite() && (0.0..=1.0 + 1e-6).contains(&w[i]), "{:?}", w);
+                proptest::prop_assert!(mask[i] || w[i] == 0.0, "{:?}", w);
+            }
+        }
     }
 
     #[test]
@@ -416,7 +626,10 @@ mod tests {
         }
         rel.commit();
         let g = rel.global();
-        let (m, noise) = rel.moments(0, 0, 0, &g);
+        let (m, noise, n) = rel.moments(0, 0, 0, &g);
+        // The cell is the sensor: (N + 32)² / (N + 32²/N) samples.
+        let want = 200_032.0f64.powi(2) / (200_000.0 + 1024.0 / 200_000.0);
+        assert!((n - want).abs() < 1.0, "{n} against {want}");
         // Second moments: the errors' covariance plus the shared frame noise.
         assert!(
             (m[0] - 1.5).abs() < 0.03 && (m[MAX_CANDIDATES + 1] - 2.5).abs() < 0.05,

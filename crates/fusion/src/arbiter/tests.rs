@@ -142,8 +142,9 @@ fn an_oracle_takes_the_weight_where_the_scene_moves() {
     let mut rng = Rng::new(5);
     let mut prev: Option<PolarizationImage> = None;
     let (mut w, mut out) = (Vec::new(), PolarizationImage::zeros(0, 0));
+    let mut halfway = 0.0;
     let mut err = (0.0f32, 0.0f32);
-    for n in 0..10i64 {
+    for n in 0..20i64 {
         let t = 20_000 + 40_000 * n;
         // Two macro-pixels of motion per frame, with events everywhere.
         a.events(&events_everywhere((t - 20_000).max(0) + 1, t, 3)).unwrap();
@@ -164,7 +165,10 @@ fn an_oracle_takes_the_weight_where_the_scene_moves() {
         let filter_r = noisy(&scene(2.0 * n as f32 + 0.3), 0.02, &mut rng);
         a.blend(tr, &[prev.as_ref(), Some(&filter_r), Some(&oracle_r)], &mut w, &mut out)
             .unwrap();
-        if n >= 5 {
+        if n == 9 {
+            halfway = mean_weight(&w, 2);
+        }
+        if n >= 10 {
             for m in 0..out.dolp.len() {
                 err.0 += (out.dolp[m] - truth_r.dolp[m]).abs();
                 err.1 += (filter_r.dolp[m] - truth_r.dolp[m]).abs();
@@ -172,9 +176,13 @@ fn an_oracle_takes_the_weight_where_the_scene_moves() {
         }
     }
     let oracle = mean_weight(&w, 2);
-    // Most of the weight within ten frames (each DoLP class of a tile learns from its own samples,
-    // about half of them here), and more than half of the filter's error gone.
-    assert!(oracle > 0.6, "the oracle's weight is {oracle}");
+    // The filter is left only as far as the evidence shows the gain to be significant (two standard
+    // errors of the gain's estimate on a tile's residuals); a candidate this much better passes that
+    // within ten frames: most of the weight, and more than half of the filter's error gone.
+    assert!(
+        oracle > 0.6 && halfway > 0.6,
+        "the oracle's weight is {oracle} ({halfway} after ten frames)"
+    );
     assert!(
         err.0 < 0.5 * err.1,
         "blend DoLP error {} against the filter's {}",
