@@ -13,9 +13,10 @@ fn json(o: &Output) -> serde_json::Value {
     serde_json::from_slice(&o.stdout).unwrap()
 }
 
-const KEYS: [&str; 9] = [
+const KEYS: [&str; 10] = [
     "intensity_log_mae",
     "aolp_weighted_mae_deg",
+    "aolp_err_deg",
     "dolp_mae",
     "mse_i",
     "mse_a",
@@ -44,7 +45,14 @@ fn an_e2pd_file_written_outside_polfuse_is_scored_as_computed_by_hand() {
     for key in KEYS {
         let (got, want) = (
             r["frames"][key].as_f64().unwrap(),
-            expected["frames"][key].as_f64().unwrap(),
+            // The script names the AoLP error once; the JSON also as `aolp_err_deg`.
+            expected["frames"][if key == "aolp_err_deg" {
+                "aolp_weighted_mae_deg"
+            } else {
+                key
+            }]
+            .as_f64()
+            .unwrap(),
         );
         // The physical errors agree to float rounding; the MSE and SSIM of u8-truncated encodings may
         // see a value computed in f32 fall on the other side of a byte boundary (a few in 192).

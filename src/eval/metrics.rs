@@ -16,8 +16,10 @@ use polfuse_io::PolarizationImage;
 use serde::Serialize;
 use std::f64::consts::PI;
 
-/// Scores of one method, averaged over the truth samples.
-#[derive(Debug, Clone, Copy, Default, PartialEq, Serialize)]
+/// Scores of one method, averaged over the truth samples. In JSON the DoLP-weighted AoLP error is
+/// written twice: as `aolp_weighted_mae_deg` (its name here) and as `aolp_err_deg` (the name the
+/// evaluation's key list gives it).
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
 pub struct Errors {
     pub intensity_log_mae: f64,
     pub aolp_weighted_mae_deg: f64,
@@ -30,6 +32,24 @@ pub struct Errors {
     pub ssim_i: f64,
     pub ssim_a: f64,
     pub ssim_d: f64,
+}
+
+impl Serialize for Errors {
+    fn serialize<S: serde::Serializer>(&self, ser: S) -> Result<S::Ok, S::Error> {
+        use serde::ser::SerializeStruct;
+        let mut st = ser.serialize_struct("Errors", 10)?;
+        st.serialize_field("intensity_log_mae", &self.intensity_log_mae)?;
+        st.serialize_field("aolp_weighted_mae_deg", &self.aolp_weighted_mae_deg)?;
+        st.serialize_field("aolp_err_deg", &self.aolp_weighted_mae_deg)?;
+        st.serialize_field("dolp_mae", &self.dolp_mae)?;
+        st.serialize_field("mse_i", &self.mse_i)?;
+        st.serialize_field("mse_a", &self.mse_a)?;
+        st.serialize_field("mse_d", &self.mse_d)?;
+        st.serialize_field("ssim_i", &self.ssim_i)?;
+        st.serialize_field("ssim_a", &self.ssim_a)?;
+        st.serialize_field("ssim_d", &self.ssim_d)?;
+        st.end()
+    }
 }
 
 impl Errors {
@@ -174,6 +194,20 @@ pub fn ssim(gt: &[f64], est: &[f64], w: usize, h: usize) -> f64 {
 
 #[cfg(test)]
 mod tests {
+    #[test]
+    fn json_names_the_aolp_error_both_ways() {
+        let e = super::Errors {
+            aolp_weighted_mae_deg: 3.5,
+            dolp_mae: 0.25,
+            ..Default::default()
+        };
+        let v = serde_json::to_value(e).unwrap();
+        assert_eq!(v["aolp_err_deg"], 3.5);
+        assert_eq!(v["aolp_weighted_mae_deg"], 3.5);
+        assert_eq!(v["dolp_mae"], 0.25);
+        assert_eq!(v.as_object().unwrap().len(), 10);
+    }
+
     use super::*;
 
     /// Fixed image pairs and what scikit-image 0.26 `structural_similarity(a, b, data_range=2)` gives
