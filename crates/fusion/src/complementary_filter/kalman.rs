@@ -60,6 +60,7 @@
 
 use super::{Clock, Level};
 use polfuse_io::format::snapshot::{SnapshotReader, SnapshotWriter};
+use rayon::prelude::*;
 
 /// The prior's weight, in pixels at typical features.
 pub const PRIOR_PIXELS: f64 = 200.0;
@@ -177,6 +178,15 @@ struct Fits {
     events: Normal<3>,
     shared: Normal<1>,
     over: Normal<1>,
+}
+
+impl Fits {
+    fn add(&mut self, o: &Fits) {
+        self.noise.forget_and_add(1.0, &o.noise);
+        self.events.forget_and_add(1.0, &o.events);
+        self.shared.forget_and_add(1.0, &o.shared);
+        self.over.forget_and_add(1.0, &o.over);
+    }
 }
 
 /// Per pixel and fitted state of the Kalman gain.
@@ -338,32 +348,47 @@ impl KalmanState {
             self.exposure = exposure;
             return;
         };
+        // Rows of blocks are independent (each its own pixels and block parts): in parallel, with
+        // their fits summed in row order, so that the result does not depend on the threads.
+        let w = self.width.max(1);
+        let ctx = FrameContext {
+            theta: self.theta,
+            exposure: self.exposure,
+            offset: self.offset,
+            r_lut: &self.r_lut,
+            log,
+            top,
+            scale,
+            t,
+            t_us,
+            width: w,
+        };
+        let rows: Vec<Fits> = self
+            .variance
+            .par_chunks_mut(2 * w)
+            .zip(self.last_frame.par_chunks_mut(2 * w))
+            .zip(self.common.par_chunks_mut(w.div_ceil(2)))
+            .zip(clock.par_chunks_mut(2 * w))
+            .zip(level.par_chunks_mut(2 * w))
+            .zip(anchor.par_chunks_mut(2 * w))
+            .zip(samples.par_chunks(2 * w))
+            .map(
+                |((((((variance, last_frame), common), clock), level), anchor), samples)| {
+                    ctx.row(BlockRow {
+                        variance,
+                        last_frame,
+                        common,
+                        clock,
+                        level,
+                        anchor,
+                        samples,
+                    })
+                },
+            )
+            .collect();
         let mut fits = Fits::default();
-        let (w, h) = (self.width, clock.len() / self.width.max(1));
-        for by in 0..h.div_ceil(2) {
-            for bx in 0..w.div_ceil(2) {
-                let mut block = [Pixel::default(); 4];
-                let mut n = 0;
-                for (dx, dy) in [(0, 0), (1, 0), (0, 1), (1, 1)] {
-                    let (x, y) = (2 * bx + dx, 2 * by + dy);
-                    if x < w && y < h {
-                        let i = y * w + x;
-                        block[n] = self.pixel(
-                            i,
-                            t,
-                            t_us,
-                            (samples[i] as usize).min(top),
-                            log,
-                            scale,
-                            &clock[i],
-                            &level[i],
-                        );
-                        n += 1;
-                    }
-                }
-                let b = by * w.div_ceil(2) + bx;
-                self.update(&block[..n], b, t, t_us, &mut fits, clock, level, anchor);
-            }
+        for r in &rows {
+            fits.add(r);
         }
         self.exposure = exposure;
         if self.settings.fixed.is_none() {
@@ -374,131 +399,6 @@ impl KalmanState {
             self.overstatement.forget_and_add(keep, &fits.over);
             self.theta = self.solve(offset, t);
         }
-    }
-
-    /// One pixel's prediction at the frame (`s` its sample, clamped to the format).
-    #[allow(clippy::too_many_arguments)]
-    #[inline(always)]
-    fn pixel(&self, idx: usize, t: f64, t_us: i64, s: usize, log: &[f32], scale: f64, c: &Clock, p: &Level) -> Pixel {
-        let [_, _, u, v, wp, _, h] = self.theta;
-        let raw = c.toward(p.l, t_us);
-        let shift = overstatement(p, raw - c.lf as f64);
-        let l = raw - h * shift;
-        let delta = (l - c.lf as f64).abs();
-        let step = 0.5 * (p.step[1] - p.step[0]) as f64;
-        let prior = self.variance[idx] as f64;
-        Pixel {
-            idx,
-            raw,
-            l,
-            shift,
-            delta,
-            step,
-            prior,
-            predicted: prior + u * delta * delta + v * step * delta + wp * t,
-            r: self.r_lut[s] as f64,
-            new: log[s] as f64,
-            last: self.last_frame[idx] as f64,
-            dn: s as f64 * scale,
-        }
-    }
-
-    /// The update of one block (block index `b`): the shared part of the innovation at the shared
-    /// gain, each pixel's deviation from it at its own gain; and what the fits learn from it.
-    #[allow(clippy::too_many_arguments)]
-    fn update(
-        &mut self,
-        block: &[Pixel],
-        b: usize,
-        t: f64,
-        t_us: i64,
-        fits: &mut Fits,
-        clock: &mut [Clock],
-        level: &mut [Level],
-        anchor: &mut [f32],
-    ) {
-        let [a0, b0, _, _, _, wc, _] = self.theta;
-        let valid = || block.iter().filter(|q| q.r.is_finite());
-        let nv = valid().count() as f64;
-        let shared_prior = self.common[b] as f64 + wc * t;
-        // Means over the block's measured pixels: the innovation, the frame part's innovation, and
-        // the variances of the mean's own errors (R / n and P⁻ / n).
-        let (mut y_mean, mut a_mean, mut r_mean, mut p_mean, mut kc) = (0.0, 0.0, 0.0, 0.0, 0.0);
-        if nv > 0.0 {
-            for q in valid() {
-                y_mean += q.new - q.l;
-                a_mean += q.new - anchor[q.idx] as f64;
-                r_mean += q.r;
-                p_mean += q.predicted;
-            }
-            (y_mean, a_mean, r_mean, p_mean) = (y_mean / nv, a_mean / nv, r_mean / (nv * nv), p_mean / (nv * nv));
-            let total = shared_prior + p_mean;
-            kc = total / (total + r_mean);
-            // What the fits learn: the shared innovation, each pixel's deviation from it, the frames'
-            // noise where no event came, and the overstatement where one did.
-            let e = total + r_mean;
-            let target = y_mean.clamp(-1.0, 1.0).powi(2) - self.common[b] as f64 - p_mean - r_mean;
-            fits.shared.add([t], target, 1.0 / (e * e));
-            let full = nv == 4.0;
-            let quiet = full && block.iter().all(|q| q.delta == 0.0);
-            let d_mean = if quiet {
-                block.iter().map(|q| q.new - q.last).sum::<f64>() / 4.0
-            } else {
-                0.0
-            };
-            for q in valid() {
-                let e = q.predicted + q.r;
-                if q.shift != 0.0 {
-                    fits.over.add([-q.shift], (q.new - q.raw).clamp(-1.0, 1.0), 1.0 / e);
-                }
-                if full {
-                    let dev = (q.new - q.l - y_mean).clamp(-1.0, 1.0);
-                    fits.events.add(
-                        [q.delta * q.delta, q.step * q.delta, t],
-                        dev * dev / OWN - q.prior - q.r,
-                        1.0 / (e * e),
-                    );
-                }
-                let before = (q.last + self.exposure).exp() - self.offset;
-                if quiet && before > 0.0 && before < 0.98 * 255.0 {
-                    let (x0, x1) = (noise_features(before, self.offset), noise_features(q.dn, self.offset));
-                    let x = [OWN * (x0[0] + x1[0]), OWN * (x0[1] + x1[1])];
-                    let d = (q.new - q.last - d_mean).clamp(-1.0, 1.0);
-                    let e = (a0 * x[0] + b0 * x[1]).max(1e-12);
-                    fits.noise.add(x, d * d, 1.0 / (e * e));
-                }
-            }
-        }
-        let mut own_after = 0.0;
-        for q in block {
-            let p = &mut level[q.idx];
-            let a = &mut anchor[q.idx];
-            let after = if q.r.is_finite() {
-                let k = q.predicted / (q.predicted + q.r);
-                p.l = q.l + kc * y_mean + k * (q.new - q.l - y_mean);
-                *a += (kc * a_mean + k * (q.new - *a as f64 - a_mean)) as f32;
-                own_after += (1.0 - k) * q.predicted;
-                (1.0 - k) * q.predicted
-            } else {
-                // A clipped sample measures nothing: the events carry the pixel.
-                p.l = q.l;
-                q.predicted
-            };
-            // L̂⁺ is kept at f32 precision, as the clock holds it, so that a pixel without events
-            // reads D = 0 exactly (between frames the events still add up in f64).
-            p.l = p.l as f32 as f64;
-            self.variance[q.idx] = after as f32;
-            self.last_frame[q.idx] = q.new as f32;
-            clock[q.idx] = Clock {
-                t_last: t_us,
-                alpha: 0.0,
-                lf: p.l as f32,
-            };
-        }
-        if nv > 0.0 {
-            own_after /= nv * nv;
-        }
-        self.common[b] = ((1.0 - kc) * (shared_prior + p_mean) - own_after).max(0.0) as f32;
     }
 
     /// θ from the fits and the prior: [`PRIOR_PIXELS`] pixels at 50 DN with a change of one
@@ -566,6 +466,173 @@ impl KalmanState {
         self.overstatement = Normal::from_slice(&over);
         self.theta.copy_from_slice(&theta);
         Ok(())
+    }
+}
+
+/// What every block of one frame's update reads.
+struct FrameContext<'a> {
+    theta: [f64; PARAMETERS],
+    /// ln(exposure_ms) of the previous frame, and the log domain's offset.
+    exposure: f64,
+    offset: f64,
+    r_lut: &'a [f32],
+    log: &'a [f32],
+    top: usize,
+    scale: f64,
+    t: f64,
+    t_us: i64,
+    width: usize,
+}
+
+/// The state of one row of blocks: two sensor rows (one at the bottom of an odd height), and the
+/// rows' block parts.
+struct BlockRow<'a> {
+    variance: &'a mut [f32],
+    last_frame: &'a mut [f32],
+    common: &'a mut [f32],
+    clock: &'a mut [Clock],
+    level: &'a mut [Level],
+    anchor: &'a mut [f32],
+    samples: &'a [u16],
+}
+
+impl FrameContext<'_> {
+    /// Updates one row of blocks; returns what the fits learn from it.
+    fn row(&self, mut row: BlockRow) -> Fits {
+        let w = self.width;
+        let h = row.variance.len() / w;
+        let mut fits = Fits::default();
+        for bx in 0..w.div_ceil(2) {
+            let mut block = [Pixel::default(); 4];
+            let mut n = 0;
+            for (dx, dy) in [(0, 0), (1, 0), (0, 1), (1, 1)] {
+                let (x, y) = (2 * bx + dx, dy);
+                if x < w && y < h {
+                    let i = y * w + x;
+                    block[n] = self.pixel(i, (row.samples[i] as usize).min(self.top), &row);
+                    n += 1;
+                }
+            }
+            self.update(&block[..n], bx, &mut fits, &mut row);
+        }
+        fits
+    }
+
+    /// One pixel's prediction at the frame (`i` its index in the row, `s` its sample clamped to the
+    /// format).
+    #[inline(always)]
+    fn pixel(&self, i: usize, s: usize, row: &BlockRow) -> Pixel {
+        let [_, _, u, v, wp, _, h] = self.theta;
+        let (c, p) = (&row.clock[i], &row.level[i]);
+        let raw = c.toward(p.l, self.t_us);
+        let shift = overstatement(p, raw - c.lf as f64);
+        let l = raw - h * shift;
+        let delta = (l - c.lf as f64).abs();
+        let step = 0.5 * (p.step[1] - p.step[0]) as f64;
+        let prior = row.variance[i] as f64;
+        Pixel {
+            idx: i,
+            raw,
+            l,
+            shift,
+            delta,
+            step,
+            prior,
+            predicted: prior + u * delta * delta + v * step * delta + wp * self.t,
+            r: self.r_lut[s] as f64,
+            new: self.log[s] as f64,
+            last: row.last_frame[i] as f64,
+            dn: s as f64 * self.scale,
+        }
+    }
+
+    /// The update of one block (`b` its index in the row): the shared part of the innovation at the
+    /// shared gain, each pixel's deviation from it at its own gain; and what the fits learn from it.
+    fn update(&self, block: &[Pixel], b: usize, fits: &mut Fits, row: &mut BlockRow) {
+        let [a0, b0, _, _, _, wc, _] = self.theta;
+        let t = self.t;
+        let anchor = &mut *row.anchor;
+        let valid = || block.iter().filter(|q| q.r.is_finite());
+        let nv = valid().count() as f64;
+        let shared_prior = row.common[b] as f64 + wc * t;
+        // Means over the block's measured pixels: the innovation, the frame part's innovation, and
+        // the variances of the mean's own errors (R / n and P⁻ / n).
+        let (mut y_mean, mut a_mean, mut r_mean, mut p_mean, mut kc) = (0.0, 0.0, 0.0, 0.0, 0.0);
+        if nv > 0.0 {
+            for q in valid() {
+                y_mean += q.new - q.l;
+                a_mean += q.new - anchor[q.idx] as f64;
+                r_mean += q.r;
+                p_mean += q.predicted;
+            }
+            (y_mean, a_mean, r_mean, p_mean) = (y_mean / nv, a_mean / nv, r_mean / (nv * nv), p_mean / (nv * nv));
+            let total = shared_prior + p_mean;
+            kc = total / (total + r_mean);
+            // What the fits learn: the shared innovation, each pixel's deviation from it, the frames'
+            // noise where no event came, and the overstatement where one did.
+            let e = total + r_mean;
+            let target = y_mean.clamp(-1.0, 1.0).powi(2) - row.common[b] as f64 - p_mean - r_mean;
+            fits.shared.add([t], target, 1.0 / (e * e));
+            let full = nv == 4.0;
+            let quiet = full && block.iter().all(|q| q.delta == 0.0);
+            let d_mean = if quiet {
+                block.iter().map(|q| q.new - q.last).sum::<f64>() / 4.0
+            } else {
+                0.0
+            };
+            for q in valid() {
+                let e = q.predicted + q.r;
+                if q.shift != 0.0 {
+                    fits.over.add([-q.shift], (q.new - q.raw).clamp(-1.0, 1.0), 1.0 / e);
+                }
+                if full {
+                    let dev = (q.new - q.l - y_mean).clamp(-1.0, 1.0);
+                    fits.events.add(
+                        [q.delta * q.delta, q.step * q.delta, t],
+                        dev * dev / OWN - q.prior - q.r,
+                        1.0 / (e * e),
+                    );
+                }
+                let before = (q.last + self.exposure).exp() - self.offset;
+                if quiet && before > 0.0 && before < 0.98 * 255.0 {
+                    let (x0, x1) = (noise_features(before, self.offset), noise_features(q.dn, self.offset));
+                    let x = [OWN * (x0[0] + x1[0]), OWN * (x0[1] + x1[1])];
+                    let d = (q.new - q.last - d_mean).clamp(-1.0, 1.0);
+                    let e = (a0 * x[0] + b0 * x[1]).max(1e-12);
+                    fits.noise.add(x, d * d, 1.0 / (e * e));
+                }
+            }
+        }
+        let mut own_after = 0.0;
+        for q in block {
+            let p = &mut row.level[q.idx];
+            let a = &mut anchor[q.idx];
+            let after = if q.r.is_finite() {
+                let k = q.predicted / (q.predicted + q.r);
+                p.l = q.l + kc * y_mean + k * (q.new - q.l - y_mean);
+                *a += (kc * a_mean + k * (q.new - *a as f64 - a_mean)) as f32;
+                own_after += (1.0 - k) * q.predicted;
+                (1.0 - k) * q.predicted
+            } else {
+                // A clipped sample measures nothing: the events carry the pixel.
+                p.l = q.l;
+                q.predicted
+            };
+            // L̂⁺ is kept at f32 precision, as the clock holds it, so that a pixel without events
+            // reads D = 0 exactly (between frames the events still add up in f64).
+            p.l = p.l as f32 as f64;
+            row.variance[q.idx] = after as f32;
+            row.last_frame[q.idx] = q.new as f32;
+            row.clock[q.idx] = Clock {
+                t_last: self.t_us,
+                alpha: 0.0,
+                lf: p.l as f32,
+            };
+        }
+        if nv > 0.0 {
+            own_after /= nv * nv;
+        }
+        row.common[b] = ((1.0 - kc) * (shared_prior + p_mean) - own_after).max(0.0) as f32;
     }
 }
 
@@ -757,6 +824,36 @@ mod tests {
     }
 
     /// A filter restored from a checkpoint goes on exactly as the one that wrote it.
+    #[test]
+    fn the_frame_update_does_not_depend_on_the_threads() {
+        // An odd height (a last row of half blocks) and many rows of blocks.
+        let g = SensorGeometry { width: 10, height: 31 };
+        let run = |threads: usize| {
+            let pool = rayon::ThreadPoolBuilder::new().num_threads(threads).build().unwrap();
+            pool.install(|| {
+                let mut cf = filter(g, None);
+                let mut rng = XorShift::new(3);
+                for k in 0..12i64 {
+                    let t = k * 20_000;
+                    let pixels = (0..g.pixels())
+                        .map(|i| (30 + (i * 7 + k as usize * 11) % 200) as u16)
+                        .collect();
+                    cf.frame(&Frame::new(10, 31, 8, t, t, pixels).unwrap()).unwrap();
+                    let e: Vec<(u16, u16, bool)> = (0..60)
+                        .map(|_| (rng.below(10) as u16, rng.below(31) as u16, rng.below(2) == 1))
+                        .collect();
+                    cf.events(&events(t + 7_000, &e)).unwrap();
+                }
+                let mut out = Vec::new();
+                cf.readout_log(240_000, &mut out).unwrap();
+                (out, cf.kalman_noise())
+            })
+        };
+        let one = run(1);
+        assert_eq!(one, run(3));
+        assert!(one.0.iter().all(|v| v.is_finite()));
+    }
+
     #[test]
     fn a_restored_filter_continues_bit_for_bit() {
         let g = SensorGeometry { width: 6, height: 4 };
