@@ -421,10 +421,13 @@ impl ComplementaryFilter {
         let alpha = self.config.alpha_rad_s;
         let gain = self.config.adaptive;
         gain_lut.clear();
-        gain_lut.extend(log.iter().map(|&new| {
-            let a = gain.map_or(alpha, |g| g.alpha(alpha, new as f64, lmin, lmax));
-            (a * 1e-6) as f32
-        }));
+        // Under the Kalman gain no pixel is pulled: no α to tabulate.
+        if self.kalman.is_none() {
+            gain_lut.extend(log.iter().map(|&new| {
+                let a = gain.map_or(alpha, |g| g.alpha(alpha, new as f64, lmin, lmax));
+                (a * 1e-6) as f32
+            }));
+        }
         let swap = FrameSwap {
             t,
             t_previous: self.t_frame,
