@@ -56,6 +56,8 @@ pub struct ArbiterSettings {
     pub tile: usize,
     pub forget: f64,
     pub exposure_margin: f64,
+    /// Standard errors a blend's estimated gain must exceed before the filter is left for it.
+    pub significance: f64,
 }
 
 impl From<&ArbiterConfig> for ArbiterSettings {
@@ -65,6 +67,7 @@ impl From<&ArbiterConfig> for ArbiterSettings {
             tile: c.tile,
             forget: c.forget,
             exposure_margin: c.exposure_margin,
+            significance: polfuse_fusion::arbiter::reliability::SIGNIFICANCE,
         }
     }
 }

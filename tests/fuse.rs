@@ -110,6 +110,7 @@ fn all_methods_on_the_embedded_sample() {
     }
     let s: serde_json::Value = serde_json::from_slice(&std::fs::read(out.join("settings.json")).unwrap()).unwrap();
     assert_eq!(s["arbiter"]["tile"], 8, "{s}");
+    assert_eq!(s["arbiter"]["significance"], 2.0, "{s}");
 }
 
 #[test]
