@@ -19,6 +19,7 @@ Polarization FireNet. See `e2p.md`.
 pub mod checkpoint;
 pub mod engine;
 pub mod error;
+pub mod fuzzing;
 pub mod nets;
 pub mod voxel;
 

@@ -172,6 +172,25 @@ fn load_legacy(path: &Path, data: &[u8]) -> Result<StateDict> {
     collect(path, &root, &storage)
 }
 
+/// IEEE 754 half precision to single.
+fn half_to_f32(h: u16) -> f32 {
+    let sign = ((h >> 15) as u32) << 31;
+    let exp = ((h >> 10) & 0x1f) as u32;
+    let frac = (h & 0x3ff) as u32;
+    let bits = match (exp, frac) {
+        (0, 0) => sign,
+        // Subnormal: frac · 2^-24.
+        (0, f) => {
+            let v = f as f32 * (-24f32).exp2();
+            return if sign != 0 { -v } else { v };
+        }
+        (31, 0) => sign | 0x7f80_0000,
+        (31, f) => sign | 0x7fc0_0000 | (f << 13),
+        (e, f) => sign | ((e + 112) << 23) | (f << 13),
+    };
+    f32::from_bits(bits)
+}
+
 fn elem_size(dtype: &str) -> usize {
     match dtype {
         "DoubleStorage" | "LongStorage" => 8,
@@ -204,30 +223,54 @@ fn collect<'a>(path: &Path, root: &Value, storage: &dyn Fn(&str) -> Option<&'a [
         let Value::Storage { dtype, key, numel } = st.as_ref() else {
             continue;
         };
-        if dtype != "FloatStorage" {
-            continue;
-        }
+        // Floating-point tensors become float32; integer ones (step counters, masks) are not weights.
+        let width = match dtype.as_str() {
+            "FloatStorage" => 4,
+            "HalfStorage" | "BFloat16Storage" => 2,
+            "DoubleStorage" => 8,
+            _ => continue,
+        };
         let bytes = storage(key).ok_or_else(|| ck(path, 0, format!("the storage '{key}' of tensor '{name}'")))?;
-        if bytes.len() < numel * 4 {
+        if numel.checked_mul(width).is_none_or(|b| bytes.len() < b) {
             return Err(ck(
                 path,
                 0,
                 format!(
-                    "{numel} floats in storage '{key}' of '{name}', found {} bytes",
+                    "{numel} elements of {width} bytes in storage '{key}' of '{name}', found {} bytes",
                     bytes.len()
                 ),
             ));
         }
-        let n: usize = size.iter().product();
+        // A tensor has no more elements than its storage (checked before anything is allocated for it).
+        let n = size
+            .iter()
+            .try_fold(1usize, |a, &d| a.checked_mul(d))
+            .filter(|&n| n <= *numel)
+            .ok_or_else(|| {
+                ck(
+                    path,
+                    0,
+                    format!("tensor '{name}' of shape {size:?}: at most the {numel} elements of its storage"),
+                )
+            })?;
         let mut data = Vec::with_capacity(n);
         // Materialise with the stride (checkpoints are contiguous, but views are legal).
         let mut idx = vec![0usize; size.len()];
         for _ in 0..n {
-            let lin = offset + idx.iter().zip(stride).map(|(i, s)| i * s).sum::<usize>();
-            let b = bytes
-                .get(4 * lin..4 * lin + 4)
-                .ok_or_else(|| ck(path, 0, format!("element {lin} of storage '{key}' for '{name}'")))?;
-            data.push(f32::from_le_bytes(b.try_into().expect("4 bytes")));
+            let lin = idx
+                .iter()
+                .zip(stride)
+                .try_fold(*offset, |a, (i, s)| a.checked_add(i.checked_mul(*s)?));
+            let at = lin.and_then(|l| l.checked_mul(width));
+            let b = at
+                .and_then(|a| bytes.get(a..a.checked_add(width)?))
+                .ok_or_else(|| ck(path, 0, format!("element {lin:?} of storage '{key}' for '{name}'")))?;
+            data.push(match width {
+                4 => f32::from_le_bytes(b.try_into().expect("4 bytes")),
+                8 => f64::from_le_bytes(b.try_into().expect("8 bytes")) as f32,
+                _ if dtype == "HalfStorage" => half_to_f32(u16::from_le_bytes(b.try_into().expect("2 bytes"))),
+                _ => f32::from_bits((u16::from_le_bytes(b.try_into().expect("2 bytes")) as u32) << 16),
+            });
             for d in (0..idx.len()).rev() {
                 idx[d] += 1;
                 if idx[d] < size[d] {
@@ -247,7 +290,28 @@ fn collect<'a>(path: &Path, root: &Value, storage: &dyn Fn(&str) -> Option<&'a [
         ));
     }
     if out.tensors.is_empty() {
-        return Err(ck(path, 0, "at least one float32 tensor in the state dict"));
+        return Err(ck(path, 0, "at least one floating-point tensor in the state dict"));
     }
     Ok(out)
+}
+
+#[cfg(test)]
+mod tests {
+    #[test]
+    fn half_precision_values_convert_exactly() {
+        for (h, want) in [
+            (0x3c00u16, 1.0f32),
+            (0xc000, -2.0),
+            (0x7bff, 65504.0),
+            (0x0001, (-24f32).exp2()),
+            (0x8001, -(-24f32).exp2()),
+            (0x3555, 0.333_251_95),
+            (0x0000, 0.0),
+            (0x7c00, f32::INFINITY),
+            (0xfc00, f32::NEG_INFINITY),
+        ] {
+            assert_eq!(super::half_to_f32(h), want, "{h:#06x}");
+        }
+        assert!(super::half_to_f32(0x7e00).is_nan());
+    }
 }
