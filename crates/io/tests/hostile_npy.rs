@@ -56,7 +56,7 @@ fn a_stack_claiming_a_huge_shape_is_refused() {
     let p = dir.path().join("huge.npy");
     let header = "{'descr': '<f4', 'fortran_order': False, 'shape': (1000000000, 100000, 100000), }";
     let mut h = header.to_string();
-    while (10 + h.len() + 1) % 64 != 0 {
+    while !(10 + h.len() + 1).is_multiple_of(64) {
         h.push(' ');
     }
     h.push('\n');
