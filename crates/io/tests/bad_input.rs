@@ -16,6 +16,10 @@ fn corpus() -> Vec<(String, PathBuf)> {
     let mut v = Vec::new();
     for dir in std::fs::read_dir(&root).expect("fuzz/corpus is committed") {
         let dir = dir.unwrap().path();
+        // The weight loaders' seeds are polfuse-e2p's (replayed by its hostile_checkpoints test).
+        if dir.file_name().is_some_and(|n| n == "checkpoint") {
+            continue;
+        }
         for f in std::fs::read_dir(&dir).unwrap() {
             let f = f.unwrap().path();
             v.push((dir.file_name().unwrap().to_string_lossy().into_owned(), f));
