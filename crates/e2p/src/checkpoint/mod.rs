@@ -224,12 +224,14 @@ fn collect<'a>(path: &Path, root: &Value, storage: &dyn Fn(&str) -> Option<&'a [
             continue;
         };
         // Floating-point tensors become float32; integer ones (step counters, masks) are not weights.
-        let width = match dtype.as_str() {
-            "FloatStorage" => 4,
-            "HalfStorage" | "BFloat16Storage" => 2,
-            "DoubleStorage" => 8,
+        let decode: fn(&[u8]) -> f32 = match dtype.as_str() {
+            "FloatStorage" => |b| f32::from_le_bytes(b.try_into().expect("4 bytes")),
+            "DoubleStorage" => |b| f64::from_le_bytes(b.try_into().expect("8 bytes")) as f32,
+            "HalfStorage" => |b| half_to_f32(u16::from_le_bytes(b.try_into().expect("2 bytes"))),
+            "BFloat16Storage" => |b| f32::from_bits((u16::from_le_bytes(b.try_into().expect("2 bytes")) as u32) << 16),
             _ => continue,
         };
+        let width = elem_size(dtype);
         let bytes = storage(key).ok_or_else(|| ck(path, 0, format!("the storage '{key}' of tensor '{name}'")))?;
         if numel.checked_mul(width).is_none_or(|b| bytes.len() < b) {
             return Err(ck(
@@ -265,12 +267,7 @@ fn collect<'a>(path: &Path, root: &Value, storage: &dyn Fn(&str) -> Option<&'a [
             let b = at
                 .and_then(|a| bytes.get(a..a.checked_add(width)?))
                 .ok_or_else(|| ck(path, 0, format!("element {lin:?} of storage '{key}' for '{name}'")))?;
-            data.push(match width {
-                4 => f32::from_le_bytes(b.try_into().expect("4 bytes")),
-                8 => f64::from_le_bytes(b.try_into().expect("8 bytes")) as f32,
-                _ if dtype == "HalfStorage" => half_to_f32(u16::from_le_bytes(b.try_into().expect("2 bytes"))),
-                _ => f32::from_bits((u16::from_le_bytes(b.try_into().expect("2 bytes")) as u32) << 16),
-            });
+            data.push(decode(b));
             for d in (0..idx.len()).rev() {
                 idx[d] += 1;
                 if idx[d] < size[d] {

@@ -350,15 +350,14 @@ pub fn weights(
     }
     w[..n].iter_mut().for_each(|v| *v = v.max(0.0));
     let sum: f64 = w[..n].iter().sum();
-    if !(sum > 0.0 && sum.is_finite()) {
+    if sum > 0.0 && sum.is_finite() {
+        for (r, &i) in idx.iter().enumerate() {
+            out[i] = (w[r] / sum) as f32;
+        }
+    } else {
         // All clipped: the candidate of least variance.
         let best = (0..n).min_by(|&x, &y| diag[x].total_cmp(&diag[y])).unwrap_or(0);
         out[idx[best]] = 1.0;
-        significant(&m, idx, &mut out, evidence);
-        return out;
-    }
-    for (r, &i) in idx.iter().enumerate() {
-        out[i] = (w[r] / sum) as f32;
     }
     significant(&m, idx, &mut out, evidence);
     out
@@ -472,6 +471,14 @@ mod tests {
         c
     }
 
+    /// Two candidates of second moments `d` whose residuals share `shared`.
+    fn pair(d: [f64; 2], shared: f64) -> [f64; KK] {
+        let mut c = cov(&d, 2);
+        c[1] = shared;
+        c[MAX_CANDIDATES] = shared;
+        c
+    }
+
     #[test]
     fn independent_errors_take_inverse_variance_weights() {
         let w = weights(&cov(&[1.0, 3.0], 2), 2, &[true; 4], None, Evidence::CERTAIN);
@@ -490,9 +497,7 @@ mod tests {
     #[test]
     fn correlated_errors_never_extrapolate() {
         // Strongly correlated, the second worse: the BLUE would put a negative weight on it.
-        let mut c = cov(&[1.0, 4.0], 2);
-        c[1] = 1.9;
-        c[MAX_CANDIDATES] = 1.9;
+        let c = pair([1.0, 4.0], 1.9);
         let w = weights(&c, 2, &[true; 4], None, Evidence::CERTAIN);
         assert!(
             w.iter().all(|&v| v >= 0.0) && (w.iter().sum::<f32>() - 1.0).abs() < 1e-6,
@@ -517,9 +522,7 @@ mod tests {
     fn the_default_candidate_is_left_only_on_significant_evidence() {
         // Candidate 1 is the default; candidate 0 is slightly better (errors 1 and 1.05 under a
         // shared frame noise of 4).
-        let mut c = cov(&[5.0, 5.05], 2);
-        c[1] = 4.0;
-        c[MAX_CANDIDATES] = 4.0;
+        let mut c = pair([5.0, 5.05], 4.0);
         let stay = Evidence {
             samples: 50.0,
             default: Some(1),
@@ -551,18 +554,14 @@ mod tests {
     fn a_blend_within_its_estimation_noise_stays_on_the_best_candidate() {
         // Two candidates of nearly equal error (1.0 and 1.05) under a frame noise of 4 that both
         // residuals share: the blend's gain is tiny against the noise of its estimate.
-        let mut c = cov(&[5.0, 5.05], 2);
-        c[1] = 4.0;
-        c[MAX_CANDIDATES] = 4.0;
+        let c = pair([5.0, 5.05], 4.0);
         let free = weights(&c, 2, &[true; 4], None, Evidence::CERTAIN);
         assert!(free[1] > 0.4, "{free:?}");
         let few = weights(&c, 2, &[true; 4], None, few_samples(50.0));
         assert_eq!(few[..2], [1.0, 0.0], "{few:?}");
         // Errors of 1 and 0.25 (the blend 0.2 / 0.8 gains 0.05): on little evidence the better
         // candidate alone, then more of the blend as the evidence grows, all of it when certain.
-        let mut c = cov(&[5.0, 4.25], 2);
-        c[1] = 4.0;
-        c[MAX_CANDIDATES] = 4.0;
+        let c = pair([5.0, 4.25], 4.0);
         let few = weights(&c, 2, &[true; 4], None, few_samples(50.0));
         assert_eq!(few[..2], [0.0, 1.0], "{few:?}");
         let more = weights(&c, 2, &[true; 4], None, few_samples(5000.0));
