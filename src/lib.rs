@@ -1,20 +1,14 @@
 /*!
-`polfuse`: polarization from PDAVIS events and frames.
+`polfuse`: polarization from PDAVIS events and frames, the command line.
 
-This root package holds the pipeline pieces that join the workspace crates, and the command line
-([`cli`]). The data model and file formats live in [`polfuse_io`] (re-exported as [`io`]).
-
-Main items: [`sample`] (the embedded default recording), [`fuse`] (frames, complementary filter,
-E2P and the arbiter over a recording), [`reconstruct`] (E2P and Polarization FireNet
-on recordings), [`cli::Cli`] (argument definitions) and one
-module per subcommand under [`cli`].
+The library is [`polfuse_pipeline`] (the streaming fuser, the reconstructor, evaluation, the settings
+record, the embedded sample), re-exported here under its old paths ([`fuse`], [`reconstruct`],
+[`eval`], [`settings`], [`sample`]); the data model and file formats live in [`polfuse_io`]
+(re-exported as [`io`]). This package adds the command line: [`cli::Cli`] (argument definitions) and
+one module per subcommand under [`cli`], which parse arguments, show progress and print.
 */
 
 pub mod cli;
-pub mod eval;
-pub mod fuse;
-pub mod reconstruct;
-pub mod sample;
-pub mod settings;
 
 pub use polfuse_io as io;
+pub use polfuse_pipeline::{eval, fuse, reconstruct, sample, settings};

@@ -4,8 +4,7 @@
 use polfuse::cli::e2p_args::{E2pArgs, FireNetArgs};
 use polfuse::cli::filter_args::FilterArgs;
 use polfuse::cli::reader_args::ReaderArgs;
-use polfuse::fuse::{run_grid, Fuser, Method, Readout};
-use polfuse_fusion::ArbiterConfig;
+use polfuse_pipeline::fuse::{run_grid, Fuser, FuserConfig, Method, Readout};
 use std::path::PathBuf;
 use std::sync::mpsc::{channel, Receiver};
 
@@ -40,15 +39,14 @@ pub fn start(
             if firenet.is_some() {
                 methods.push(Method::FireNet);
             }
-            let mut fuser = Fuser::new(
-                info.geometry,
-                info.mosaic,
-                &methods,
-                cf,
-                Some(e2p.e2p()?),
+            let config = FuserConfig {
+                methods,
+                filter: cf,
+                e2p: Some(e2p.e2p()?),
                 firenet,
-                ArbiterConfig::default(),
-            )?;
+                ..FuserConfig::default()
+            };
+            let mut fuser = Fuser::new(info.geometry, info.mosaic, config)?;
             let mut rec = polfuse_io::format::Recording::new(r);
             run_grid(&mut rec, &mut fuser, every_us, None, None, None, |readout, _, _| {
                 tx.send(Message::Readout(Box::new(readout)))

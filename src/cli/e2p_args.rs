@@ -93,3 +93,18 @@ impl FireNetArgs {
         Ok(Some(PolarizationFireNet::new(&sd, mosaic)?))
     }
 }
+
+impl From<&E2pArgs> for crate::settings::NetworkSettings {
+    fn from(a: &E2pArgs) -> Self {
+        Self {
+            weights: a
+                .weights
+                .as_ref()
+                .map_or_else(|| "shipped".to_string(), |p| p.display().to_string()),
+            tolerance: a.tolerance,
+            input_tolerance: a.input_tolerance,
+            halo: a.halo,
+            aolp_output: a.aolp_output.name(),
+        }
+    }
+}

@@ -7,7 +7,7 @@ use super::checkpoint_args::{Checkpoint, CheckpointArgs};
 use super::e2p_args::{E2pArgs, FireNetArgs};
 use super::filter_args::FilterArgs;
 use super::reader_args::ReaderArgs;
-use crate::fuse::{Fuser, GridState, Method, Readouts};
+use crate::fuse::{Fuser, FuserConfig, GridState, Method, Readouts};
 use anyhow::Context;
 use clap::Args;
 use polfuse_io::format::atomic::AtomicFile;
@@ -173,11 +173,16 @@ pub fn build_fuser(
     } else {
         None
     };
-    let mut fuser = Fuser::new(geometry, mosaic, &methods, cf, net, firenet, args.arbiter.config())?;
     let noise_filter_us = args.noise_filter_ms.map(|ms| (ms * 1000.0).round().max(1.0) as i64);
-    if let Some(us) = noise_filter_us {
-        fuser = fuser.with_noise_filter(us);
-    }
+    let config = FuserConfig {
+        methods: methods.clone(),
+        filter: cf,
+        arbiter: args.arbiter.config(),
+        e2p: net,
+        firenet,
+        noise_window_us: noise_filter_us,
+    };
+    let fuser = Fuser::new(geometry, mosaic, config)?;
     Ok((fuser, methods, noise_filter_us))
 }
 
@@ -292,7 +297,7 @@ pub fn run(args: &FuseArgs) -> anyhow::Result<()> {
     let bar = super::progress::bar(steps);
     let started = Instant::now();
     let mut rec = Recording::new(reader);
-    let run = crate::fuse::run(
+    let run: anyhow::Result<usize> = crate::fuse::run(
         &mut rec,
         &mut fuser,
         readouts.clone(),

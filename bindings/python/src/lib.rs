@@ -19,8 +19,8 @@ pyo3::create_exception!(
     "An error of polfuse, with the message its command line prints."
 );
 
-fn error(e: anyhow::Error) -> PyErr {
-    PolfuseError::new_err(format!("{e:#}"))
+fn error(e: impl Into<anyhow::Error>) -> PyErr {
+    PolfuseError::new_err(format!("{:#}", e.into()))
 }
 
 /// Parses a polfuse command line (without the program name).
@@ -95,7 +95,7 @@ fn fuse(
             let mut times = Vec::new();
             let mut rec = Recording::new(s.reader);
             let plane = (s.info.geometry.width as usize / 2) * (s.info.geometry.height as usize / 2);
-            polfuse::fuse::run(
+            polfuse::fuse::run::<anyhow::Error>(
                 &mut rec,
                 &mut s.fuser,
                 s.readouts.clone(),

@@ -2,7 +2,6 @@
 //! `polfuse fuse` and `polfuse reconstruct`, and the `filter` record of a truth result. A folder of
 //! .npy stacks does not say which thresholds, crossover or weights made it; this does.
 
-use crate::cli::e2p_args::E2pArgs;
 use polfuse_fusion::{ArbiterConfig, CfConfig};
 use serde::Serialize;
 use std::path::Path;
@@ -84,21 +83,6 @@ pub struct NetworkSettings {
     pub aolp_output: &'static str,
 }
 
-impl From<&E2pArgs> for NetworkSettings {
-    fn from(a: &E2pArgs) -> Self {
-        Self {
-            weights: a
-                .weights
-                .as_ref()
-                .map_or_else(|| "shipped".to_string(), |p| p.display().to_string()),
-            tolerance: a.tolerance,
-            input_tolerance: a.input_tolerance,
-            halo: a.halo,
-            aolp_output: a.aolp_output.name(),
-        }
-    }
-}
-
 /// The recording an output was made from.
 #[derive(Debug, Clone, Serialize)]
 struct InputSettings {
@@ -126,14 +110,14 @@ pub fn write(
     command: &str,
     input: &polfuse_io::RecordingInfo,
     fields: serde_json::Value,
-) -> anyhow::Result<()> {
+) -> crate::Result<()> {
     let mut record = serde_json::json!({
         "polfuse": env!("CARGO_PKG_VERSION"),
         "command": command,
         "input": InputSettings::from(input),
     });
     let (Some(all), serde_json::Value::Object(own)) = (record.as_object_mut(), fields) else {
-        anyhow::bail!("a {command} settings record takes an object of fields");
+        crate::bail!("a {command} settings record takes an object of fields");
     };
     all.extend(own);
     let mut text = serde_json::to_string_pretty(&record)?;

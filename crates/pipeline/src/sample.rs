@@ -8,7 +8,7 @@ use polfuse_io::format::{open_bytes, ReaderOptions, RecordingReader};
 pub const NAME: &str = "<embedded>/data/sample.aedat4";
 
 /// The sample's bytes.
-pub const BYTES: &[u8] = include_bytes!("../data/sample.aedat4");
+pub const BYTES: &[u8] = include_bytes!("../../../data/sample.aedat4");
 
 /// Opens the embedded sample.
 pub fn open(options: &ReaderOptions) -> polfuse_io::Result<Box<dyn RecordingReader>> {

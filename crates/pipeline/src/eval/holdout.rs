@@ -49,35 +49,52 @@ pub struct HoldoutResult {
 }
 
 /// Runs the protocol; `open` is called once per pass (twice with calibration).
-pub fn run(
-    mut open: impl FnMut() -> anyhow::Result<Box<dyn RecordingReader>>,
+pub fn run<E: From<crate::Error>>(
+    mut open: impl FnMut() -> Result<Box<dyn RecordingReader>, E>,
     settings: &HoldoutSettings,
-) -> anyhow::Result<HoldoutResult> {
+) -> Result<HoldoutResult, E> {
     let mut config = settings.filter.clone();
     let mut calibration = None;
     if let Some(opts) = settings.calibrate {
-        let mut r = open()?;
-        let g = r.info().geometry;
-        let mut cal = Calibrator::new(g, config.mosaic, opts);
-        // Only the fed (even) frames close pairs; events before the first one are dropped there.
-        let mut k = 0usize;
-        while let Some(item) = r.next_item()? {
-            match item {
-                Item::Events(b) => cal.events(&b),
-                Item::Frame(f) => {
-                    if k.is_multiple_of(2) {
-                        cal.frame(&f);
-                    }
-                    k += 1;
-                }
-                _ => {}
-            }
-        }
-        let c = cal.finish();
+        let c = calibrate(open()?, &config, opts)?;
         config.thresholds = c.thresholds(&config.thresholds);
         calibration = Some(c);
     }
-    let mut r = open()?;
+    Ok(score(open()?, config, settings, calibration)?)
+}
+
+/// The calibration pass: thresholds from the fed (even) frames and the events between them.
+fn calibrate(
+    mut r: Box<dyn RecordingReader>,
+    config: &CfConfig,
+    opts: CalibrationOptions,
+) -> crate::Result<Calibration> {
+    let g = r.info().geometry;
+    let mut cal = Calibrator::new(g, config.mosaic, opts);
+    // Only the fed (even) frames close pairs; events before the first one are dropped there.
+    let mut k = 0usize;
+    while let Some(item) = r.next_item()? {
+        match item {
+            Item::Events(b) => cal.events(&b),
+            Item::Frame(f) => {
+                if k.is_multiple_of(2) {
+                    cal.frame(&f);
+                }
+                k += 1;
+            }
+            _ => {}
+        }
+    }
+    Ok(cal.finish())
+}
+
+/// The scoring pass: the filter fed the even frames, scored at the odd ones.
+fn score(
+    mut r: Box<dyn RecordingReader>,
+    config: CfConfig,
+    settings: &HoldoutSettings,
+    calibration: Option<Calibration>,
+) -> crate::Result<HoldoutResult> {
     let g = r.info().geometry;
     let mut cf = ComplementaryFilter::new(g, config.clone())?;
     let domain = config.thresholds.domain;
@@ -123,7 +140,7 @@ pub fn run(
             _ => {}
         }
     }
-    anyhow::ensure!(
+    crate::ensure!(
         evaluated > 0,
         "no held-out frame had changed pixels (frames: {k}); nothing to score"
     );

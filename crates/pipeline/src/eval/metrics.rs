@@ -211,7 +211,7 @@ mod tests {
     use super::*;
 
     /// Fixed image pairs and what scikit-image 0.26 `structural_similarity(a, b, data_range=2)` gives
-    /// for them, computed once by `tests/data/ssim_reference.py` (kept with its output).
+    /// for them, computed once by `crates/pipeline/tests/data/ssim_reference.py` (kept with its output).
     #[test]
     fn ssim_matches_scikit_image() {
         let text = include_str!("../../tests/data/ssim_reference.txt");

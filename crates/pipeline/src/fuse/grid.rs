@@ -47,14 +47,14 @@ fn first_readout(t0: i64, every_us: i64, start: Option<i64>) -> i64 {
 
 /// Reads `fuser` out at `t` (the networks stepping); a readout with images goes to `on`, numbered
 /// `*written` (then counted), with the state to checkpoint (`next` and `end` as the run keeps them).
-pub(super) fn emit_readout(
+pub(super) fn emit_readout<E: From<crate::Error>>(
     fuser: &mut Fuser,
     t: i64,
     next: i64,
     end: i64,
     written: &mut usize,
-    on: &mut impl FnMut(Readout, &Fuser, &GridState) -> anyhow::Result<()>,
-) -> anyhow::Result<()> {
+    on: &mut impl FnMut(Readout, &Fuser, &GridState) -> Result<(), E>,
+) -> Result<(), E> {
     let mut r = fuser.readout(t, true)?;
     if r.images.is_empty() {
         return Ok(());
@@ -71,32 +71,33 @@ pub(super) fn emit_readout(
 }
 
 /// Feeds a whole recording to `fuser` in time order and reads it out every `every_us` from the first
-/// item on (or on the grid through `start_us`, from the first item on), plus once at the last item when anything came after the last grid time; stops after
+/// item on (or on the grid through `start_us`, from the first item on), plus once at the last item
+/// when anything came after the last grid time; stops after
 /// `seconds` of recording when given. Readouts with images (after the first frame where a method needs
 /// frames) go to `on`, numbered from 0, with the fuser and the grid state (for checkpoints). With
 /// `resume` (a state saved by an earlier run, the fuser restored to it) the recording is sought to
 /// that readout and the run goes on from there. Returns how many readouts there were in all.
-pub fn run_grid(
+pub fn run_grid<E: From<crate::Error>>(
     rec: &mut Recording,
     fuser: &mut Fuser,
     every_us: i64,
     start_us: Option<i64>,
     seconds: Option<f64>,
     resume: Option<GridState>,
-    mut on: impl FnMut(Readout, &Fuser, &GridState) -> anyhow::Result<()>,
-) -> anyhow::Result<usize> {
-    anyhow::ensure!(every_us > 0, "the readout interval must be positive, not {every_us} µs");
+    mut on: impl FnMut(Readout, &Fuser, &GridState) -> Result<(), E>,
+) -> Result<usize, E> {
+    crate::ensure!(every_us > 0, "the readout interval must be positive, not {every_us} µs");
     let mut written = resume.map_or(0, |g| g.written);
     let (mut next, mut end) = (resume.map(|g| g.next), resume.map(|g| g.end));
     if let Some(g) = resume {
-        rec.seek(g.at)?;
+        rec.seek(g.at).map_err(crate::Error::from)?;
     }
     let mut emit =
         |fuser: &mut Fuser, t: i64, end: i64| emit_readout(fuser, t, t + every_us, end, &mut written, &mut on);
     let mut pending = false;
     let mut last_t = i64::MIN;
     let stop_after = |t0: i64| seconds.map_or(i64::MAX, |s| t0.saturating_add((s * 1e6) as i64));
-    'items: while let Some(item) = rec.next_item()? {
+    'items: while let Some(item) = rec.next_item().map_err(crate::Error::from)? {
         match item {
             Item::Events(mut b) => {
                 let Some(t0) = b.first_t() else { continue };

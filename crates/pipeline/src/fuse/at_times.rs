@@ -14,16 +14,16 @@ use polfuse_io::Item;
 /// with the state to checkpoint (`at` the readout's time, `next` its position in `times`). With
 /// `resume` the recording is sought to that readout and the run goes on from there. Returns how many
 /// readouts there were in all.
-pub fn run_at_times(
+pub fn run_at_times<E: From<crate::Error>>(
     rec: &mut Recording,
     fuser: &mut Fuser,
     times: &[i64],
     seconds: Option<f64>,
     resume: Option<GridState>,
-    mut on: impl FnMut(Readout, &Fuser, &GridState) -> anyhow::Result<()>,
-) -> anyhow::Result<usize> {
+    mut on: impl FnMut(Readout, &Fuser, &GridState) -> Result<(), E>,
+) -> Result<usize, E> {
     if let Some(k) = (1..times.len()).find(|&k| times[k] <= times[k - 1]) {
-        anyhow::bail!(
+        crate::bail!(
             "readout times must increase: {} µs (line {}) after {} µs",
             times[k],
             k + 1,
@@ -34,13 +34,13 @@ pub fn run_at_times(
     let mut next = resume.map_or(0, |g| g.next.max(0) as usize);
     let mut end = resume.map(|g| g.end);
     if let Some(g) = resume {
-        rec.seek(g.at)?;
+        rec.seek(g.at).map_err(crate::Error::from)?;
     }
     let mut emit = |fuser: &mut Fuser, k: usize, stop: i64| {
         emit_readout(fuser, times[k], k as i64 + 1, stop, &mut written, &mut on)
     };
     let stop_after = |t0: i64| seconds.map_or(i64::MAX, |s| t0.saturating_add((s * 1e6) as i64));
-    while let Some(item) = rec.next_item()? {
+    while let Some(item) = rec.next_item().map_err(crate::Error::from)? {
         let Some(t0) = item.first_t() else { continue };
         let stop = *end.get_or_insert_with(|| stop_after(t0));
         let times = &times[..times.partition_point(|&t| t < stop)];

@@ -9,7 +9,7 @@
 //! intensity as mean |ln(I + 1/255) − ln(I_gt + 1/255)| (full-scale units, robust across HDR), AoLP as the
 //! DoLP-weighted circular π-periodic mean absolute error in degrees, DoLP as mean absolute error.
 
-use crate::fuse::{Fuser, Method};
+use crate::fuse::{Fuser, FuserConfig, Method};
 use crate::settings::FilterSettings;
 use polfuse_fusion::calibration::{Calibration, CalibrationOptions, Calibrator};
 use polfuse_fusion::{CfConfig, Thresholds};
@@ -84,7 +84,7 @@ pub fn calibrate(
     seed: u64,
     opts: CalibrationOptions,
     fallback: &Thresholds,
-) -> anyhow::Result<(Thresholds, Calibration)> {
+) -> crate::Result<(Thresholds, Calibration)> {
     let g = polfuse_io::SensorGeometry::DAVIS346;
     let p = preset(scene, seed, g)?;
     let cfg = p.sim_config(seed);
@@ -95,7 +95,7 @@ pub fn calibrate(
         Ok(())
     })?;
     let c = cal.finish();
-    anyhow::ensure!(
+    crate::ensure!(
         c.frame_pairs > 0,
         "calibrating on {scene}: {seconds} s of simulation hold fewer than two frames; simulate longer"
     );
@@ -110,7 +110,7 @@ pub fn run(
     filter: &CfConfig,
     truth_every_us: i64,
     network: Option<NetworkSetup>,
-) -> anyhow::Result<TruthResult> {
+) -> crate::Result<TruthResult> {
     let p = preset(scene, seed, polfuse_io::SensorGeometry::DAVIS346)?;
     run_preset(p, seconds, seed, filter, truth_every_us, network)
 }
@@ -152,7 +152,7 @@ struct Scorer {
 pub type Progress = Box<dyn FnMut(i64)>;
 
 impl Scorer {
-    fn item(&mut self, item: Item) -> anyhow::Result<()> {
+    fn item(&mut self, item: Item) -> crate::Result<()> {
         let last = match &item {
             Item::Events(b) => b.t.last().copied(),
             _ => item.first_t(),
@@ -200,17 +200,17 @@ impl Scorer {
     }
 
     /// Gives the held frame to the fuser.
-    fn release(&mut self) -> anyhow::Result<()> {
+    fn release(&mut self) -> crate::Result<()> {
         match self.held.take() {
             Some(f) => self.fuser.frame(f),
             None => Ok(()),
         }
     }
 
-    fn score(&mut self, t: &polfuse_io::Truth, step: bool) -> anyhow::Result<()> {
+    fn score(&mut self, t: &polfuse_io::Truth, step: bool) -> crate::Result<()> {
         let r = self.fuser.readout(t.timestamp_us, step)?;
         for (k, (_, img)) in r.images.iter().enumerate() {
-            anyhow::ensure!(
+            crate::ensure!(
                 (img.width, img.height) == (t.image.width, t.image.height),
                 "truth at {} µs is {}x{}, the estimates {}x{}",
                 t.timestamp_us,
@@ -238,9 +238,9 @@ impl Scorer {
         seed: Option<u64>,
         filter: &CfConfig,
         methods: &[Method],
-    ) -> anyhow::Result<TruthResult> {
+    ) -> crate::Result<TruthResult> {
         let samples = self.all[1].n;
-        anyhow::ensure!(
+        crate::ensure!(
             samples > 0,
             "no truth sample after the first frame; {}",
             if seed.is_some() {
@@ -297,7 +297,7 @@ fn scorer(
     filter: &CfConfig,
     at: ScoreAt,
     network: Option<NetworkSetup>,
-) -> anyhow::Result<(Scorer, Vec<Method>)> {
+) -> crate::Result<(Scorer, Vec<Method>)> {
     let every = network.as_ref().map(|n| n.every_us);
     let has_network = network.is_some();
     let mut methods = vec![Method::Frames, Method::Cf];
@@ -307,14 +307,16 @@ fn scorer(
             methods.push(Method::FireNet);
         }
     }
-    let (net, firenet, arbiter, noise) = match network {
-        Some(n) => (Some(n.net), n.firenet, n.arbiter, n.noise_filter_us),
-        None => (None, None, Default::default(), None),
+    let mut config = FuserConfig {
+        methods: methods.clone(),
+        filter: filter.clone(),
+        ..FuserConfig::default()
     };
-    let mut fuser = Fuser::new(g, filter.mosaic, &methods, filter.clone(), net, firenet, arbiter)?;
-    if let Some(us) = noise {
-        fuser = fuser.with_noise_filter(us);
+    if let Some(n) = network {
+        (config.e2p, config.firenet, config.arbiter) = (Some(n.net), n.firenet, n.arbiter);
+        config.noise_window_us = n.noise_filter_us;
     }
+    let fuser = Fuser::new(g, filter.mosaic, config)?;
     let s = Scorer {
         fuser,
         at,
@@ -339,7 +341,7 @@ pub fn run_preset(
     filter: &CfConfig,
     truth_every_us: i64,
     network: Option<NetworkSetup>,
-) -> anyhow::Result<TruthResult> {
+) -> crate::Result<TruthResult> {
     run_preset_at(p, seconds, seed, filter, ScoreAt::Grid(truth_every_us), network)
 }
 
@@ -352,7 +354,7 @@ pub fn run_preset_at(
     filter: &CfConfig,
     at: ScoreAt,
     network: Option<NetworkSetup>,
-) -> anyhow::Result<TruthResult> {
+) -> crate::Result<TruthResult> {
     run_preset_with(p, seconds, seed, filter, at, network, None)
 }
 
@@ -365,7 +367,7 @@ pub fn run_preset_with(
     at: ScoreAt,
     network: Option<NetworkSetup>,
     progress: Option<Progress>,
-) -> anyhow::Result<TruthResult> {
+) -> crate::Result<TruthResult> {
     let g = polfuse_io::SensorGeometry::DAVIS346;
     let scene = p.name.clone();
     let cfg = SimConfig {
@@ -378,7 +380,7 @@ pub fn run_preset_with(
     let mut sim = Simulator::new(p.scene.as_ref(), cfg)?;
     let (mut sc, methods) = scorer(g, filter, at, network)?;
     sc.progress = progress;
-    let mut failure: Option<anyhow::Error> = None;
+    let mut failure: Option<crate::Error> = None;
     let run = sim.run((seconds * 1e6).round() as i64, &mut |item| {
         // Stop simulating at the first failure; the failure itself is reported below.
         sc.item(item).map_err(|e| {
@@ -402,7 +404,7 @@ pub fn run_recording(
     filter: &CfConfig,
     network: Option<NetworkSetup>,
     progress: Option<Progress>,
-) -> anyhow::Result<TruthResult> {
+) -> crate::Result<TruthResult> {
     let info = reader.info().clone();
     let name = info.path.display().to_string();
     let why = if info.format == polfuse_io::Format::E2pd {
@@ -410,7 +412,7 @@ pub fn run_recording(
     } else {
         format!("{} recordings carry none", info.format.name())
     };
-    anyhow::ensure!(
+    crate::ensure!(
         reader.has_truth(),
         "{name} carries no ground truth ({why}); score it with --protocol holdout-frames"
     );

@@ -1,8 +1,8 @@
 """Writes ssim_reference.txt: fixed images and scikit-image's SSIM of them with the E2P paper's settings
 (`structural_similarity(gt, pred, data_range=2)`, otherwise its defaults: 7x7 uniform window, sample
-covariance, K1 = 0.01, K2 = 0.03). src/eval/metrics.rs checks its SSIM against these values.
+covariance, K1 = 0.01, K2 = 0.03). crates/pipeline/src/eval/metrics.rs checks its SSIM against these values.
 
-    python3 tests/data/ssim_reference.py > tests/data/ssim_reference.txt
+    python3 crates/pipeline/tests/data/ssim_reference.py > crates/pipeline/tests/data/ssim_reference.txt
 
 Each case: a line "W H", image a (row-major, one line), image b, then the SSIM; cases apart by a blank line.
 """

@@ -53,7 +53,7 @@ pub enum Readouts {
 
 impl Readouts {
     /// From a `--every` value: a duration, or `between-frames` (also written `frames`).
-    pub fn from_spec(spec: polfuse_io::window::WindowSpec) -> anyhow::Result<Self> {
+    pub fn from_spec(spec: polfuse_io::window::WindowSpec) -> crate::Result<Self> {
         use polfuse_io::window::WindowSpec;
         match spec {
             WindowSpec::Duration(us) => Ok(Readouts::Every {
@@ -61,7 +61,7 @@ impl Readouts {
                 start_us: None,
             }),
             WindowSpec::BetweenFrames => Ok(Readouts::AtFrames),
-            WindowSpec::EventCount(_) => anyhow::bail!(
+            WindowSpec::EventCount(_) => crate::bail!(
                 "--every must be a duration such as 50ms or 20000us, or frames (at every frame's timestamp)"
             ),
         }
@@ -69,14 +69,14 @@ impl Readouts {
 }
 
 /// [`run_grid`] or [`run_at_frames`], as `readouts` says.
-pub fn run(
+pub fn run<E: From<crate::Error>>(
     rec: &mut polfuse_io::format::Recording,
     fuser: &mut Fuser,
     readouts: Readouts,
     seconds: Option<f64>,
     resume: Option<GridState>,
-    on: impl FnMut(Readout, &Fuser, &GridState) -> anyhow::Result<()>,
-) -> anyhow::Result<usize> {
+    on: impl FnMut(Readout, &Fuser, &GridState) -> Result<(), E>,
+) -> Result<usize, E> {
     match readouts {
         Readouts::Every { every_us, start_us } => run_grid(rec, fuser, every_us, start_us, seconds, resume, on),
         Readouts::AtFrames => run_at_frames(rec, fuser, seconds, resume, on),
@@ -272,28 +272,72 @@ pub struct Readout {
     pub candidate_weights: Option<Vec<f32>>,
 }
 
+/// What a [`Fuser`] runs, and how. `Default` runs the frames and the complementary filter, which need
+/// no weights; add the networks for `e2p`, `arbiter` and `firenet`:
+///
+/// ```
+/// use polfuse_pipeline::fuse::{FuserConfig, Method};
+/// let config = FuserConfig {
+///     methods: Method::DEFAULT.to_vec(),
+///     e2p: Some(polfuse_pipeline::reconstruct::shipped_e2p()?),
+///     ..FuserConfig::default()
+/// };
+/// assert!(config.e2p.is_some());
+/// # Ok::<(), polfuse_pipeline::Error>(())
+/// ```
+pub struct FuserConfig {
+    /// The methods to read out, in the order of [`Readout::images`].
+    pub methods: Vec<Method>,
+    /// The complementary filter's settings (its mosaic is the recording's).
+    pub filter: CfConfig,
+    /// The arbiter's settings.
+    pub arbiter: ArbiterConfig,
+    /// E2P's weights: needed for `e2p` and `arbiter`.
+    pub e2p: Option<E2p>,
+    /// Polarization FireNet's weights: needed for `firenet`.
+    pub firenet: Option<PolarizationFireNet>,
+    /// A background-activity filter of this window, µs, on the events the networks and the arbiter's
+    /// activity see ([`Fuser::with_noise_filter`]).
+    pub noise_window_us: Option<i64>,
+}
+
+impl Default for FuserConfig {
+    fn default() -> Self {
+        Self {
+            methods: vec![Method::Frames, Method::Cf],
+            filter: CfConfig::default(),
+            arbiter: ArbiterConfig::default(),
+            e2p: None,
+            firenet: None,
+            noise_window_us: None,
+        }
+    }
+}
+
 impl Fuser {
-    /// `net` is needed for `e2p` and `arbiter`, `firenet` for `firenet`.
-    pub fn new(
-        geometry: SensorGeometry,
-        mosaic: polfuse_io::MosaicLayout,
-        methods: &[Method],
-        cf: CfConfig,
-        net: Option<E2p>,
-        firenet: Option<PolarizationFireNet>,
-        arbiter: ArbiterConfig,
-    ) -> anyhow::Result<Self> {
-        anyhow::ensure!(!methods.is_empty(), "no method asked for");
-        anyhow::ensure!(matches!(mosaic, polfuse_io::MosaicLayout::Polarized(_)), NO_MOSAIC);
+    /// A fuser of a sensor of `geometry` behind the polarizer `mosaic`. Errors when no method is asked
+    /// for, the mosaic is not a polarizer layout, or a method's weights are missing.
+    pub fn new(geometry: SensorGeometry, mosaic: polfuse_io::MosaicLayout, config: FuserConfig) -> crate::Result<Self> {
+        let FuserConfig {
+            methods,
+            filter: cf,
+            arbiter,
+            e2p: net,
+            firenet,
+            noise_window_us,
+        } = config;
+        let methods = methods.as_slice();
+        crate::ensure!(!methods.is_empty(), "no method asked for");
+        crate::ensure!(matches!(mosaic, polfuse_io::MosaicLayout::Polarized(_)), "{NO_MOSAIC}");
         let wants = |m: &[Method]| methods.iter().any(|x| m.contains(x));
         let needs_net = methods.iter().any(|m| m.needs_network());
-        anyhow::ensure!(!needs_net || net.is_some(), "e2p and arbiter need E2P weights");
+        crate::ensure!(!needs_net || net.is_some(), "e2p and arbiter need E2P weights");
         let needs_firenet = wants(&[Method::FireNet]);
-        anyhow::ensure!(
+        crate::ensure!(
             !needs_firenet || firenet.is_some(),
             "firenet needs the FireNet weights (firenet_1000.pth.tar)"
         );
-        Ok(Self {
+        let fuser = Self {
             geometry,
             mosaic,
             methods: methods.to_vec(),
@@ -328,6 +372,10 @@ impl Fuser {
             costs: Costs::default(),
             noise: None,
             denoised: EventBatch::new(),
+        };
+        Ok(match noise_window_us {
+            Some(us) => fuser.with_noise_filter(us),
+            None => fuser,
         })
     }
 
@@ -360,7 +408,7 @@ impl Fuser {
     }
 
     /// The frame baseline of the latest frame, computed once per frame.
-    fn frames_image(&mut self) -> anyhow::Result<Option<&PolarizationImage>> {
+    fn frames_image(&mut self) -> crate::Result<Option<&PolarizationImage>> {
         let Some(f) = &self.latest else { return Ok(None) };
         if self.frames_out.as_ref().is_none_or(|(ts, _)| *ts != f.timestamp_us) {
             let started = Instant::now();
@@ -396,7 +444,7 @@ impl Fuser {
     }
 
     /// Events in time order (after everything fed so far).
-    pub fn events(&mut self, b: &EventBatch) -> anyhow::Result<()> {
+    pub fn events(&mut self, b: &EventBatch) -> crate::Result<()> {
         if let Some(cf) = &mut self.cf {
             if cf.has_frame() {
                 let t = Instant::now();
@@ -428,7 +476,7 @@ impl Fuser {
     }
 
     /// A frame, after the events up to its timestamp.
-    pub fn frame(&mut self, f: Frame) -> anyhow::Result<()> {
+    pub fn frame(&mut self, f: Frame) -> crate::Result<()> {
         if self.arbiter.is_some() {
             // The evidence: every candidate at this frame's time, before any has seen it (the frame
             // baseline from its cache, borrowed beside the arbiter rather than copied).
@@ -476,7 +524,7 @@ impl Fuser {
     /// Every requested method's estimate at `t` (none before the first frame when a method needs
     /// frames). With `step_network`, the network first takes the events since its previous step;
     /// otherwise its last output is reused.
-    pub fn readout(&mut self, t: i64, step_network: bool) -> anyhow::Result<Readout> {
+    pub fn readout(&mut self, t: i64, step_network: bool) -> crate::Result<Readout> {
         let (mut events, mut tiles) = (0, (0, 0));
         if step_network {
             events = self.window.len();
@@ -531,10 +579,10 @@ impl Fuser {
             let img = match m {
                 Method::Frames => frames_image
                     .clone()
-                    .ok_or_else(|| anyhow::anyhow!("frames: no frame before {t} µs"))?,
+                    .ok_or_else(|| crate::Error::Invalid(format!("frames: no frame before {t} µs")))?,
                 Method::Cf => cf_image
                     .clone()
-                    .ok_or_else(|| anyhow::anyhow!("cf: no frame before {t} µs"))?,
+                    .ok_or_else(|| crate::Error::Invalid(format!("cf: no frame before {t} µs")))?,
                 Method::E2p => self.e2p_out.clone().unwrap_or_else(|| PolarizationImage::zeros(mw, mh)),
                 Method::FireNet => self
                     .firenet_out
@@ -542,7 +590,7 @@ impl Fuser {
                     .unwrap_or_else(|| PolarizationImage::zeros(mw, mh)),
                 Method::Arbiter => {
                     let a = self.arbiter.as_ref().expect("the arbiter runs when asked for");
-                    anyhow::ensure!(cf_image.is_some(), "arbiter: no frame before {t} µs");
+                    crate::ensure!(cf_image.is_some(), "arbiter: no frame before {t} µs");
                     let est = Self::estimates(
                         frames_image.as_ref(),
                         cf_image.as_ref(),
@@ -609,16 +657,12 @@ mod tests {
                 polfuse_e2p::checkpoint::load_bytes(Path::new("shipped"), crate::reconstruct::SHIPPED_E2P).unwrap();
             E2p::new(&sd).unwrap()
         });
-        Fuser::new(
-            G,
-            polfuse_io::MosaicLayout::E2P,
-            methods,
-            CfConfig::default(),
-            net,
-            None,
-            ArbiterConfig::default(),
-        )
-        .unwrap()
+        let config = FuserConfig {
+            methods: methods.to_vec(),
+            e2p: net,
+            ..FuserConfig::default()
+        };
+        Fuser::new(G, polfuse_io::MosaicLayout::E2P, config).unwrap()
     }
 
     fn burst(t0: i64, x: u16, y: u16, n: usize) -> EventBatch {
@@ -691,25 +735,13 @@ mod tests {
 
     #[test]
     fn asking_for_a_network_without_weights_is_an_error() {
-        let e = Fuser::new(
-            G,
-            polfuse_io::MosaicLayout::E2P,
-            &[Method::Arbiter],
-            CfConfig::default(),
-            None,
-            None,
-            ArbiterConfig::default(),
-        );
+        let only = |m| FuserConfig {
+            methods: vec![m],
+            ..FuserConfig::default()
+        };
+        let e = Fuser::new(G, polfuse_io::MosaicLayout::E2P, only(Method::Arbiter));
         assert!(e.err().unwrap().to_string().contains("E2P weights"));
-        let e = Fuser::new(
-            G,
-            polfuse_io::MosaicLayout::E2P,
-            &[Method::FireNet],
-            CfConfig::default(),
-            None,
-            None,
-            ArbiterConfig::default(),
-        );
+        let e = Fuser::new(G, polfuse_io::MosaicLayout::E2P, only(Method::FireNet));
         assert!(e.err().unwrap().to_string().contains("FireNet weights"));
         assert!("cf, bogus".split(',').map(str::parse::<Method>).any(|m| m.is_err()));
         assert_eq!(" arbiter".parse::<Method>().unwrap(), Method::Arbiter);

@@ -11,7 +11,16 @@ use polfuse_io::polarization::unit_to_aolp;
 use polfuse_io::{EventBatch, PolarizationImage, SensorGeometry};
 
 /// The shipped E2P weights (trained on simulated data by `train/train_e2p.py`; see data/README.md).
-pub const SHIPPED_E2P: &[u8] = include_bytes!("../data/e2p_v16_sim.safetensors");
+pub const SHIPPED_E2P: &[u8] = include_bytes!("../../../data/e2p_v16_sim.safetensors");
+
+/// E2P with the shipped weights.
+pub fn shipped_e2p() -> crate::Result<E2p> {
+    let sd = polfuse_e2p::checkpoint::load_bytes(std::path::Path::new(SHIPPED_NAME), SHIPPED_E2P)?;
+    Ok(E2p::new(&sd)?)
+}
+
+/// How the shipped weights are named in messages.
+pub const SHIPPED_NAME: &str = "<embedded>/data/e2p_v16_sim.safetensors";
 
 /// A network with its recurrent state.
 pub enum Reconstructor {
@@ -60,7 +69,7 @@ impl Reconstructor {
     }
 
     /// One window of full-sensor events.
-    pub fn step(&mut self, events: &EventBatch, g: SensorGeometry) -> anyhow::Result<Reconstruction> {
+    pub fn step(&mut self, events: &EventBatch, g: SensorGeometry) -> crate::Result<Reconstruction> {
         let (w, h) = (g.width as usize, g.height as usize);
         match self {
             Reconstructor::E2p { net, state } => {

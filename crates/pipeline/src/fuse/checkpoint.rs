@@ -41,7 +41,7 @@ impl Fuser {
     }
 
     /// Restores what [`Fuser::save`] wrote into a fuser made with the same settings.
-    pub fn restore(&mut self, r: &mut SnapshotReader) -> anyhow::Result<()> {
+    pub fn restore(&mut self, r: &mut SnapshotReader) -> crate::Result<()> {
         if let Some(cf) = &mut self.cf {
             cf.restore(r)?;
         }
@@ -94,7 +94,7 @@ fn save_frame(f: &Frame, w: &mut SnapshotWriter) {
     w.u16s(&f.pixels);
 }
 
-fn load_frame(r: &mut SnapshotReader) -> anyhow::Result<Frame> {
+fn load_frame(r: &mut SnapshotReader) -> crate::Result<Frame> {
     let (width, height, bit_depth) = (r.u64()? as u16, r.u64()? as u16, r.u64()? as u8);
     let (exposure_start_us, exposure_end_us, timestamp_us) = (r.i64()?, r.i64()?, r.i64()?);
     let f = Frame {

@@ -15,25 +15,25 @@ use polfuse_io::{EventBatch, Item};
 /// (from the second frame where a method needs frames) go to `on`, numbered from 0, with the fuser and
 /// the state to checkpoint (`at` the frame's time; `next` is unused). With `resume` the recording is
 /// sought to that readout and the run goes on from there. Returns how many readouts there were in all.
-pub fn run_at_frames(
+pub fn run_at_frames<E: From<crate::Error>>(
     rec: &mut Recording,
     fuser: &mut Fuser,
     seconds: Option<f64>,
     resume: Option<GridState>,
-    mut on: impl FnMut(Readout, &Fuser, &GridState) -> anyhow::Result<()>,
-) -> anyhow::Result<usize> {
+    mut on: impl FnMut(Readout, &Fuser, &GridState) -> Result<(), E>,
+) -> Result<usize, E> {
     let mut written = resume.map_or(0, |g| g.written);
     let mut end = resume.map(|g| g.end);
     // The readout at this frame was made before the checkpoint: the frame is taken, not read out again.
     let mut done_at = resume.map(|g| g.at);
     if let Some(g) = resume {
-        rec.seek(g.at)?;
+        rec.seek(g.at).map_err(crate::Error::from)?;
     }
     let stop_after = |t0: i64| seconds.map_or(i64::MAX, |s| t0.saturating_add((s * 1e6) as i64));
     // Events at the newest time seen wait for the next item: a frame at that time is read out before
     // them, so that a readout has everything before its time and nothing at or after it.
     let mut held = EventBatch::new();
-    while let Some(item) = rec.next_item()? {
+    while let Some(item) = rec.next_item().map_err(crate::Error::from)? {
         match item {
             Item::Events(mut b) => {
                 let Some(t0) = b.first_t() else { continue };
