@@ -189,7 +189,9 @@ def main():
     ap.add_argument("--seq", type=int, default=8)
     ap.add_argument("--batch", type=int, default=2)
     ap.add_argument("--lr", type=float, default=1e-3)
-    ap.add_argument("--total-iters", type=int, default=100_000)
+    ap.add_argument("--total-iters", type=int, default=None,
+                    help="length of the cosine schedule (default 100000); given with --resume, it replaces the "
+                         "run's own, so that a long run's learning rate can be brought down within reach")
     ap.add_argument("--pool", type=int, default=12, help="shards held in memory")
     ap.add_argument("--refresh-every", type=int, default=100, help="iterations between shard replacements")
     ap.add_argument("--shard-seconds", type=float, default=2.0)
@@ -198,6 +200,8 @@ def main():
     ap.add_argument("--device", default="cpu")
     ap.add_argument("--max-iters", type=int, default=None, help="stop after this many iterations (smoke tests)")
     a = ap.parse_args()
+    if a.total_iters is None and not (a.resume and os.path.exists(os.path.join(a.run, "checkpoint.pt"))):
+        a.total_iters = 100_000
     torch.set_num_threads(a.threads)
     torch.use_deterministic_algorithms(a.device == "cpu")
     dev = torch.device(a.device)
@@ -208,8 +212,12 @@ def main():
     opt = torch.optim.Adam(net.parameters(), lr=a.lr, amsgrad=True)
     if a.resume and os.path.exists(ck):
         st = torch.load(ck, map_location="cpu", weights_only=False)
+        override = a.total_iters
         for k, v in st["args"].items():
-            setattr(a, k, v)  # a run keeps the recipe it started with
+            setattr(a, k, v)  # a run keeps the recipe it started with, but for an explicit new schedule length
+        if override is not None and override != a.total_iters:
+            print(f"schedule length {a.total_iters} -> {override} at iteration {st['it']}", flush=True)
+            a.total_iters = override
         net.load_state_dict(st["model"])
         opt.load_state_dict(st["opt"])
         for s in opt.state.values():
