@@ -8,6 +8,9 @@ record, the embedded sample), re-exported here under its old paths ([`fuse`], [`
 one module per subcommand under [`cli`], which parse arguments, show progress and print.
 */
 
+// The argument definitions' doc comments are clap's --help text, written for a terminal: `<N>ms` and
+// `[[90,45],[135,0]]` there are literal, not HTML or links.
+#[allow(rustdoc::invalid_html_tags, rustdoc::broken_intra_doc_links)]
 pub mod cli;
 
 pub use polfuse_io as io;

@@ -1,6 +1,8 @@
 //! `polfuse-app`: the polfuse viewer. It shows the frame baseline, the complementary filter, E2P and
 //! the arbiter side by side (intensity, AoLP, DoLP), either fusing a recording live (the embedded
 //! sample by default) or browsing a `polfuse fuse` output folder.
+// The argument definitions' doc comments are clap's --help text: `<N>ms` there is literal, not HTML.
+#![allow(rustdoc::invalid_html_tags)]
 
 mod live;
 mod render;

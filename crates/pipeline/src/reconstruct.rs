@@ -24,18 +24,27 @@ pub const SHIPPED_NAME: &str = "<embedded>/data/e2p_v16_sim.safetensors";
 
 /// A network with its recurrent state.
 pub enum Reconstructor {
-    E2p { net: Box<E2p>, state: Box<E2pState> },
+    /// E2P and its recurrent state.
+    E2p {
+        /// The network.
+        net: Box<E2p>,
+        /// Its state between windows.
+        state: Box<E2pState>,
+    },
+    /// Polarization FireNet, which keeps its own state.
     FireNet(Box<PolarizationFireNet>),
 }
 
 /// What one window gave.
 pub struct Reconstruction {
+    /// Intensity, AoLP (radians) and DoLP on the macro-pixel grid.
     pub image: PolarizationImage,
     /// Tiles computed and tiles in all (E2P; FireNet computes everything).
     pub tiles: (usize, usize),
 }
 
 impl Reconstructor {
+    /// E2P with a fresh recurrent state.
     pub fn e2p(net: E2p) -> Self {
         Reconstructor::E2p {
             net: Box::new(net),

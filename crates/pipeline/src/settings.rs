@@ -9,13 +9,17 @@ use std::path::Path;
 /// The complementary filter's settings, thresholds as used (calibrated ones included).
 #[derive(Debug, Clone, Serialize)]
 pub struct FilterSettings {
+    /// The crossover α, rad/s (time constant 1/α).
     pub alpha_rad_s: f64,
+    /// Whether α adapts (the adaptive gain) rather than staying constant.
     pub adaptive_gain: bool,
     /// The channels' ON and OFF thresholds, in the log domain of `log_offset`.
     pub thresholds_on: [f64; 4],
+    /// The OFF thresholds, as `thresholds_on`.
     pub thresholds_off: [f64; 4],
     /// Whether every pixel has its own pair (a calibration map).
     pub per_pixel_thresholds: bool,
+    /// Added to the 8-bit-scaled sample before the log (the log domain's offset).
     pub log_offset: f64,
     /// In contrast thresholds; 0 is off. It acts on the polarization readout only, not on the log
     /// estimates that the hold-out protocol scores.
@@ -51,9 +55,13 @@ impl From<&CfConfig> for FilterSettings {
 /// The arbiter's settings.
 #[derive(Debug, Clone, Serialize)]
 pub struct ArbiterSettings {
+    /// Time constant of the activity trace, µs.
     pub memory_us: i64,
+    /// Side of a statistics tile, macro-pixels.
     pub tile: usize,
+    /// Share of a cell's old statistics forgotten at each frame that brings it new evidence.
     pub forget: f64,
+    /// Fraction of the DN range below saturation where a frame counts as clipped.
     pub exposure_margin: f64,
     /// Standard errors a blend's estimated gain must exceed before the filter is left for it.
     pub significance: f64,
@@ -76,8 +84,11 @@ impl From<&ArbiterConfig> for ArbiterSettings {
 pub struct NetworkSettings {
     /// The weights file, or `shipped` for the embedded E2P weights.
     pub weights: String,
+    /// Sparse E2P: tiles whose state moved less than this (mean |change|) are skipped; 0 = dense.
     pub tolerance: f32,
+    /// Sparse E2P: tiles whose voxel input moved more than this are computed (0: any event).
     pub input_tolerance: f32,
+    /// Sparse E2P: computed tiles are grown by this many 16x16 tiles.
     pub halo: usize,
     /// `clip` or `wrap` (`--aolp-output`).
     pub aolp_output: &'static str,

@@ -20,7 +20,7 @@
 //!
 //! Those weights are then pulled toward a reference (the filter, unless another single candidate is
 //! significantly better) as far as their estimated gain over it is not significant: see
-//! [`significant`] for the standard error of the gain and the rule.
+//! `significant` for the standard error of the gain and the rule.
 //!
 //! The frame baseline is special: measured at a frame time it is one whole frame interval old, and its
 //! residual holds two frames' noise and the motion D² of an interval: M_FF = 2σ² + D². At a readout a
@@ -267,7 +267,7 @@ pub const SIGNIFICANCE: f64 = 2.0;
 /// [`MAX_CANDIDATES`]); `present[i]` false leaves candidate i out (weight 0). `frames` with phase φ
 /// rescales the frame baseline's row and column as the module doc says, with `noise` the frame noise.
 /// The blend is pulled toward a reference candidate as far as its estimated gain over it is not
-/// significant on the `evidence` ([`significant`]): [`Evidence::CERTAIN`] gives the minimum-variance
+/// significant on the `evidence` (`significant`): [`Evidence::CERTAIN`] gives the minimum-variance
 /// blend itself.
 pub fn weights(
     c: &[f64; KK],

@@ -14,6 +14,7 @@ use serde::Serialize;
 /// Settings of the protocol.
 #[derive(Debug, Clone)]
 pub struct HoldoutSettings {
+    /// The filter as run (its thresholds replaced by calibrated ones with `calibrate`).
     pub filter: CfConfig,
     /// Estimate thresholds from the fed frames first, with these options (see the module documentation).
     pub calibrate: Option<CalibrationOptions>,
@@ -34,17 +35,25 @@ impl Default for HoldoutSettings {
 /// What the protocol reports.
 #[derive(Debug, Clone, Serialize)]
 pub struct HoldoutResult {
+    /// The filter's mean absolute log error over the changed pixels of the held-out frames.
     pub cf_error: f64,
+    /// The same error of the zero-order hold (the previous fed frame).
     pub zoh_error: f64,
+    /// `cf_error / zoh_error`: below 1 the filter predicts the held-out frames better than the hold.
     pub ratio: f64,
+    /// Held-out frames that had changed pixels (those scored).
     pub frames_evaluated: usize,
+    /// Frames fed to the filter (the even ones).
     pub frames_fed: usize,
+    /// Changed pixels per scored frame.
     pub mean_changed_pixels: f64,
+    /// Events fed to the filter.
     pub events: u64,
     /// The filter's settings as run, calibrated thresholds included (top-level keys of the JSON).
     #[serde(flatten)]
     pub filter: crate::settings::FilterSettings,
     #[serde(skip_serializing_if = "Option::is_none")]
+    /// The calibration the thresholds came from, with `calibrate`.
     pub calibration: Option<Calibration>,
 }
 

@@ -21,16 +21,23 @@ use std::f64::consts::PI;
 /// evaluation's key list gives it).
 #[derive(Debug, Clone, Copy, Default, PartialEq)]
 pub struct Errors {
+    /// Mean |ln(I + 1/255) − ln(I_gt + 1/255)|, full-scale units.
     pub intensity_log_mae: f64,
+    /// DoLP-weighted circular (π-periodic) mean absolute AoLP error, degrees.
     pub aolp_weighted_mae_deg: f64,
+    /// Mean absolute DoLP error.
     pub dolp_mae: f64,
     /// The E2P paper's MSE of the [0, 1] encodings of intensity, AoLP and DoLP.
     pub mse_i: f64,
+    /// MSE of the AoLP encoding.
     pub mse_a: f64,
+    /// MSE of the DoLP encoding.
     pub mse_d: f64,
     /// The E2P paper's SSIM of the same encodings.
     pub ssim_i: f64,
+    /// SSIM of the AoLP encoding.
     pub ssim_a: f64,
+    /// SSIM of the DoLP encoding.
     pub ssim_d: f64,
 }
 
@@ -78,6 +85,7 @@ pub struct Mean {
 }
 
 impl Mean {
+    /// Adds one sample's scores.
     pub fn add(&mut self, mut e: Errors) {
         for (s, v) in self.sum.fields().into_iter().zip(e.fields()) {
             *s += *v;
@@ -85,6 +93,7 @@ impl Mean {
         self.n += 1;
     }
 
+    /// The mean of the samples added (zeros before any).
     pub fn mean(&self) -> Errors {
         let n = self.n.max(1) as f64;
         let mut m = self.sum;

@@ -25,17 +25,22 @@ pub use super::metrics::{errors, Errors};
 pub struct TruthResult {
     /// The simulated preset, or the recording's path.
     pub scene: String,
+    /// Seconds of recording scored.
     pub seconds: f64,
     /// The simulator's seed (None for a recording).
     #[serde(skip_serializing_if = "Option::is_none")]
     pub seed: Option<u64>,
     /// Where the methods were scored ([`ScoreAt`]).
     pub protocol: String,
+    /// Truth samples scored.
     pub samples: usize,
+    /// Events the methods saw.
     pub events: u64,
     /// The filter's settings, so that a result says what produced it.
     pub filter: FilterSettings,
+    /// The complementary filter's scores.
     pub cf: Errors,
+    /// The frame baseline's scores.
     pub frames: Errors,
     /// Compute time per second of recording, ms, of each method scored (the arbiter's includes the
     /// filter and the network it needs; `arbiter_own` is its own work alone).
@@ -52,14 +57,20 @@ pub struct TruthResult {
 /// The scores at the network's steps.
 #[derive(Debug, Clone, Serialize)]
 pub struct NetworkResult {
+    /// Truth samples at the network's steps.
     pub samples: usize,
     /// The network's step interval, µs (0: a step at every truth sample).
     pub every_us: i64,
+    /// E2P's scores.
     pub e2p: Errors,
     #[serde(skip_serializing_if = "Option::is_none")]
+    /// Polarization FireNet's scores, when it ran.
     pub firenet: Option<Errors>,
+    /// The arbiter's scores.
     pub arbiter: Errors,
+    /// The filter's scores at the same samples.
     pub cf: Errors,
+    /// The frame baseline's scores at the same samples.
     pub frames: Errors,
 }
 
@@ -67,9 +78,13 @@ pub struct NetworkResult {
 /// step), and the arbiter blends it with the filter; Polarization FireNet runs on the same windows
 /// when given.
 pub struct NetworkSetup {
+    /// E2P with its weights.
     pub net: polfuse_e2p::nets::e2p::E2p,
+    /// Polarization FireNet, scored on E2P's windows when given.
     pub firenet: Option<polfuse_e2p::nets::firenet::PolarizationFireNet>,
+    /// E2P's step interval, µs (0: a step at every truth sample).
     pub every_us: i64,
+    /// The arbiter's settings.
     pub arbiter: polfuse_fusion::ArbiterConfig,
     /// Background-activity filter window for the networks' and the arbiter's events, µs (None: off).
     pub noise_filter_us: Option<i64>,

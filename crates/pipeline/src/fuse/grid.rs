@@ -10,20 +10,23 @@ use polfuse_io::Item;
 pub struct GridState {
     /// The readout just made (everything before it has been fed, nothing at or after it).
     pub at: i64,
-    /// The next readout time and the end of the run.
+    /// The next readout time.
     pub next: i64,
+    /// The end of the run (exclusive), µs.
     pub end: i64,
     /// Readouts with images so far.
     pub written: usize,
 }
 
 impl GridState {
+    /// Writes the state for a checkpoint.
     pub fn save(&self, w: &mut SnapshotWriter) {
         for v in [self.at, self.next, self.end, self.written as i64] {
             w.i64(v);
         }
     }
 
+    /// Reads what [`GridState::save`] wrote.
     pub fn restore(r: &mut SnapshotReader) -> polfuse_io::Result<Self> {
         Ok(Self {
             at: r.i64()?,
@@ -77,6 +80,30 @@ pub(super) fn emit_readout<E: From<crate::Error>>(
 /// frames) go to `on`, numbered from 0, with the fuser and the grid state (for checkpoints). With
 /// `resume` (a state saved by an earlier run, the fuser restored to it) the recording is sought to
 /// that readout and the run goes on from there. Returns how many readouts there were in all.
+///
+/// The callback's error type is the caller's: anything a pipeline [`Error`](crate::Error) converts
+/// into (the pipeline's own, `anyhow::Error`, `Box<dyn Error>`, ...).
+///
+/// ```
+/// use polfuse_io::format::{ReaderOptions, Recording};
+/// use polfuse_pipeline::fuse::{run_grid, Fuser, FuserConfig, Method};
+///
+/// // The embedded sample, fused by the frames and the filter every 50 ms for 0.3 s.
+/// let reader = polfuse_pipeline::sample::open(&ReaderOptions::default())?;
+/// let (g, mosaic) = (reader.info().geometry, reader.info().mosaic);
+/// let mut fuser = Fuser::new(g, mosaic, FuserConfig::default())?;
+/// let mut dolp = Vec::new();
+/// let mut rec = Recording::new(reader);
+/// let n = run_grid(&mut rec, &mut fuser, 50_000, None, Some(0.3), None, |r, _, _| {
+///     let (method, cf) = &r.images[1];
+///     assert_eq!(*method, Method::Cf);
+///     dolp.push(cf.dolp.iter().sum::<f32>() / cf.dolp.len() as f32);
+///     Ok::<_, polfuse_pipeline::Error>(())
+/// })?;
+/// assert!(n > 0 && n == dolp.len());
+/// assert!(dolp.iter().all(|d| (0.0..=1.0).contains(d)));
+/// # Ok::<(), polfuse_pipeline::Error>(())
+/// ```
 pub fn run_grid<E: From<crate::Error>>(
     rec: &mut Recording,
     fuser: &mut Fuser,

@@ -44,7 +44,12 @@ pub use grid::{run_grid, GridState};
 pub enum Readouts {
     /// On a regular grid of `every_us` ([`run_grid`]): through `start_us` when given (the readouts at
     /// or after the first item), else from the first item on.
-    Every { every_us: i64, start_us: Option<i64> },
+    Every {
+        /// The interval, µs.
+        every_us: i64,
+        /// A time on the grid, µs.
+        start_us: Option<i64>,
+    },
     /// At every frame's timestamp, before the frame is taken ([`run_at_frames`]).
     AtFrames,
     /// At these times, µs, increasing ([`run_at_times`]).
@@ -87,14 +92,20 @@ pub fn run<E: From<crate::Error>>(
 /// A fusion method.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
 pub enum Method {
+    /// The latest APS frame's polarization (what a plain polarization camera gives).
     Frames,
+    /// The complementary filter on the raw mosaic.
     Cf,
+    /// E2P on the events since the previous readout.
     E2p,
+    /// The arbiter's blend of the frames, the filter and the networks.
     Arbiter,
+    /// The Polarization FireNet baseline (needs its weights).
     FireNet,
 }
 
 impl Method {
+    /// Every method, in the order of the command line's documentation.
     pub const ALL: [Method; 5] = [
         Method::Frames,
         Method::Cf,
@@ -106,6 +117,7 @@ impl Method {
     /// What runs without extra weights: everything but Polarization FireNet.
     pub const DEFAULT: [Method; 4] = [Method::Frames, Method::Cf, Method::E2p, Method::Arbiter];
 
+    /// The method's name on the command line and in outputs.
     pub fn name(self) -> &'static str {
         match self {
             Method::Frames => "frames",
@@ -228,7 +240,24 @@ impl PlaneCache {
     }
 }
 
-/// The methods' state over one recording.
+/// The methods' state over one recording: feed it events and frames in time order, read it out at any
+/// time.
+///
+/// ```
+/// use polfuse_io::{Event, EventBatch, Frame, MosaicLayout, SensorGeometry};
+/// use polfuse_pipeline::fuse::{Fuser, FuserConfig, Method};
+///
+/// let g = SensorGeometry { width: 8, height: 6 };
+/// let mut fuser = Fuser::new(g, MosaicLayout::E2P, FuserConfig::default())?;
+/// fuser.frame(Frame::new(8, 6, 10, 0, 1000, vec![300; 48])?)?;
+/// let mut events = EventBatch::new();
+/// events.push(Event { t: 2000, x: 3, y: 2, polarity: true });
+/// fuser.events(&events)?;
+/// let r = fuser.readout(3000, true)?;
+/// assert_eq!(r.images.len(), 2);
+/// assert_eq!((r.images[1].0, r.images[1].1.width), (Method::Cf, 4));
+/// # Ok::<(), polfuse_pipeline::Error>(())
+/// ```
 pub struct Fuser {
     geometry: SensorGeometry,
     mosaic: polfuse_io::MosaicLayout,
@@ -260,10 +289,13 @@ pub struct Fuser {
 pub struct Readout {
     /// Position among the readouts with images (set by [`run_grid`]; 0 from [`Fuser::readout`]).
     pub index: usize,
+    /// The readout's time, µs.
     pub t_us: i64,
+    /// Each requested method's estimate on the macro-pixel grid.
     pub images: Vec<(Method, PolarizationImage)>,
     /// Events in the network's window, and its tiles computed / in all (0, 0 without a network).
     pub events: usize,
+    /// Tiles the network computed, and tiles in all.
     pub tiles: (usize, usize),
     /// With the arbiter: E2P's polarization weight per macro-pixel (0 = none of E2P, 1 = E2P alone).
     pub arbiter_weights: Option<Vec<f32>>,
