@@ -6,6 +6,7 @@ pub type Result<T, E = Error> = std::result::Result<T, E>;
 
 /// What can go wrong while filtering or calibrating.
 #[derive(Debug, thiserror::Error)]
+#[non_exhaustive]
 pub enum Error {
     /// Input arrived out of time order (the filter never guesses: feed it sorted data).
     #[error("time went backwards: {what} at {t_us} µs after {last_us} µs")]

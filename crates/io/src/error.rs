@@ -34,6 +34,7 @@ impl std::fmt::Display for Position {
 
 /// Everything that can go wrong while reading or writing recordings.
 #[derive(Debug, thiserror::Error)]
+#[non_exhaustive]
 pub enum Error {
     /// The operating system refused an operation. The message says it all (the operating system's
     /// reason included), so the reason is not repeated as a separate source.

@@ -4,6 +4,7 @@ pub type Result<T, E = Error> = std::result::Result<T, E>;
 
 /// What can go wrong while simulating.
 #[derive(Debug, thiserror::Error)]
+#[non_exhaustive]
 pub enum Error {
     #[error("unknown scene '{0}' (see `polfuse simulate --list`)")]
     UnknownScene(String),
