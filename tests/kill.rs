@@ -1,0 +1,201 @@
+//! Killed at any moment: `fuse`, `reconstruct` and `convert` are stopped with SIGKILL at seeded
+//! random times (from before their first checkpoint to after their end). After each kill no output
+//! under its final name may exist unless the run had finished (partial files keep a `.partial` name),
+//! and `--resume` (for `convert`, a plain rerun) must give the same bytes as a run that was never
+//! interrupted.
+#![cfg(unix)]
+
+use std::path::{Path, PathBuf};
+use std::process::Command;
+use std::time::{Duration, Instant};
+
+fn polfuse() -> Command {
+    Command::new(env!("CARGO_BIN_EXE_polfuse"))
+}
+
+/// splitmix64: the kill times are seeded, so a failure names its seed and delay.
+struct Rng(u64);
+
+impl Rng {
+    fn unit(&mut self) -> f64 {
+        self.0 = self.0.wrapping_add(0x9e37_79b9_7f4a_7c15);
+        let mut z = self.0;
+        z = (z ^ (z >> 30)).wrapping_mul(0xbf58_476d_1ce4_e5b9);
+        z = (z ^ (z >> 27)).wrapping_mul(0x94d0_49bb_1331_11eb);
+        (z ^ (z >> 31)) as f64 / u64::MAX as f64
+    }
+}
+
+/// Every file under `dir`, relative to it, sorted.
+fn files(dir: &Path) -> Vec<PathBuf> {
+    fn walk(root: &Path, dir: &Path, out: &mut Vec<PathBuf>) {
+        for e in std::fs::read_dir(dir).unwrap() {
+            let p = e.unwrap().path();
+            if p.is_dir() {
+                walk(root, &p, out);
+            } else {
+                out.push(p.strip_prefix(root).unwrap().to_path_buf());
+            }
+        }
+    }
+    let mut out = Vec::new();
+    if dir.exists() {
+        walk(dir, dir, &mut out);
+    }
+    out.sort();
+    out
+}
+
+/// Runs `cmd` and kills it with SIGKILL after `delay`; true when it finished first.
+fn run_killed(mut cmd: Command, delay: Duration) -> bool {
+    let mut child = cmd
+        .stdout(std::process::Stdio::null())
+        .stderr(std::process::Stdio::null())
+        .spawn()
+        .unwrap();
+    let start = Instant::now();
+    while start.elapsed() < delay {
+        if let Some(status) = child.try_wait().unwrap() {
+            assert!(status.success(), "the run failed on its own: {status}");
+            return true;
+        }
+        std::thread::sleep(Duration::from_millis(5));
+    }
+    child.kill().unwrap(); // SIGKILL on unix
+    child.wait().unwrap();
+    false
+}
+
+/// The same files with the same bytes in `got` as in `want`.
+fn assert_same_outputs(want: &Path, got: &Path, what: &str) {
+    let names = files(want);
+    assert_eq!(names, files(got), "{what}: the files differ");
+    for f in &names {
+        assert!(
+            std::fs::read(want.join(f)).unwrap() == std::fs::read(got.join(f)).unwrap(),
+            "{what}: {} differs",
+            f.display()
+        );
+    }
+}
+
+/// `args` into a fresh folder, killed at `kills` seeded times within 1.2x the uninterrupted run's
+/// duration, then resumed: the outputs match the uninterrupted run's, and none of them appears under
+/// its final name before the run completes (`settings.json`, written atomically at the start, and the
+/// checkpoint excepted).
+fn kill_and_resume(args: &[&str], seed: u64, kills: usize, early: &[&str]) {
+    let dir = tempfile::tempdir().unwrap();
+    let whole = dir.path().join("whole");
+    let started = Instant::now();
+    let o = polfuse().args(args).arg("--out").arg(&whole).output().unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let span = started.elapsed().as_secs_f64();
+    let finals = files(&whole);
+    let mut rng = Rng(seed);
+    let mut interrupted = 0;
+    for k in 0..kills {
+        let cut = dir.path().join(format!("cut{k}"));
+        let delay = Duration::from_secs_f64(1.2 * span * rng.unit());
+        let mut cmd = polfuse();
+        cmd.args(args).arg("--checkpoint-every").arg("3").arg("--out").arg(&cut);
+        let what = format!("{} killed after {delay:?} (seed {seed}, kill {k})", args[0]);
+        if !run_killed(cmd, delay) {
+            interrupted += 1;
+            for f in &finals {
+                let name = f.to_string_lossy();
+                if !early.iter().any(|e| name == *e) {
+                    assert!(!cut.join(f).exists(), "{what}: {name} exists before the run completed");
+                }
+            }
+        }
+        let o = polfuse()
+            .args(args)
+            .arg("--checkpoint-every")
+            .arg("3")
+            .args(["--resume", "--out"])
+            .arg(&cut)
+            .output()
+            .unwrap();
+        assert!(
+            o.status.success(),
+            "{what}: the resumed run failed: {}",
+            String::from_utf8_lossy(&o.stderr)
+        );
+        assert_same_outputs(&whole, &cut, &what);
+    }
+    eprintln!("{}: {interrupted} of {kills} runs killed before their end", args[0]);
+    assert!(
+        interrupted > 0,
+        "no kill landed before the run's end: nothing was tested"
+    );
+}
+
+#[test]
+fn fuse_killed_at_random_moments_resumes_to_the_same_bytes() {
+    kill_and_resume(
+        &["fuse", "--method", "frames,cf", "--seconds", "1"],
+        11,
+        6,
+        &["settings.json"],
+    );
+}
+
+#[test]
+fn reconstruct_killed_at_random_moments_resumes_to_the_same_bytes() {
+    kill_and_resume(&["reconstruct", "--seconds", "0.4"], 12, 5, &["settings.json"]);
+}
+
+/// `convert` keeps no checkpoint: a killed conversion leaves no file under the output's name, and
+/// running it again gives the uninterrupted conversion's bytes.
+#[test]
+fn convert_killed_at_random_moments_leaves_no_output_and_reruns_to_the_same_bytes() {
+    let dir = tempfile::tempdir().unwrap();
+    let input = dir.path().join("sample.aedat4");
+    std::fs::write(&input, polfuse::sample::BYTES).unwrap();
+    for ext in ["aedat4", "aedat", "h5"] {
+        let whole = dir.path().join(format!("whole.{ext}"));
+        let started = Instant::now();
+        let o = polfuse().arg("convert").arg(&input).arg(&whole).output().unwrap();
+        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+        let span = started.elapsed().as_secs_f64();
+        let want = std::fs::read(&whole).unwrap();
+        let mut rng = Rng(13);
+        let mut interrupted = 0;
+        for k in 0..4 {
+            let sub = dir.path().join(format!("{ext}{k}"));
+            std::fs::create_dir(&sub).unwrap();
+            let out = sub.join(format!("out.{ext}"));
+            let delay = Duration::from_secs_f64(1.2 * span * rng.unit());
+            let mut cmd = polfuse();
+            cmd.arg("convert").arg(&input).arg(&out);
+            let what = format!("convert to .{ext} killed after {delay:?} (kill {k})");
+            if run_killed(cmd, delay) {
+                assert!(
+                    std::fs::read(&out).unwrap() == want,
+                    "{what}: finished with other bytes"
+                );
+            } else {
+                interrupted += 1;
+                assert!(
+                    !out.exists(),
+                    "{what}: the output exists before the conversion completed"
+                );
+            }
+            let o = polfuse().arg("convert").arg(&input).arg(&out).output().unwrap();
+            assert!(
+                o.status.success(),
+                "{what}: the rerun failed: {}",
+                String::from_utf8_lossy(&o.stderr)
+            );
+            assert!(
+                std::fs::read(&out).unwrap() == want,
+                "{what}: the rerun gave other bytes"
+            );
+        }
+        eprintln!("convert to .{ext}: {interrupted} of 4 runs killed before their end");
+        assert!(
+            interrupted > 0,
+            "no kill landed before the conversion's end: nothing was tested"
+        );
+    }
+}
