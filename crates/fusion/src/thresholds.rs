@@ -92,12 +92,19 @@ impl Thresholds {
             path: path.into(),
             message: e.to_string(),
         })?;
+        Self::from_json(path, &text)
+    }
+
+    /// Parses a thresholds file's text (read from `path`, named in errors): the JSON written by
+    /// `polfuse calibrate`, or this struct's JSON. Whether the values suit a sensor is
+    /// [`Thresholds::validate`]'s to say.
+    pub fn from_json(path: &Path, text: &str) -> Result<Self> {
         #[derive(Deserialize)]
         struct Wrapped {
             thresholds: Thresholds,
         }
-        serde_json::from_str::<Thresholds>(&text)
-            .or_else(|_| serde_json::from_str::<Wrapped>(&text).map(|w| w.thresholds))
+        serde_json::from_str::<Thresholds>(text)
+            .or_else(|_| serde_json::from_str::<Wrapped>(text).map(|w| w.thresholds))
             .map_err(|e| Error::File {
                 path: path.into(),
                 message: format!("expected a thresholds JSON object: {e}"),

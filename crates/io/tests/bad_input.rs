@@ -16,8 +16,12 @@ fn corpus() -> Vec<(String, PathBuf)> {
     let mut v = Vec::new();
     for dir in std::fs::read_dir(&root).expect("fuzz/corpus is committed") {
         let dir = dir.unwrap().path();
-        // The weight loaders' seeds are polfuse-e2p's (replayed by its hostile_checkpoints test).
-        if dir.file_name().is_some_and(|n| n == "checkpoint") {
+        // The weight loaders' seeds are polfuse-e2p's (replayed by its hostile_checkpoints test), the
+        // snapshot and thresholds seeds polfuse-pipeline's (its hostile_state test).
+        if dir
+            .file_name()
+            .is_some_and(|n| n == "checkpoint" || n == "checkpoint_state" || n == "thresholds")
+        {
             continue;
         }
         for f in std::fs::read_dir(&dir).unwrap() {

@@ -21,6 +21,8 @@ pipeline [`Error`] converts into (an `anyhow::Error`, for example).
 mod error;
 pub mod eval;
 pub mod fuse;
+#[doc(hidden)]
+pub mod fuzzing;
 pub mod reconstruct;
 pub mod sample;
 pub mod settings;

@@ -106,6 +106,15 @@ impl NoiseTable {
         let (s, c) = (r.f64s()?, r.f64s()?);
         r.expect_len("noise bins", s.len(), BINS)?;
         r.expect_len("noise bins", c.len(), BINS)?;
+        // What the table can hold: finite sums of squares and positive counts (the prior's).
+        if let Some(k) = (0..BINS).find(|&k| !(s[k].is_finite() && s[k] >= 0.0 && c[k].is_finite() && c[k] > 0.0)) {
+            return Err(r
+                .error(
+                    "a noise bin of a finite sum ≥ 0 and a count > 0",
+                    format!("{} / {}", s[k], c[k]),
+                )
+                .into());
+        }
         self.sum.copy_from_slice(&s);
         self.count.copy_from_slice(&c);
         Ok(())

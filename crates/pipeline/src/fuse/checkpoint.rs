@@ -51,7 +51,19 @@ impl Fuser {
         for net in [&mut self.net, &mut self.firenet].into_iter().flatten() {
             net.restore(r)?;
         }
-        self.latest = if r.bool()? { Some(load_frame(r)?) } else { None };
+        self.latest = if r.bool()? {
+            let f = load_frame(r)?;
+            let g = self.geometry;
+            if (f.width, f.height) != (g.width, g.height) {
+                let found = format!("{}x{}", f.width, f.height);
+                return Err(r
+                    .error(&format!("a frame of the {}x{} sensor", g.width, g.height), found)
+                    .into());
+            }
+            Some(f)
+        } else {
+            None
+        };
         let (t, x, y, p) = (r.i64s()?, r.u16s()?, r.u16s()?, r.bytes()?);
         for n in [x.len(), y.len(), p.len()] {
             r.expect_len("window events", n, t.len())?;
@@ -69,7 +81,15 @@ impl Fuser {
         self.planes = Default::default();
         for out in [&mut self.e2p_out, &mut self.firenet_out] {
             *out = if r.bool()? {
-                let (w, h) = (r.u64()? as usize, r.u64()? as usize);
+                let (w, h) = (r.u64()?, r.u64()?);
+                // The fuser's macro-pixel grid, checked before anything is allocated for it.
+                let (mw, mh) = self.geometry.macro_size();
+                if (w, h) != (mw as u64, mh as u64) {
+                    return Err(r
+                        .error(&format!("an estimate of {mw}x{mh} macro-pixels"), format!("{w}x{h}"))
+                        .into());
+                }
+                let (w, h) = (mw, mh);
                 let mut img = PolarizationImage::zeros(w, h);
                 for v in [&mut img.intensity, &mut img.aolp, &mut img.dolp] {
                     *v = r.f32s()?;
@@ -95,7 +115,12 @@ fn save_frame(f: &Frame, w: &mut SnapshotWriter) {
 }
 
 fn load_frame(r: &mut SnapshotReader) -> crate::Result<Frame> {
-    let (width, height, bit_depth) = (r.u64()? as u16, r.u64()? as u16, r.u64()? as u8);
+    let (width, height, bit_depth) = (r.u64()?, r.u64()?, r.u64()?);
+    let (Ok(width), Ok(height), Ok(bit_depth)) = (u16::try_from(width), u16::try_from(height), u8::try_from(bit_depth))
+    else {
+        let found = format!("{width}x{height}, {bit_depth} bits");
+        return Err(r.error("a frame's size and bit depth", found).into());
+    };
     let (exposure_start_us, exposure_end_us, timestamp_us) = (r.i64()?, r.i64()?, r.i64()?);
     let f = Frame {
         width,
