@@ -2,6 +2,7 @@
 
 use std::path::PathBuf;
 
+/// `Result` with this crate's [`Error`].
 pub type Result<T, E = Error> = std::result::Result<T, E>;
 
 /// What can go wrong while filtering or calibrating.
@@ -11,8 +12,11 @@ pub enum Error {
     /// Input arrived out of time order (the filter never guesses: feed it sorted data).
     #[error("time went backwards: {what} at {t_us} µs after {last_us} µs")]
     TimeWentBackwards {
+        /// What came out of order (`event`, `frame`, `readout`).
         what: &'static str,
+        /// Its time, µs.
         t_us: i64,
+        /// The latest time seen before it, µs.
         last_us: i64,
     },
     /// A frame or event does not fit the filter's sensor.
@@ -26,7 +30,12 @@ pub enum Error {
     Io(#[from] polfuse_io::Error),
     /// A thresholds file could not be read or written.
     #[error("{path}: {message}")]
-    File { path: PathBuf, message: String },
+    File {
+        /// The file.
+        path: PathBuf,
+        /// What went wrong.
+        message: String,
+    },
 }
 
 /// [`Error::TimeWentBackwards`] unless `t_us` ≥ `last_us`.

@@ -1,3 +1,4 @@
+#![deny(missing_docs)]
 /*!
 `polfuse-fusion`: the per-pixel complementary filter of Scheerlinck et al. (2018) on the raw PDAVIS
 mosaic, the frame-only baseline, contrast-threshold calibration, and the arbiter that blends an

@@ -10,7 +10,9 @@ use std::path::Path;
 /// One channel's ON/OFF thresholds (positive numbers, ln units).
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct OnOff {
+    /// The ON threshold.
     pub on: f64,
+    /// The OFF threshold.
     pub off: f64,
 }
 
@@ -20,6 +22,7 @@ pub struct OnOff {
 pub struct Thresholds {
     /// The log domain the values are stated in.
     pub domain: LogDomain,
+    /// Per channel, in the order 0°, 45°, 90°, 135°.
     pub channels: [OnOff; 4],
     /// Row-major per-pixel (on, off), or empty.
     #[serde(default, skip_serializing_if = "Vec::is_empty")]

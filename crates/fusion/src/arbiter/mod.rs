@@ -74,6 +74,7 @@ pub enum Candidate {
 }
 
 impl Candidate {
+    /// The candidate's name in outputs (`frames`, `cf`, `e2p`, `firenet`).
     pub fn name(self) -> &'static str {
         match self {
             Candidate::Frames => "frames",
@@ -262,6 +263,7 @@ impl Arbiter {
         })
     }
 
+    /// The settings it runs with.
     pub fn config(&self) -> &ArbiterConfig {
         &self.config
     }

@@ -97,11 +97,13 @@ impl NoiseTable {
         std::array::from_fn(|b| self.sum[b] / self.count[b])
     }
 
+    /// Writes the table for a checkpoint.
     pub fn save(&self, w: &mut SnapshotWriter) {
         w.f64s(&self.sum);
         w.f64s(&self.count);
     }
 
+    /// Restores what [`NoiseTable::save`] wrote; refuses bins no table can hold.
     pub fn restore(&mut self, r: &mut SnapshotReader) -> crate::Result<()> {
         let (s, c) = (r.f64s()?, r.f64s()?);
         r.expect_len("noise bins", s.len(), BINS)?;

@@ -44,6 +44,7 @@ pub const BINS: usize = 8;
 /// DoLP classes of the latest frame: below and above [`DOLP_CLASS`] (the AoLP error counts where the
 /// light is polarized, and there the candidates rank otherwise than on the weakly polarized rest).
 pub const CLASSES: usize = 2;
+/// The DoLP that separates the two classes.
 pub const DOLP_CLASS: f32 = 0.15;
 /// Regimes of a tile: activity bin b of DoLP class c is regime c·BINS + b.
 pub const REGIMES: usize = BINS * CLASSES;
@@ -57,8 +58,11 @@ const KK: usize = MAX_CANDIDATES * MAX_CANDIDATES;
 /// Sums of one cell and quantity.
 #[derive(Debug, Clone, Copy, Default, PartialEq)]
 pub struct Moments {
+    /// Weighted sums of the residuals' products r_i·r_j (i ≤ j), candidate-major.
     pub rr: [f64; KK],
+    /// Weighted sum of the frames' noise variance at the samples.
     pub noise: f64,
+    /// Sum of the samples' weights.
     pub n: f64,
 }
 
@@ -149,6 +153,7 @@ impl Reliability {
         }
     }
 
+    /// Candidates held.
     pub fn candidates(&self) -> usize {
         self.k
     }
@@ -219,6 +224,7 @@ impl Reliability {
         g
     }
 
+    /// Writes every cell's sums for a checkpoint.
     pub fn save(&self, w: &mut SnapshotWriter) {
         let mut flat = Vec::with_capacity(self.cells.len() * (KK + 2));
         for c in &self.cells {
@@ -229,6 +235,7 @@ impl Reliability {
         w.f64s(&flat);
     }
 
+    /// Restores what `save` wrote.
     pub fn restore(&mut self, r: &mut SnapshotReader) -> crate::Result<()> {
         let flat = r.f64s()?;
         r.expect_len("arbiter statistics", flat.len(), self.cells.len() * (KK + 2))?;

@@ -21,9 +21,11 @@ use serde::Serialize;
 /// Gating of the calibration samples.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct CalibrationOptions {
+    /// The log domain the thresholds are estimated in.
     pub domain: LogDomain,
     /// Well-exposed range in 8-bit-scaled DN.
     pub min_dn8: f64,
+    /// The upper end of that range.
     pub max_dn8: f64,
     /// Smallest |ΔL| between the frames of a pair.
     pub min_delta: f64,
@@ -56,10 +58,13 @@ impl Default for CalibrationOptions {
 /// A robust estimate with its uncertainty.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize)]
 pub struct Estimate {
+    /// The estimate (the median of the kept samples).
     pub value: f64,
     /// The statistical uncertainty (standard error of the median).
     pub stderr: f64,
+    /// Samples kept.
     pub samples: usize,
+    /// Samples rejected as outliers.
     pub rejected: usize,
     /// A systematic uncertainty from the data itself: half the larger of the differences between the
     /// estimates from the darker and the brighter half of the samples and from the smaller and the
@@ -78,22 +83,30 @@ impl Estimate {
 /// ON and OFF estimates of one channel (`angle` None for a plain sensor).
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct ChannelCalibration {
+    /// The channel's polarizer angle, degrees.
     pub angle_deg: Option<u16>,
+    /// The ON threshold.
     pub on: Option<Estimate>,
+    /// The OFF threshold.
     pub off: Option<Estimate>,
     /// With a per-pixel map: how the ON and OFF thresholds spread over the channel's pixels.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub on_pixels: Option<PixelSpread>,
     #[serde(skip_serializing_if = "Option::is_none")]
+    /// The same for the OFF thresholds.
     pub off_pixels: Option<PixelSpread>,
 }
 
 /// The result of a calibration run.
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct Calibration {
+    /// The log domain of the estimates.
     pub domain: LogDomain,
+    /// The mosaic the channels come from.
     pub mosaic: String,
+    /// Frame pairs used.
     pub frame_pairs: usize,
+    /// One entry per channel.
     pub channels: Vec<ChannelCalibration>,
     /// Row-major per-pixel (on, off), when asked for (saved with the thresholds, not here).
     #[serde(skip)]
@@ -146,6 +159,7 @@ pub struct Calibrator {
 }
 
 impl Calibrator {
+    /// A calibrator of a sensor of `geometry` behind `mosaic`.
     pub fn new(geometry: SensorGeometry, mosaic: MosaicLayout, opts: CalibrationOptions) -> Self {
         let n = if mosaic == MosaicLayout::None { 1 } else { 4 };
         let w = geometry.width as usize;

@@ -20,6 +20,7 @@ pub struct PixelSpread {
     pub sigma_sample: f64,
     /// Pixels with at least one kept sample, and the kept samples.
     pub pixels: usize,
+    /// Samples kept in all.
     pub samples: usize,
 }
 

@@ -76,6 +76,7 @@ pub struct CfConfig {
     pub alpha_rad_s: f64,
     /// Adaptive gain, or None for a constant α.
     pub adaptive: Option<AdaptiveGain>,
+    /// The event thresholds (per channel, optionally per pixel).
     pub thresholds: Thresholds,
     /// Polarizer layout, for per-channel thresholds.
     pub mosaic: MosaicLayout,
