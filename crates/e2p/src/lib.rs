@@ -1,3 +1,4 @@
+#![deny(missing_docs)]
 /*!
 `polfuse-e2p`: E2P (Mei et al., "Deep Polarization Reconstruction with PDAVIS Events", CVPR 2023) and the
 Polarization FireNet baseline on polfuse's own CPU engine.
@@ -23,5 +24,5 @@ pub mod fuzzing;
 pub mod nets;
 pub mod voxel;
 
-pub use checkpoint::{StateDict, Tensor};
+pub use checkpoint::{StateDict, WeightTensor};
 pub use error::{Error, Result};

@@ -11,13 +11,18 @@ use polfuse_io::EventBatch;
 /// A B×H×W grid, row-major per bin.
 #[derive(Debug, Clone, PartialEq)]
 pub struct VoxelGrid {
+    /// Temporal bins.
     pub bins: usize,
+    /// Rows.
     pub height: usize,
+    /// Columns.
     pub width: usize,
+    /// The values, bin-major then row-major.
     pub data: Vec<f32>,
 }
 
 impl VoxelGrid {
+    /// A grid of zeros.
     pub fn zeros(bins: usize, height: usize, width: usize) -> Self {
         Self {
             bins,

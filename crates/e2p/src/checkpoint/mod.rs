@@ -13,14 +13,18 @@ use pickle::Value;
 use std::collections::HashMap;
 use std::path::Path;
 
-/// A float32 tensor, row-major.
+/// A float32 tensor of a weights file, row-major, of any rank (the engine computes on
+/// [`crate::engine::Tensor`]).
 #[derive(Debug, Clone, PartialEq)]
-pub struct Tensor {
+pub struct WeightTensor {
+    /// Dimensions, outermost first.
     pub shape: Vec<usize>,
+    /// The values, row-major.
     pub data: Vec<f32>,
 }
 
-impl Tensor {
+impl WeightTensor {
+    /// Number of elements (the product of the shape).
     pub fn numel(&self) -> usize {
         self.shape.iter().product()
     }
@@ -29,17 +33,18 @@ impl Tensor {
 /// Named tensors in file order.
 #[derive(Debug, Clone, Default, PartialEq)]
 pub struct StateDict {
-    pub tensors: Vec<(String, Tensor)>,
+    /// (name, tensor) pairs.
+    pub tensors: Vec<(String, WeightTensor)>,
 }
 
 impl StateDict {
     /// The tensor called `key`.
-    pub fn get(&self, key: &str) -> Option<&Tensor> {
+    pub fn get(&self, key: &str) -> Option<&WeightTensor> {
         self.tensors.iter().find(|(k, _)| k == key).map(|(_, t)| t)
     }
 
     /// The tensor called `key`, checking its shape: a clear error names the key and both shapes.
-    pub fn expect(&self, key: &str, shape: &[usize]) -> Result<&Tensor> {
+    pub fn expect(&self, key: &str, shape: &[usize]) -> Result<&WeightTensor> {
         let t = self.get(key).ok_or_else(|| Error::MissingTensor {
             key: key.into(),
             expected: shape.to_vec(),
@@ -280,7 +285,7 @@ fn collect<'a>(path: &Path, root: &Value, storage: &dyn Fn(&str) -> Option<&'a [
         let name = name.strip_prefix("_orig_mod.").unwrap_or(name);
         out.tensors.push((
             name.to_string(),
-            Tensor {
+            WeightTensor {
                 shape: size.clone(),
                 data,
             },

@@ -43,14 +43,23 @@ fn runs_code(module: &str) -> bool {
 /// A decoded pickle value.
 #[derive(Debug, Clone, PartialEq)]
 pub enum Value {
+    /// Python's `None`.
     None,
+    /// A bool.
     Bool(bool),
+    /// An int (64-bit).
     Int(i64),
+    /// A float.
     Float(f64),
+    /// A str.
     Str(String),
+    /// A bytes object.
     Bytes(Vec<u8>),
+    /// A tuple.
     Tuple(Vec<Value>),
+    /// A list.
     List(Vec<Value>),
+    /// A dict, its items in insertion order.
     Dict(Vec<(Value, Value)>),
     /// A `module.name` global.
     Global(String, String),
@@ -58,15 +67,22 @@ pub enum Value {
     Object(String, String),
     /// `('storage', type, key, location, numel, ...)`.
     Storage {
+        /// The storage class name (`FloatStorage`, ...).
         dtype: String,
+        /// The storage's key in the archive's data folder.
         key: String,
+        /// Elements in the storage.
         numel: usize,
     },
     /// A tensor view onto a storage.
     Tensor {
+        /// The storage viewed.
         storage: Box<Value>,
+        /// Offset of the first element, in elements.
         offset: usize,
+        /// The view's shape.
         size: Vec<usize>,
+        /// The view's strides, in elements.
         stride: Vec<usize>,
     },
 }

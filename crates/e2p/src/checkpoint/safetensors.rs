@@ -1,7 +1,7 @@
 //! The safetensors format (our shipped weight format): a u64 LE header length, a JSON header mapping
 //! names to dtype, shape and byte offsets, then the raw little-endian data. F32 only here.
 
-use super::{StateDict, Tensor};
+use super::{StateDict, WeightTensor};
 use crate::error::{Error, Result};
 use std::path::Path;
 
@@ -22,7 +22,7 @@ pub fn read(path: &Path, data: &[u8]) -> Result<StateDict> {
     let json: serde_json::Value = serde_json::from_slice(header).map_err(|e| bad(8, format!("a JSON header: {e}")))?;
     let obj = json.as_object().ok_or_else(|| bad(8, "a JSON object header".into()))?;
     let body = &data[8 + n..];
-    let mut items: Vec<(usize, String, Tensor)> = Vec::new();
+    let mut items: Vec<(usize, String, WeightTensor)> = Vec::new();
     for (name, v) in obj {
         if name == "__metadata__" {
             continue;
@@ -54,7 +54,7 @@ pub fn read(path: &Path, data: &[u8]) -> Result<StateDict> {
             .chunks_exact(4)
             .map(|c| f32::from_le_bytes(c.try_into().expect("4 bytes")))
             .collect();
-        items.push((a, name.clone(), Tensor { shape, data }));
+        items.push((a, name.clone(), WeightTensor { shape, data }));
     }
     items.sort_by_key(|x| x.0);
     Ok(StateDict {

@@ -21,9 +21,13 @@ const EXP_POLY: [f32; 7] = [1.0 / 720.0, 1.0 / 120.0, 1.0 / 24.0, 1.0 / 6.0, 0.5
 /// An activation applied to a layer's output.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Act {
+    /// The identity.
     None,
+    /// max(0, x).
     Relu,
+    /// 1 / (1 + e^−x).
     Sigmoid,
+    /// tanh(x).
     Tanh,
 }
 

@@ -11,13 +11,19 @@ use crate::error::Result;
 /// A convolution layer with its weights.
 #[derive(Debug, Clone)]
 pub struct Conv2d {
+    /// Output channels.
     pub out_c: usize,
+    /// Input channels.
     pub in_c: usize,
+    /// Kernel side (square kernels).
     pub k: usize,
+    /// Stride in both directions.
     pub stride: usize,
     /// (left, right, top, bottom).
     pub pad: (usize, usize, usize, usize),
+    /// Weights, [out][in][ky][kx] as PyTorch holds them.
     pub weight: Vec<f32>,
+    /// One bias per output channel.
     pub bias: Vec<f32>,
     /// The direct kernel's packed weights, for stride-1 kernels larger than 1x1 on AVX-512 CPUs.
     packed: Option<Packed>,

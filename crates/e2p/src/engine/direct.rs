@@ -27,8 +27,11 @@ const NV: usize = 3;
 #[derive(Debug, Clone)]
 #[cfg_attr(not(target_arch = "x86_64"), allow(dead_code))]
 pub struct Packed {
+    /// Output channels.
     pub out_c: usize,
+    /// Input channels.
     pub in_c: usize,
+    /// Kernel side.
     pub k: usize,
     /// (left, right, top, bottom) zero padding.
     pub pad: (usize, usize, usize, usize),
@@ -43,7 +46,9 @@ pub struct Packed {
 /// Which direct kernel this CPU runs.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Kernel {
+    /// The AVX-512 micro-kernel (16 lanes).
     Avx512,
+    /// The AVX2 + FMA micro-kernel (8 lanes).
     Avx2,
     /// None: the engine uses im2col + gemm (always off x86-64).
     Portable,
@@ -295,9 +300,13 @@ impl Packed {
 /// A rectangle of output pixels: rows y0..y1, columns x0..x1.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub struct Rect {
+    /// First row.
     pub y0: usize,
+    /// Row past the last.
     pub y1: usize,
+    /// First column.
     pub x0: usize,
+    /// Column past the last.
     pub x1: usize,
 }
 

@@ -18,13 +18,18 @@ pub use conv::Conv2d;
 /// A C×H×W tensor (batch 1), row-major.
 #[derive(Debug, Clone, PartialEq, Default)]
 pub struct Tensor {
+    /// Channels.
     pub c: usize,
+    /// Rows.
     pub h: usize,
+    /// Columns.
     pub w: usize,
+    /// The values, channel-major then row-major.
     pub data: Vec<f32>,
 }
 
 impl Tensor {
+    /// A tensor of zeros.
     pub fn zeros(c: usize, h: usize, w: usize) -> Self {
         Self {
             c,
@@ -34,6 +39,7 @@ impl Tensor {
         }
     }
 
+    /// A tensor of `data`; panics unless it holds c·h·w values.
     pub fn from_vec(c: usize, h: usize, w: usize, data: Vec<f32>) -> Self {
         assert_eq!(data.len(), c * h * w, "tensor data size");
         Self { c, h, w, data }
@@ -83,8 +89,11 @@ impl Tensor {
 /// Channels c0..c0 + c of a tensor, as a convolution input.
 #[derive(Debug, Clone, Copy)]
 pub struct View<'a> {
+    /// The tensor.
     pub t: &'a Tensor,
+    /// The first channel.
     pub c0: usize,
+    /// How many channels.
     pub c: usize,
 }
 

@@ -160,8 +160,11 @@ struct Branch {
 /// so that steps allocate nothing and sparse execution can keep what it skips; a clone carries them.
 #[derive(Debug, Clone, Default)]
 pub struct E2pState {
+    /// The intensity branch's states.
     pub i: [Option<Tensor>; 2],
+    /// The AoLP branch's states.
     pub a: [Option<Tensor>; 2],
+    /// The DoLP branch's states.
     pub d: [Option<Tensor>; 2],
     work: Option<Box<Work>>,
 }
@@ -233,14 +236,18 @@ struct Work {
 /// resolution.
 #[derive(Debug, Clone)]
 pub struct E2pOutput {
+    /// Intensity.
     pub i: Tensor,
+    /// AoLP encoding.
     pub a: Tensor,
+    /// DoLP.
     pub d: Tensor,
 }
 
 /// Named sub-module outputs of one step, for parity checks.
 #[derive(Debug, Clone, Default)]
 pub struct E2pDebug {
+    /// (sub-module name, output) pairs in step order.
     pub tensors: Vec<(String, Tensor)>,
 }
 
@@ -254,8 +261,11 @@ pub struct E2pDebug {
 /// of 0 computes every tile: the dense, exact network.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Sparsity {
+    /// Skip tiles whose state would move less than this (mean |Δ|); 0 computes every tile.
     pub tolerance: f32,
+    /// Compute tiles whose voxel input moved more than this (0: any event).
     pub input_tolerance: f32,
+    /// Tiles of halo added around the computed set.
     pub halo: usize,
 }
 
@@ -269,7 +279,6 @@ impl Default for Sparsity {
     }
 }
 
-/// The E2P network.
 /// How E2P's AoLP output a (an encoding of AoLP/π + ½) becomes an angle.
 #[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
 pub enum AolpOutput {
@@ -280,6 +289,7 @@ pub enum AolpOutput {
     Wrap,
 }
 
+/// The E2P network (V16, or E2PSC with its sin/cos AoLP head), with its weights.
 pub struct E2p {
     branches: [Branch; 3],
     /// The heads' patterns as one convolution, per input size parity (`stacked_heads`).
@@ -524,7 +534,7 @@ impl E2pOutput {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::checkpoint::Tensor as Named;
+    use crate::checkpoint::WeightTensor as Named;
 
     #[test]
     fn aolp_outputs_are_clipped_as_upstream_or_wrapped() {

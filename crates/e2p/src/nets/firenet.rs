@@ -39,6 +39,7 @@ pub struct FireNetState {
 }
 
 impl FireNet {
+    /// FireNet with the weights of `sd` (upstream key names).
     pub fn new(sd: &StateDict) -> Result<Self> {
         Ok(Self {
             head: Conv2d::load_sym(sd, "net.head.conv.conv2d", 5, C, 3, 1, 1)?,
@@ -89,13 +90,18 @@ pub struct PolarizationFireNet {
 
 /// The baseline's uint8 intensity, AoLP and DoLP images and the four raw channel outputs.
 pub struct PolarizationFireNetOutput {
+    /// Intensity, trunc((I0 + I90)/2) of the channels' uint8 images, per macro-pixel.
     pub intensity: Vec<u8>,
+    /// AoLP, the uint8 code trunc((AoLP + π/2)·255/π).
     pub aolp: Vec<u8>,
+    /// DoLP, trunc(DoLP·255).
     pub dolp: Vec<u8>,
+    /// The four polarizer channels' FireNet outputs (0°, 45°, 90°, 135°).
     pub channels: [Tensor; 4],
 }
 
 impl PolarizationFireNet {
+    /// Polarization FireNet with FireNet's weights `sd` for a sensor behind `mosaic`.
     pub fn new(sd: &StateDict, mosaic: MosaicLayout) -> Result<Self> {
         if !matches!(mosaic, MosaicLayout::Polarized(_)) {
             return Err(Error::Input("Polarization FireNet needs a polarized mosaic".into()));
