@@ -9,14 +9,21 @@ use polfuse_io::SensorGeometry;
 /// Settings of the APS model.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct ApsConfig {
+    /// Frames per second.
     pub fps: f64,
+    /// Exposure time, µs.
     pub exposure_us: i64,
+    /// ADC bits (10 for the DAVIS346).
     pub bits: u8,
     /// Electrons at irradiance 1.0 (full scale).
     pub full_well: f64,
+    /// Read noise, electrons rms.
     pub read_noise_e: f64,
+    /// Photo-response non-uniformity: the pixels' relative gain spread (std).
     pub prnu: f64,
+    /// Dark-signal non-uniformity: the pixels' offset spread, electrons (std).
     pub dsnu_e: f64,
+    /// Column fixed-pattern offset spread, electrons (std).
     pub column_fpn_e: f64,
     /// Sub-samples of the exposure at least (more when the image moves by more pixels).
     pub min_subsamples: usize,
@@ -43,6 +50,7 @@ impl Default for ApsConfig {
 
 /// Fixed-pattern parameters and the noise stream.
 pub struct ApsModel {
+    /// The settings.
     pub cfg: ApsConfig,
     gain: Vec<f32>,
     offset: Vec<f32>,
@@ -50,6 +58,7 @@ pub struct ApsModel {
 }
 
 impl ApsModel {
+    /// The model of a sensor of `geometry`, its fixed pattern drawn from `seed`.
     pub fn new(geometry: SensorGeometry, cfg: ApsConfig, seed: u64) -> Self {
         let mut r = Rng::new(seed, 3);
         let w = geometry.width as usize;

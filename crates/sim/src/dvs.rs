@@ -23,9 +23,11 @@ pub struct DvsConfig {
     pub leak_hz: f64,
     /// Shot-noise event rate per pixel, Hz.
     pub shot_noise_hz: f64,
+    /// Refractory period after an event, µs.
     pub refractory_us: i64,
     /// Fraction of hot pixels and their ON event rate.
     pub hot_pixel_fraction: f64,
+    /// The hot pixels' ON event rate, Hz.
     pub hot_pixel_hz: f64,
     /// Added to the irradiance (8-bit DN units) before the photoreceptor's log: the dark current and
     /// offset of a real pixel, which make it log(I + o). 0 by default (the lin-log knee alone).

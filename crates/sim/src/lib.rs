@@ -1,3 +1,4 @@
+#![deny(missing_docs)]
 /*!
 `polfuse-sim`: PDAVIS data with exact ground truth.
 

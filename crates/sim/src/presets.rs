@@ -13,10 +13,15 @@ use std::path::Path;
 
 /// A scene with the sensor settings it is meant to be seen with.
 pub struct Preset {
+    /// The preset's name (`slow-pan`, ...).
     pub name: String,
+    /// One line on what it shows.
     pub description: &'static str,
+    /// The scene.
     pub scene: Box<dyn Scene>,
+    /// Its DVS settings.
     pub dvs: DvsConfig,
+    /// Its APS settings.
     pub aps: ApsConfig,
 }
 

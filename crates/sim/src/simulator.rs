@@ -17,15 +17,21 @@ use rayon::prelude::*;
 /// Everything but the scene.
 #[derive(Debug, Clone, PartialEq)]
 pub struct SimConfig {
+    /// The sensor size.
     pub geometry: SensorGeometry,
+    /// The polarizer mosaic.
     pub mosaic: MosaicLayout,
+    /// The DVS model's settings.
     pub dvs: DvsConfig,
+    /// The APS model's settings.
     pub aps: ApsConfig,
-    /// Polarizer extinction ratio (None: ideal) and transmission.
+    /// Polarizer extinction ratio (None: ideal).
     pub extinction_ratio: Option<f64>,
+    /// Polarizer transmission.
     pub transmission: f64,
     /// Ground truth also every this many µs (besides every frame time).
     pub truth_every_us: Option<i64>,
+    /// Seed of every random draw (fixed pattern, noise, mismatch).
     pub seed: u64,
     /// Longest step any pixel takes, µs.
     pub max_step_us: i64,
@@ -59,10 +65,15 @@ impl Default for SimConfig {
 /// Counters of a run.
 #[derive(Debug, Clone, Default, PartialEq)]
 pub struct SimStats {
+    /// Events emitted.
     pub events: u64,
+    /// Frames emitted.
     pub frames: u64,
+    /// Truth samples emitted.
     pub truth: u64,
+    /// Time steps taken.
     pub steps: u64,
+    /// Pixel evaluations of the scene.
     pub pixel_evaluations: u64,
 }
 
@@ -77,10 +88,12 @@ pub struct Simulator<'a> {
     t_us: i64,
     frame_index: u64,
     next_truth: Option<i64>,
+    /// What the run has emitted so far.
     pub stats: SimStats,
 }
 
 impl<'a> Simulator<'a> {
+    /// A simulation of `scene` seen with `cfg`; refuses settings out of range.
     pub fn new(scene: &'a dyn Scene, cfg: SimConfig) -> Result<Self> {
         if cfg.aps.fps.is_nan()
             || cfg.aps.fps <= 0.0

@@ -18,7 +18,9 @@ pub struct ImageScene {
     pub scale: f64,
     /// Multiplies the radiance (1.0: DN 255 of the source = APS full scale).
     pub gain: f64,
+    /// The camera's motion over the texture.
     pub camera: Camera,
+    /// Image size, for speed bounds.
     pub size: (f64, f64),
     /// Scene position of the texture's top-left corner.
     pub origin: (f64, f64),

@@ -13,9 +13,13 @@ use polfuse_io::Stokes;
 /// An axis-aligned image region, [x0, x1) × [y0, y1).
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Rect {
+    /// Left edge.
     pub x0: f64,
+    /// Top edge.
     pub y0: f64,
+    /// Right edge (exclusive).
     pub x1: f64,
+    /// Bottom edge (exclusive).
     pub y1: f64,
 }
 
@@ -56,8 +60,9 @@ pub struct Camera {
     pub pan_px_s: (f64, f64),
     /// Roll rate, rad/s (counter-clockwise as displayed).
     pub roll_rad_s: f64,
-    /// Shake amplitude (px) and frequency (Hz), along x and y in quadrature.
+    /// Shake amplitude (px), along x and y in quadrature.
     pub shake_px: f64,
+    /// Shake frequency, Hz.
     pub shake_hz: f64,
     /// Centre of rotation in the image.
     pub center: (f64, f64),

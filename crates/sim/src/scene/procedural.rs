@@ -11,10 +11,13 @@ use std::f64::consts::FRAC_PI_2;
 /// hashing, no trigonometry), `base·(1 + contrast·n)` with n in [−1, 1].
 #[derive(Debug, Clone, PartialEq)]
 pub struct Texture {
+    /// Mean radiance (1.0: APS full scale).
     pub base: f64,
+    /// Relative amplitude of the noise.
     pub contrast: f64,
     /// Lattice spacing of the coarse octave, px.
     pub scale_px: f64,
+    /// Seed of the lattice.
     pub seed: u64,
 }
 
@@ -59,6 +62,7 @@ impl Texture {
         }
     }
 
+    /// The texture's radiance at scene position (x, y).
     pub fn at(&self, x: f64, y: f64) -> f64 {
         let k = 1.0 / self.scale_px;
         let n = 0.65 * value_noise(self.seed, x * k, y * k)
@@ -71,24 +75,43 @@ impl Texture {
 #[derive(Debug, Clone, PartialEq)]
 pub enum Material {
     /// Unpolarized Lambertian albedo.
-    Matte { intensity: f64 },
+    Matte {
+        /// Radiance (1.0: APS full scale).
+        intensity: f64,
+    },
     /// A dielectric sphere of index `n`: diffuse polarization from the Lambertian part and Fresnel
     /// specular reflection of a uniform environment of brightness `specular`.
-    Sphere { intensity: f64, n: f64, specular: f64 },
+    Sphere {
+        /// Diffuse radiance.
+        intensity: f64,
+        /// Refractive index.
+        n: f64,
+        /// Brightness of the environment it reflects.
+        specular: f64,
+    },
     /// A flat window at incidence `incidence` (rad) with the projected normal at azimuth `normal_azimuth`,
     /// reflecting a sky of brightness `sky` over a dim interior `interior`.
     Window {
+        /// Radiance of the interior seen through it.
         interior: f64,
+        /// Brightness of the sky it reflects.
         sky: f64,
+        /// Refractive index of the glass.
         n: f64,
+        /// Incidence, rad.
         incidence: f64,
+        /// Azimuth of the projected normal, rad.
         normal_azimuth: f64,
     },
     /// A linear polarizer in front of a diffuse source: AoLP `aolp0 + omega·t`.
     Polarizer {
+        /// Radiance.
         intensity: f64,
+        /// DoLP.
         dolp: f64,
+        /// AoLP at t = 0, rad.
         aolp0: f64,
+        /// Rotation rate of the AoLP, rad/s.
         omega: f64,
     },
 }
@@ -96,8 +119,18 @@ pub enum Material {
 /// Object outlines.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub enum Shape {
-    Disk { radius: f64 },
-    Rect { half_w: f64, half_h: f64 },
+    /// A disk.
+    Disk {
+        /// Radius, scene px.
+        radius: f64,
+    },
+    /// A rectangle.
+    Rect {
+        /// Half its width, scene px.
+        half_w: f64,
+        /// Half its height, scene px.
+        half_h: f64,
+    },
 }
 
 impl Shape {
@@ -113,10 +146,15 @@ impl Shape {
 /// depth: > 0 approaching, < 0 receding; never below 5 % of its size).
 #[derive(Debug, Clone, PartialEq)]
 pub struct Object {
+    /// Its outline.
     pub shape: Shape,
+    /// Its surface.
     pub material: Material,
+    /// Centre at t = 0, scene px.
     pub pos0: (f64, f64),
+    /// Velocity, scene px/s.
     pub velocity: (f64, f64),
+    /// Relative growth per second (motion in depth).
     pub growth: f64,
 }
 
@@ -222,12 +260,19 @@ impl Object {
 /// `gamma_left` to `gamma_right` across the width, AoLP perpendicular to the sun's azimuth.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Sky {
+    /// Scene row of the horizon.
     pub horizon_y: f64,
+    /// Radiance at the top, falling by 30 % toward the horizon.
     pub brightness: f64,
+    /// The largest DoLP (at a 90° scattering angle).
     pub p_max: f64,
+    /// Scattering angle at the left edge, rad.
     pub gamma_left: f64,
+    /// Scattering angle at the right edge, rad.
     pub gamma_right: f64,
+    /// Scene width the angle runs across.
     pub width: f64,
+    /// Sun azimuth, rad (the AoLP is perpendicular to it).
     pub sun_azimuth: f64,
 }
 
@@ -236,27 +281,40 @@ pub struct Sky {
 /// row `bottom_y`. The road is horizontal, so the glare is polarized horizontally (AoLP 0).
 #[derive(Debug, Clone, PartialEq)]
 pub struct Road {
+    /// Scene row where the road starts.
     pub top_y: f64,
+    /// Scene row of its near edge.
     pub bottom_y: f64,
+    /// Radiance of the asphalt (its texture scaled to it).
     pub asphalt: f64,
+    /// Radiance of the sky the water reflects.
     pub sky: f64,
+    /// Share of the reflection that the wet surface gives (0: dry).
     pub wetness: f64,
+    /// Refractive index of the water.
     pub n: f64,
+    /// Incidence at the top edge, rad.
     pub grazing: f64,
+    /// Incidence at the near edge, rad.
     pub near: f64,
 }
 
 /// See the module documentation.
 #[derive(Debug, Clone, PartialEq)]
 pub struct ProceduralScene {
+    /// The background texture (unpolarized but for `background_dolp`).
     pub background: Texture,
     /// Weak diffuse polarization of the background: DoLP and an AoLP that varies slowly with position.
     pub background_dolp: f64,
     /// A bright region (HDR presets): rectangle and brightness.
     pub glare: Option<(Rect, f64)>,
+    /// A polarized sky, when there is one.
     pub sky: Option<Sky>,
+    /// A wet road, when there is one.
     pub road: Option<Road>,
+    /// Moving objects, back to front (a later one hides an earlier one).
     pub objects: Vec<Object>,
+    /// The camera's motion.
     pub camera: Camera,
     /// Image size, for speed bounds.
     pub size: (f64, f64),
