@@ -40,39 +40,65 @@ pub enum Error {
     /// reason included), so the reason is not repeated as a separate source.
     #[error("cannot {op} {path}: {error}")]
     Io {
+        /// The file.
         path: PathBuf,
+        /// What was being done (`open`, `read`, `write`, ...).
         op: &'static str,
+        /// The operating system's error.
         error: std::io::Error,
     },
     /// The content does not follow the format.
     #[error("{path}: at {position}: expected {expected}, found {found}")]
     Corrupt {
+        /// The file.
         path: PathBuf,
+        /// Where in it.
         position: Position,
+        /// What the format has there.
         expected: String,
+        /// What the file has there.
         found: String,
     },
     /// The file ends in the middle of a structure.
     #[error("{path}: at {position}: file is truncated: expected {expected}")]
     Truncated {
+        /// The file.
         path: PathBuf,
+        /// Where it ends.
         position: Position,
+        /// What was still expected.
         expected: String,
     },
     /// A valid file that uses a feature polfuse does not implement.
     #[error("{path}: unsupported: {what}")]
-    Unsupported { path: PathBuf, what: String },
+    Unsupported {
+        /// The file.
+        path: PathBuf,
+        /// The feature.
+        what: String,
+    },
     /// No known format signature or extension matched; `head` is the first bytes in hex.
     #[error("{path}: unknown recording format (no AEDAT 2.0/3.1/4, HDF5 or RPG signature; first bytes {head})")]
-    UnknownFormat { path: PathBuf, head: String },
+    UnknownFormat {
+        /// The file.
+        path: PathBuf,
+        /// Its first bytes, in hex.
+        head: String,
+    },
     /// A folder was given where a recording was expected (an RPG text folder holds events.txt).
     #[error("{path} is a folder, not a recording (an RPG text folder would hold events.txt)")]
-    IsFolder { path: PathBuf },
+    IsFolder {
+        /// The folder.
+        path: PathBuf,
+    },
     /// The HDF5 layer reported a problem.
     #[error("{path}: HDF5 {object}: {message}")]
     Hdf5 {
+        /// The file.
         path: PathBuf,
+        /// The HDF5 object (dataset, group, attribute).
         object: String,
+        /// The HDF5 layer's message.
         message: String,
     },
     /// A caller passed data that violates the data model (writers, constructors).

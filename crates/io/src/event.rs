@@ -31,9 +31,13 @@ impl Event {
 /// Events stored column by column, in non-decreasing time order.
 #[derive(Debug, Clone, Default, PartialEq, Eq)]
 pub struct EventBatch {
+    /// Timestamps, µs.
     pub t: Vec<i64>,
+    /// Columns, from the left.
     pub x: Vec<u16>,
+    /// Rows, from the top.
     pub y: Vec<u16>,
+    /// ON (true) or OFF.
     pub polarity: Vec<bool>,
 }
 

@@ -8,7 +8,9 @@ use crate::error::{Error, Result};
 /// One APS frame.
 #[derive(Debug, Clone, PartialEq, Eq)]
 pub struct Frame {
+    /// Columns.
     pub width: u16,
+    /// Rows.
     pub height: u16,
     /// Significant bits per sample (8 for DV recordings, 10 for the DAVIS ADC, 16 for scaled AEDAT 3.1).
     pub bit_depth: u8,

@@ -11,7 +11,9 @@ use std::str::FromStr;
 /// Width and height of the pixel array.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
 pub struct SensorGeometry {
+    /// Columns.
     pub width: u16,
+    /// Rows.
     pub height: u16,
 }
 
@@ -92,9 +94,13 @@ impl FromStr for Orientation {
 /// One of the four linear polarizer orientations of the PDAVIS mosaic.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
 pub enum PolarizerAngle {
+    /// 0°.
     Deg0,
+    /// 45°.
     Deg45,
+    /// 90°.
     Deg90,
+    /// 135°.
     Deg135,
 }
 

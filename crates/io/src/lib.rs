@@ -1,3 +1,4 @@
+#![deny(missing_docs)]
 /*!
 `polfuse-io`: the PDAVIS data model, polarization math, and readers and writers for the recording
 formats of event cameras.

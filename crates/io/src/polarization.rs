@@ -25,8 +25,11 @@ pub enum StokesConvention {
 /// Linear Stokes parameters.
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
 pub struct Stokes {
+    /// S0, by the convention the parameters were formed with (see the module documentation).
     pub s0: f64,
+    /// S1 = I0 − I90.
     pub s1: f64,
+    /// S2 = I45 − I135.
     pub s2: f64,
 }
 

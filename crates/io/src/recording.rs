@@ -10,7 +10,9 @@ use std::path::PathBuf;
 /// Ground-truth polarization at one instant, on the macro-pixel grid (simulated or E2PD data).
 #[derive(Debug, Clone, PartialEq)]
 pub struct Truth {
+    /// The sample's time, µs.
     pub timestamp_us: i64,
+    /// Intensity, AoLP and DoLP on the macro-pixel grid.
     pub image: PolarizationImage,
 }
 
@@ -20,8 +22,11 @@ pub struct Truth {
 /// with timestamp T comes after every event with t < T and before every event with t >= T.
 #[derive(Debug, Clone, PartialEq)]
 pub enum Item {
+    /// A batch of events.
     Events(EventBatch),
+    /// An APS frame.
     Frame(Frame),
+    /// A ground-truth sample.
     Truth(Truth),
 }
 
@@ -39,9 +44,11 @@ impl Item {
 /// Description of an opened recording.
 #[derive(Debug, Clone, PartialEq)]
 pub struct RecordingInfo {
+    /// The file's format.
     pub format: Format,
     /// Path (or display name for in-memory sources).
     pub path: PathBuf,
+    /// The sensor size.
     pub geometry: SensorGeometry,
     /// Polarizer layout in top-left coordinates (`None` for a plain DAVIS).
     pub mosaic: MosaicLayout,

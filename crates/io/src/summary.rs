@@ -13,17 +13,25 @@ pub const RATE_BIN_US: i64 = 10_000;
 /// What `polfuse info` reports.
 #[derive(Debug, Clone, PartialEq, Default)]
 pub struct Summary {
+    /// Events in all.
     pub events: u64,
+    /// ON events.
     pub on_events: u64,
+    /// OFF events.
     pub off_events: u64,
+    /// APS frames.
     pub frames: u64,
+    /// Ground-truth samples.
     pub truth_samples: u64,
+    /// The first item's time, µs.
     pub t_start_us: Option<i64>,
+    /// The last item's time, µs.
     pub t_end_us: Option<i64>,
     /// 1 / median frame interval.
     pub frame_rate_hz: Option<f64>,
     /// Median exposure.
     pub exposure_us: Option<i64>,
+    /// The frames' bit depth.
     pub frame_bit_depth: Option<u8>,
     /// Events per second over the whole span.
     pub mean_event_rate_hz: f64,

@@ -10,10 +10,12 @@ use crate::geometry::SensorGeometry;
 pub struct XorShift(u64);
 
 impl XorShift {
+    /// A generator from `seed` (any value, 0 included).
     pub fn new(seed: u64) -> Self {
         Self(seed.wrapping_mul(0x9E37_79B9_7F4A_7C15) | 1)
     }
 
+    /// The next 64 random bits.
     pub fn next_u64(&mut self) -> u64 {
         let mut x = self.0;
         x ^= x << 13;

@@ -91,12 +91,17 @@ mod spec_tests {
 /// One window of a recording.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Window {
+    /// The window's number, from 0.
     pub index: usize,
+    /// Its start, µs (inclusive).
     pub t_start: i64,
+    /// Its end, µs (exclusive).
     pub t_end: i64,
+    /// Its events.
     pub events: EventBatch,
     /// Frames whose timestamp lies in the window (for `BetweenFrames`: the frame that closes it).
     pub frames: Vec<Frame>,
+    /// Truth samples in the window.
     pub truth: Vec<Truth>,
 }
 
@@ -107,12 +112,17 @@ pub struct Window {
 /// time), so a time alone would not say where to go on.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub struct Position {
+    /// The next window's number.
     pub index: usize,
+    /// The next window's start (None: from the next item).
     pub next_start: Option<i64>,
     /// `i64::MIN` before anything was consumed.
     pub t: i64,
+    /// Events of time `t` consumed.
     pub events: u64,
+    /// Frames of time `t` consumed.
     pub frames: u64,
+    /// Truth samples of time `t` consumed.
     pub truth: u64,
 }
 

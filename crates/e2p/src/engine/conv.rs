@@ -21,7 +21,7 @@ pub struct Conv2d {
     pub stride: usize,
     /// (left, right, top, bottom).
     pub pad: (usize, usize, usize, usize),
-    /// Weights, [out][in][ky][kx] as PyTorch holds them.
+    /// Weights, laid out (out, in, ky, kx) as PyTorch holds them.
     pub weight: Vec<f32>,
     /// One bias per output channel.
     pub bias: Vec<f32>,

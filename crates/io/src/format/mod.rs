@@ -17,10 +17,10 @@ pub mod e2pd;
 pub mod event_cnn;
 mod hdf5_util;
 pub mod npy;
-pub mod order;
+mod order;
 pub mod rpg_text;
 pub mod snapshot;
-pub mod source;
+mod source;
 
 use crate::error::{Error, Result};
 use crate::geometry::{MosaicLayout, Orientation, SensorGeometry};
@@ -30,8 +30,11 @@ use std::path::{Path, PathBuf};
 /// The recording formats polfuse reads.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
 pub enum Format {
+    /// AEDAT 2.0 (jAER).
     Aedat2,
+    /// AEDAT 3.1.
     Aedat3,
+    /// AEDAT 4 (DV, jAER 3).
     Aedat4,
     /// E2PD / PDAVIS HDF5 (`e2p/train/my_merge_h5.py` layout).
     E2pd,
@@ -92,7 +95,7 @@ pub struct ReaderOptions {
     pub frame_orientation: Option<Orientation>,
     /// Sensor size when the file does not state it (AEDAT 3.1 from an unknown device, RPG without images).
     pub geometry: Option<SensorGeometry>,
-    /// How far behind the newest event a frame may arrive, µs (see [`order`]).
+    /// How far behind the newest event a frame may arrive, µs (see the `order` module).
     pub max_frame_lag_us: i64,
     /// Largest event batch delivered at once.
     pub max_batch_events: usize,

@@ -83,6 +83,7 @@ impl NpyWriter {
         self.file.discard();
     }
 
+    /// Writes the final header and gives the stack its name (atomically).
     pub fn finish(mut self) -> Result<()> {
         self.file.patch(0, &header(self.frames, self.h, self.w))?;
         self.file.commit()
@@ -92,9 +93,13 @@ impl NpyWriter {
 /// A float32 F × H × W stack read from disk.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Stack {
+    /// Frames (the first dimension).
     pub frames: usize,
+    /// Rows.
     pub h: usize,
+    /// Columns.
     pub w: usize,
+    /// The values, frame-major then row-major.
     pub data: Vec<f32>,
 }
 
@@ -122,14 +127,18 @@ pub fn read_stack(path: &Path) -> Result<Stack> {
 pub struct StackReader {
     path: std::path::PathBuf,
     file: std::io::BufReader<std::fs::File>,
+    /// Frames (the first dimension).
     pub frames: usize,
+    /// Rows.
     pub h: usize,
+    /// Columns.
     pub w: usize,
     next: usize,
     bytes: Vec<u8>,
 }
 
 impl StackReader {
+    /// Opens `path` and checks its header against its length.
     pub fn open(path: &Path) -> Result<Self> {
         use std::io::Read;
         let f = std::fs::File::open(path).map_err(|e| Error::io(path, "read", e))?;

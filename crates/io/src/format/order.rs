@@ -12,7 +12,7 @@
 
 use crate::event::EventBatch;
 use crate::frame::Frame;
-use crate::recording::{Item, Truth};
+use crate::recording::Item;
 use std::collections::VecDeque;
 use std::path::PathBuf;
 
@@ -21,14 +21,12 @@ pub const DEFAULT_MAX_LAG_US: i64 = 500_000;
 
 enum Held {
     Frame(Frame),
-    Truth(Truth),
 }
 
 impl Held {
     fn t(&self) -> i64 {
         match self {
             Held::Frame(f) => f.timestamp_us,
-            Held::Truth(t) => t.timestamp_us,
         }
     }
 }
@@ -69,6 +67,7 @@ impl TimeOrderer {
     }
 
     /// Frames that arrived after events later than them had already been released (emitted anyway).
+    #[cfg(test)]
     pub fn late_frames(&self) -> u64 {
         self.late_frames
     }
@@ -89,11 +88,6 @@ impl TimeOrderer {
     /// Adds a frame; frames must be pushed in timestamp order.
     pub fn push_frame(&mut self, frame: Frame) {
         self.push_held(Held::Frame(frame));
-    }
-
-    /// Adds a ground-truth sample; pushed in timestamp order.
-    pub fn push_truth(&mut self, truth: Truth) {
-        self.push_held(Held::Truth(truth));
     }
 
     fn push_held(&mut self, h: Held) {
@@ -135,7 +129,6 @@ impl TimeOrderer {
                 self.released_until = self.released_until.max(h.t());
                 return Some(match h {
                     Held::Frame(f) => Item::Frame(f),
-                    Held::Truth(t) => Item::Truth(t),
                 });
             }
             return None;
@@ -172,6 +165,7 @@ impl TimeOrderer {
     }
 
     /// True when nothing is held.
+    #[cfg(test)]
     pub fn is_empty(&self) -> bool {
         self.chunks.is_empty() && self.held.is_empty()
     }

@@ -15,35 +15,43 @@ pub struct SnapshotWriter {
 }
 
 impl SnapshotWriter {
+    /// An empty snapshot (its magic only).
     pub fn new() -> Self {
         Self { buf: MAGIC.to_vec() }
     }
 
+    /// The snapshot's bytes.
     pub fn into_bytes(self) -> Vec<u8> {
         self.buf
     }
 
+    /// Appends a u64.
     pub fn u64(&mut self, v: u64) {
         self.buf.extend_from_slice(&v.to_le_bytes());
     }
 
+    /// Appends an i64.
     pub fn i64(&mut self, v: i64) {
         self.buf.extend_from_slice(&v.to_le_bytes());
     }
 
+    /// Appends an f64.
     pub fn f64(&mut self, v: f64) {
         self.buf.extend_from_slice(&v.to_le_bytes());
     }
 
+    /// Appends a bool (one byte).
     pub fn bool(&mut self, v: bool) {
         self.buf.push(v as u8);
     }
 
+    /// Appends bytes, length-prefixed.
     pub fn bytes(&mut self, v: &[u8]) {
         self.u64(v.len() as u64);
         self.buf.extend_from_slice(v);
     }
 
+    /// Appends a string, as length-prefixed UTF-8.
     pub fn str(&mut self, v: &str) {
         self.bytes(v.as_bytes());
     }
@@ -55,18 +63,22 @@ impl SnapshotWriter {
         v.iter().for_each(|&x| self.buf.extend_from_slice(&f(x)));
     }
 
+    /// Appends f32 values, length-prefixed.
     pub fn f32s(&mut self, v: &[f32]) {
         self.array(v, f32::to_le_bytes)
     }
 
+    /// Appends f64 values, length-prefixed.
     pub fn f64s(&mut self, v: &[f64]) {
         self.array(v, f64::to_le_bytes)
     }
 
+    /// Appends i64 values, length-prefixed.
     pub fn i64s(&mut self, v: &[i64]) {
         self.array(v, i64::to_le_bytes)
     }
 
+    /// Appends u16 values, length-prefixed.
     pub fn u16s(&mut self, v: &[u16]) {
         self.array(v, u16::to_le_bytes)
     }
@@ -120,18 +132,22 @@ impl<'a> SnapshotReader<'a> {
         Error::corrupt(&self.path, Position::Byte(self.pos as u64), expected, found)
     }
 
+    /// Reads a u64.
     pub fn u64(&mut self) -> Result<u64> {
         Ok(u64::from_le_bytes(self.arr("a u64")?))
     }
 
+    /// Reads an i64.
     pub fn i64(&mut self) -> Result<i64> {
         Ok(i64::from_le_bytes(self.arr("an i64")?))
     }
 
+    /// Reads an f64.
     pub fn f64(&mut self) -> Result<f64> {
         Ok(f64::from_le_bytes(self.arr("an f64")?))
     }
 
+    /// Reads a bool (a byte; any value but 0 is true).
     pub fn bool(&mut self) -> Result<bool> {
         Ok(self.take(1, "a flag")?[0] != 0)
     }
@@ -149,11 +165,13 @@ impl<'a> SnapshotReader<'a> {
         Ok(n as usize)
     }
 
+    /// Reads length-prefixed bytes (checked against what is left).
     pub fn bytes(&mut self) -> Result<&'a [u8]> {
         let n = self.len(1, "bytes")?;
         self.take(n, "bytes")
     }
 
+    /// Reads a length-prefixed string (invalid UTF-8 replaced).
     pub fn str(&mut self) -> Result<String> {
         Ok(String::from_utf8_lossy(self.bytes()?).into_owned())
     }
@@ -165,18 +183,22 @@ impl<'a> SnapshotReader<'a> {
         Ok(b.chunks_exact(N).map(|c| f(c.try_into().expect("N bytes"))).collect())
     }
 
+    /// Reads length-prefixed f32 values.
     pub fn f32s(&mut self) -> Result<Vec<f32>> {
         self.array("f32 values", f32::from_le_bytes)
     }
 
+    /// Reads length-prefixed f64 values.
     pub fn f64s(&mut self) -> Result<Vec<f64>> {
         self.array("f64 values", f64::from_le_bytes)
     }
 
+    /// Reads length-prefixed i64 values.
     pub fn i64s(&mut self) -> Result<Vec<i64>> {
         self.array("i64 values", i64::from_le_bytes)
     }
 
+    /// Reads length-prefixed u16 values.
     pub fn u16s(&mut self) -> Result<Vec<u16>> {
         self.array("u16 values", u16::from_le_bytes)
     }

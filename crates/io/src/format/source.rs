@@ -56,12 +56,6 @@ impl ByteSource {
         self.len
     }
 
-    /// True for an empty source.
-    #[inline]
-    pub fn is_empty(&self) -> bool {
-        self.len == 0
-    }
-
     /// Bytes left after the current position.
     #[inline]
     pub fn remaining(&self) -> u64 {

@@ -5,10 +5,15 @@ use std::io::{Read, Write};
 /// The IOHeader compression codes.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Compression {
+    /// Uncompressed packets.
     None = 0,
+    /// LZ4 frames.
     Lz4 = 1,
+    /// LZ4 frames, high compression.
     Lz4High = 2,
+    /// Zstandard frames.
     Zstd = 3,
+    /// Zstandard frames, high compression.
     ZstdHigh = 4,
 }
 

@@ -194,11 +194,6 @@ impl<'a> Table<'a> {
             })
             .collect()
     }
-
-    /// The underlying buffer.
-    pub fn buf(&self) -> &'a [u8] {
-        self.buf
-    }
 }
 
 /// Inline field of a table being built.

@@ -1,7 +1,7 @@
 //! The AEDAT 4 IOHeader flatbuffer and the stream descriptions in its infoNode XML.
 
 use super::compression::Compression;
-use super::flatbuffer::{Builder, FbResult, Field, Table};
+use super::flatbuffer::{Builder, Field, Table};
 
 /// `#!AER-DAT4.0\r\n`.
 pub const MAGIC: &[u8; 14] = b"#!AER-DAT4.0\r\n";
@@ -196,11 +196,6 @@ pub fn encode(compression: Compression, data_table_pos: i64, xml: &str) -> (Vec<
     b.patch_offset(pos[2], s);
     let buf = b.finish(t);
     (buf, pos[1])
-}
-
-/// Reads back the dataTablePosition (used by tests).
-pub fn data_table_pos_of(buf: &[u8]) -> FbResult<i64> {
-    Table::root(buf, false, b"IOHE")?.i64(1, -1)
 }
 
 #[cfg(test)]

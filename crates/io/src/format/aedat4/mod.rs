@@ -6,14 +6,14 @@
 //! bottom-left with 16-bit (10-bit ADC) frames and get a row flip by default.
 //!
 //! Packets are read in time order across streams from the packet table when the file has a complete
-//! one ([`plan`]), else in file order through the reorder window of [`TimeOrderer`]. One event stream
+//! one (`plan`), else in file order through the reorder window of `TimeOrderer`. One event stream
 //! and one frame stream are read: the first of each that the infoNode declares.
 
-pub mod compression;
-pub mod flatbuffer;
-pub mod header;
-pub mod packet;
-pub mod plan;
+mod compression;
+mod flatbuffer;
+mod header;
+mod packet;
+mod plan;
 mod writer;
 
 pub use compression::Compression;

@@ -14,6 +14,7 @@ use std::path::Path;
 /// Settings of the AEDAT 4 writer.
 #[derive(Debug, Clone)]
 pub struct WriterOptions {
+    /// Packet compression.
     pub compression: Compression,
     /// Events per EVTS packet.
     pub events_per_packet: usize,
