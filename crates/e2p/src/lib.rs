@@ -20,6 +20,7 @@ Polarization FireNet. See `e2p.md`.
 pub mod checkpoint;
 pub mod engine;
 pub mod error;
+#[doc(hidden)]
 pub mod fuzzing;
 pub mod nets;
 pub mod voxel;

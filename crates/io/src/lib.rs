@@ -20,16 +20,20 @@ Conventions (see `docs/conventions.md` of the shared reference): top-left origin
 timestamps, frames stamped at mid-exposure.
 */
 
+#[cfg(feature = "ndarray")]
+pub mod arrays;
 pub mod display;
 pub mod error;
 pub mod event;
 pub mod format;
 pub mod frame;
+#[doc(hidden)]
 pub mod fuzzing;
 pub mod geometry;
 pub mod polarization;
 pub mod recording;
 pub mod summary;
+#[doc(hidden)]
 pub mod testing;
 pub mod window;
 
