@@ -199,3 +199,44 @@ fn convert_killed_at_random_moments_leaves_no_output_and_reruns_to_the_same_byte
         );
     }
 }
+
+/// A kill in the middle of an atomic write leaves its temporary file (`NAME.partial-PID`) beside the
+/// complete file it was to replace: `--resume` removes it (the first kill test found one left behind).
+#[test]
+fn resume_removes_the_temporary_files_of_a_killed_atomic_write() {
+    let dir = tempfile::tempdir().unwrap();
+    let (whole, cut) = (dir.path().join("whole"), dir.path().join("cut"));
+    let args = [
+        "fuse",
+        "--method",
+        "frames,cf",
+        "--seconds",
+        "0.3",
+        "--checkpoint-every",
+        "2",
+    ];
+    let o = polfuse().args(args).arg("--out").arg(&whole).output().unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let o = polfuse()
+        .args(args)
+        .args(["--abort-after", "3", "--out"])
+        .arg(&cut)
+        .output()
+        .unwrap();
+    assert!(!o.status.success());
+    for stale in [
+        "settings.json.partial-4242",
+        "readouts.csv.partial-4242",
+        ".fuse-checkpoint.partial-7",
+    ] {
+        std::fs::write(cut.join(stale), b"half a write").unwrap();
+    }
+    let o = polfuse()
+        .args(args)
+        .args(["--resume", "--out"])
+        .arg(&cut)
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    assert_same_outputs(&whole, &cut, "resumed over stale temporary files");
+}

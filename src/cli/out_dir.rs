@@ -58,16 +58,26 @@ impl Outputs {
         found
     }
 
-    /// Checks `out` before a run: with `resume`, anything goes (the checkpoint decides); with
-    /// `overwrite`, our files are removed; else a folder holding any of them is refused.
+    /// Checks `out` before a run: with `resume`, anything goes (the checkpoint decides), but the
+    /// temporary files of atomic writes that a killed run left (`NAME.partial-PID`: the file under its
+    /// own name was never replaced, so nothing is lost) are removed; with `overwrite`, our files are
+    /// removed; else a folder holding any of them is refused.
     pub fn prepare(&self, out: &Path, resume: bool, overwrite: bool) -> anyhow::Result<()> {
         anyhow::ensure!(!(resume && overwrite), "--resume and --overwrite exclude each other");
         if !out.is_dir() {
             anyhow::ensure!(!out.exists(), "{} exists and is not a folder", out.display());
             return Ok(());
         }
+        if resume {
+            for f in &self.files {
+                for p in partials(&out.join(f)) {
+                    std::fs::remove_file(&p).map_err(|e| anyhow::anyhow!("cannot remove {}: {e}", p.display()))?;
+                }
+            }
+            return Ok(());
+        }
         let found = self.present(out);
-        if found.is_empty() || resume {
+        if found.is_empty() {
             return Ok(());
         }
         if overwrite {
