@@ -61,6 +61,7 @@ fn check(scene: &str, seconds: f64, sd: StateDict, what: &str, filter: CfConfig)
         every_us: 50_000,
         arbiter: ArbiterConfig::default(),
         noise_filter_us: None,
+        e2p_mask: None,
     };
     let r = truth::run(scene, seconds, SEED, &filter, 50_000, Some(net)).unwrap();
     let n = r.network.unwrap();

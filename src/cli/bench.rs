@@ -51,6 +51,9 @@ struct Row {
     /// The arbiter's own work (without the filter and the network it needs), ms per second.
     #[serde(skip_serializing_if = "Option::is_none")]
     own_ms_per_s: Option<f64>,
+    /// E2P: the share of its tiles computed (1 dense; less with --tolerance or --e2p-mask).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    tile_share: Option<f64>,
 }
 
 /// Runs `polfuse bench`.
@@ -91,6 +94,7 @@ pub fn run(args: &BenchArgs) -> anyhow::Result<()> {
                 own_ms_per_s: (method == "arbiter")
                     .then(|| r.compute_ms_per_s.get("arbiter_own").copied())
                     .flatten(),
+                tile_share: (method == "e2p").then_some(n.e2p_tile_share),
             });
         }
         bar.inc(1);

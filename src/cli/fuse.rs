@@ -181,6 +181,7 @@ pub fn build_fuser(
         e2p: net,
         firenet,
         noise_window_us: noise_filter_us,
+        e2p_mask: args.arbiter.e2p_mask(),
     };
     let fuser = Fuser::new(geometry, mosaic, config)?;
     Ok((fuser, methods, noise_filter_us))
@@ -252,7 +253,10 @@ pub fn run(args: &FuseArgs) -> anyhow::Result<()> {
             "seconds": args.seconds,
             "noise_filter_us": noise_filter_us,
             "filter": filter_settings,
-            "arbiter": methods.contains(&Method::Arbiter).then(|| crate::settings::ArbiterSettings::from(&args.arbiter.config())),
+            "arbiter": methods.contains(&Method::Arbiter).then(|| crate::settings::ArbiterSettings {
+                e2p_mask: args.arbiter.e2p_mask(),
+                ..crate::settings::ArbiterSettings::from(&args.arbiter.config())
+            }),
             "e2p": needs_net.then(|| crate::settings::NetworkSettings::from(&args.e2p)),
             "firenet_weights": args.firenet.firenet_weights.as_ref().map(|p| p.display().to_string()),
         }),

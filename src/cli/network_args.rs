@@ -31,6 +31,7 @@ impl NetworkArgs {
             every_us,
             arbiter: self.arbiter.config(),
             noise_filter_us: self.noise_filter_ms.map(|ms| (ms * 1000.0).round().max(1.0) as i64),
+            e2p_mask: self.arbiter.e2p_mask(),
         })
     }
 }

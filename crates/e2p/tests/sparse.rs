@@ -150,3 +150,46 @@ fn odd_sizes_run_sparse() {
         assert!(all(&o).iter().all(|v| v.is_finite()));
     }
 }
+
+/// A caller's tile mask (the arbiter's, in `polfuse fuse --e2p-mask`) limits a dense network's steps to
+/// the wanted tiles grown by the halo: the others keep their outputs, a fresh state is computed whole,
+/// an all-true mask is the dense step, and a mask of the wrong size is refused.
+#[test]
+fn a_tile_mask_limits_the_step_to_the_wanted_tiles() {
+    let Some(mut net) = net() else { return };
+    net.sparsity.halo = 1;
+    assert_eq!(E2pState::tile_grid(H, W), (4, 5));
+    let xs: Vec<Tensor> = (0..3).map(|k| window(10 + k, 4000, (0, H, 0, W))).collect();
+    let dense = run(&net, &xs);
+
+    let mut s = E2pState::default();
+    let mut only = vec![false; 20];
+    only[2 * 5 + 4] = true; // tile row 2, column 4 (half-resolution rows 32..48, columns 64..80)
+    s.want_tiles(Some(only));
+    let o0 = all(&net.step(&xs[0], &mut s, None).unwrap());
+    assert_eq!(s.last_active().0, 20, "a fresh state is computed everywhere");
+    assert_eq!(o0, dense[0]);
+    let o1 = net.step(&xs[1], &mut s, None).unwrap();
+    assert_eq!(s.last_active().0, 6, "the tile and its neighbours inside the grid");
+    let (hh, hw) = (H / 2, W / 2);
+    let plane = hh * hw;
+    for y in 0..hh {
+        for x in 0..hw {
+            let k = y * hw + x;
+            if !((16..64).contains(&y) && (48..80).contains(&x)) {
+                assert_eq!(o1.i.data[k], o0[k], "i kept at ({y}, {x})");
+                assert_eq!(o1.d.data[k], o0[2 * plane + k], "d kept at ({y}, {x})");
+            }
+        }
+    }
+    let k = 40 * hw + 72;
+    assert_ne!(o1.i.data[k], o0[k], "the wanted tile was computed");
+
+    let mut s = E2pState::default();
+    s.want_tiles(Some(vec![true; 20]));
+    let masked: Vec<Vec<f32>> = xs.iter().map(|x| all(&net.step(x, &mut s, None).unwrap())).collect();
+    assert_eq!(masked, dense, "an all-true mask is the dense network");
+    s.want_tiles(Some(vec![true; 7]));
+    let e = net.step(&xs[0], &mut s, None).unwrap_err().to_string();
+    assert!(e.contains("a tile mask of 7 tiles for a grid of 4x5"), "{e}");
+}

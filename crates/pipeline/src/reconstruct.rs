@@ -69,6 +69,13 @@ impl Reconstructor {
         Ok(())
     }
 
+    /// Limits E2P's next steps to these tiles ([`E2pState::want_tiles`]); FireNet computes everything.
+    pub fn want_tiles(&mut self, mask: Option<Vec<bool>>) {
+        if let Reconstructor::E2p { state, .. } = self {
+            state.want_tiles(mask);
+        }
+    }
+
     /// Forgets the recurrent state (the next window starts a new sequence).
     pub fn reset(&mut self) {
         match self {

@@ -65,6 +65,9 @@ pub struct ArbiterSettings {
     pub exposure_margin: f64,
     /// Standard errors a blend's estimated gain must exceed before the filter is left for it.
     pub significance: f64,
+    /// Where E2P was computed, when the arbiter's mask limited it.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub e2p_mask: Option<crate::fuse::E2pMask>,
 }
 
 impl From<&ArbiterConfig> for ArbiterSettings {
@@ -75,6 +78,7 @@ impl From<&ArbiterConfig> for ArbiterSettings {
             forget: c.forget,
             exposure_margin: c.exposure_margin,
             significance: polfuse_fusion::arbiter::reliability::SIGNIFICANCE,
+            e2p_mask: None,
         }
     }
 }

@@ -167,6 +167,8 @@ pub struct E2pState {
     /// The DoLP branch's states.
     pub d: [Option<Tensor>; 2],
     work: Option<Box<Work>>,
+    /// Tiles the caller wants computed ([`E2pState::want_tiles`]).
+    wanted: Option<Vec<bool>>,
 }
 
 impl E2pState {
@@ -188,6 +190,20 @@ impl E2pState {
             *slot = if r.bool()? { Some(Tensor::load(r)?) } else { None };
         }
         Ok(s)
+    }
+
+    /// Limits the next steps to the tiles marked true (16x16 at half resolution, row-major over the
+    /// tile grid, which [`E2pState::tile_grid`] gives), grown by the sparsity's halo and intersected with
+    /// what the sparsity settings would compute; `None` computes what those settings say. A tile left
+    /// out keeps its state and output, as sparse execution keeps them. The first step of a fresh state,
+    /// or after a change of size, computes every tile whatever the mask.
+    pub fn want_tiles(&mut self, mask: Option<Vec<bool>>) {
+        self.wanted = mask;
+    }
+
+    /// The tile grid (rows, columns) of a `height`×`width` input.
+    pub fn tile_grid(height: usize, width: usize) -> (usize, usize) {
+        tiles::grid(height / 2, width / 2)
     }
 
     /// Tiles (16x16 at half resolution) computed by the last step, and all tiles.
@@ -363,7 +379,16 @@ impl E2p {
             }
         }
         space_to_depth(x, &mut work.xs);
-        let tiles = self.active_tiles(&work, fresh, hh, hw);
+        let (gy, gx) = tiles::grid(hh, hw);
+        if let Some(m) = &state.wanted {
+            if m.len() != gy * gx {
+                return Err(Error::Input(format!(
+                    "a tile mask of {} tiles for a grid of {gy}x{gx}",
+                    m.len()
+                )));
+            }
+        }
+        let tiles = self.active_tiles(&work, fresh, hh, hw, state.wanted.as_deref());
         let rects = tiles::spans(&tiles);
         let n_tiles = tiles::grid(hh, hw).0 * tiles::grid(hh, hw).1;
         let act = Active {
@@ -439,23 +464,40 @@ impl E2p {
         Ok(out)
     }
 
-    /// The tiles this step computes: all of them when dense, on a fresh state or a new size; else those
-    /// whose input moved or whose state is due (see `Work::owed`), grown by the halo.
-    fn active_tiles(&self, work: &Work, fresh: bool, hh: usize, hw: usize) -> Vec<(usize, Rect)> {
+    /// The tiles this step computes: all of them on a fresh state or a new size, or when dense without
+    /// a mask; else those whose input moved or whose state is due (see `Work::owed`; every tile when
+    /// dense), and among them those `wanted` (when given), grown by the halo.
+    fn active_tiles(
+        &self,
+        work: &Work,
+        fresh: bool,
+        hh: usize,
+        hw: usize,
+        wanted: Option<&[bool]>,
+    ) -> Vec<(usize, Rect)> {
         let (gy, gx) = tiles::grid(hh, hw);
         let sp = self.sparsity;
-        let sized = work.rate.len() == gy * gx && work.xs_used.data.len() == work.xs.data.len();
-        if sp.tolerance <= 0.0 || fresh || !sized {
+        if fresh || work.rate.len() != gy * gx {
             return tiles::all(hh, hw);
         }
-        let all = tiles::all(hh, hw);
-        let (xs, used) = (&work.xs, &work.xs_used);
-        let moved = tiles::mean_abs_diff(&all, &xs.data, &used.data, xs.c, xs.h, xs.w);
-        // A tile is due when the change it is owed plus one more step at its rate passes the tolerance,
-        // or when its input moved.
-        let seed: Vec<bool> = (0..gy * gx)
-            .map(|t| work.owed[t] + work.rate[t] > sp.tolerance || moved[t] > sp.input_tolerance)
-            .collect();
+        let tracked = sp.tolerance > 0.0 && work.xs_used.data.len() == work.xs.data.len();
+        let mut seed: Vec<bool> = if tracked {
+            let all = tiles::all(hh, hw);
+            let (xs, used) = (&work.xs, &work.xs_used);
+            let moved = tiles::mean_abs_diff(&all, &xs.data, &used.data, xs.c, xs.h, xs.w);
+            // A tile is due when the change it is owed plus one more step at its rate passes the
+            // tolerance, or when its input moved.
+            (0..gy * gx)
+                .map(|t| work.owed[t] + work.rate[t] > sp.tolerance || moved[t] > sp.input_tolerance)
+                .collect()
+        } else if wanted.is_some() {
+            vec![true; gy * gx]
+        } else {
+            return tiles::all(hh, hw);
+        };
+        if let Some(m) = wanted {
+            seed.iter_mut().zip(m).for_each(|(s, &w)| *s &= w);
+        }
         let h = sp.halo as isize;
         (0..gy * gx)
             .filter(|&t| {

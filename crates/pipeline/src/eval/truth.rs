@@ -68,6 +68,8 @@ pub struct NetworkResult {
     pub firenet: Option<Errors>,
     /// The arbiter's scores.
     pub arbiter: Errors,
+    /// The share of E2P's tiles its steps computed (1 dense; less with sparsity or the arbiter's mask).
+    pub e2p_tile_share: f64,
     /// The filter's scores at the same samples.
     pub cf: Errors,
     /// The frame baseline's scores at the same samples.
@@ -88,6 +90,8 @@ pub struct NetworkSetup {
     pub arbiter: polfuse_fusion::ArbiterConfig,
     /// Background-activity filter window for the networks' and the arbiter's events, µs (None: off).
     pub noise_filter_us: Option<i64>,
+    /// Where E2P is computed ([`crate::fuse::E2pMask`]; None: everywhere).
+    pub e2p_mask: Option<crate::fuse::E2pMask>,
 }
 
 /// Thresholds calibrated on `scene` as simulated for `seconds` (the same seed, so the same pixels): a
@@ -154,6 +158,8 @@ struct Scorer {
     /// All samples: [frames, cf]; network samples: [frames, cf, e2p, arbiter, (firenet)].
     all: [Mean; 2],
     at_net: [Mean; 5],
+    /// E2P's tiles computed and in all, summed over its steps.
+    tiles: (u64, u64),
     events: u64,
     /// With [`ScoreAt::Samples`]: the latest frame, held until the item after it shows whether a truth
     /// sample falls at its time.
@@ -224,6 +230,10 @@ impl Scorer {
 
     fn score(&mut self, t: &polfuse_io::Truth, step: bool) -> crate::Result<()> {
         let r = self.fuser.readout(t.timestamp_us, step)?;
+        if step {
+            self.tiles.0 += r.tiles.0 as u64;
+            self.tiles.1 += r.tiles.1 as u64;
+        }
         for (k, (_, img)) in r.images.iter().enumerate() {
             crate::ensure!(
                 (img.width, img.height) == (t.image.width, t.image.height),
@@ -300,6 +310,7 @@ impl Scorer {
                 e2p: self.at_net[2].mean(),
                 firenet: (self.at_net[4].n > 0).then(|| self.at_net[4].mean()),
                 arbiter: self.at_net[3].mean(),
+                e2p_tile_share: self.tiles.0 as f64 / self.tiles.1.max(1) as f64,
             }),
             calibration: None,
         })
@@ -330,6 +341,7 @@ fn scorer(
     if let Some(n) = network {
         (config.e2p, config.firenet, config.arbiter) = (Some(n.net), n.firenet, n.arbiter);
         config.noise_window_us = n.noise_filter_us;
+        config.e2p_mask = n.e2p_mask;
     }
     let fuser = Fuser::new(g, filter.mosaic, config)?;
     let s = Scorer {
@@ -340,6 +352,7 @@ fn scorer(
         next_step: None,
         all: Default::default(),
         at_net: Default::default(),
+        tiles: (0, 0),
         events: 0,
         held: None,
         span: None,

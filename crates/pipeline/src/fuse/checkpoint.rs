@@ -28,6 +28,9 @@ impl Fuser {
         if let Some(f) = &self.noise {
             f.save(w);
         }
+        // The E2P mask's inputs: the exploration clock and the last blend's weights.
+        w.u64(self.steps);
+        w.f32s(&self.weights);
         for out in [&self.e2p_out, &self.firenet_out] {
             w.bool(out.is_some());
             if let Some(img) = out {
@@ -79,6 +82,14 @@ impl Fuser {
         }
         // The arbiter's planes are recomputed from the restored estimates when next needed.
         self.planes = Default::default();
+        self.steps = r.u64()?;
+        let weights = r.f32s()?;
+        let n = self.geometry.macro_size().0 * self.geometry.macro_size().1;
+        if !(weights.is_empty() || weights.len() == n * self.arbiter_candidates().len()) {
+            let want = format!("0 or {} blend weights", n * self.arbiter_candidates().len());
+            return Err(r.error(&want, weights.len().to_string()).into());
+        }
+        self.weights = weights;
         for out in [&mut self.e2p_out, &mut self.firenet_out] {
             *out = if r.bool()? {
                 let (w, h) = (r.u64()?, r.u64()?);

@@ -282,6 +282,9 @@ pub struct Fuser {
     /// (the complementary filter sees every event), and its output buffer.
     noise: Option<BackgroundActivityFilter>,
     denoised: EventBatch,
+    /// Where E2P is computed, and the network steps taken (the mask's exploration clock).
+    e2p_mask: Option<E2pMask>,
+    steps: u64,
 }
 
 /// One readout: an image per requested method, in the order asked for.
@@ -331,6 +334,31 @@ pub struct FuserConfig {
     /// A background-activity filter of this window, µs, on the events the networks and the arbiter's
     /// activity see ([`Fuser::with_noise_filter`]).
     pub noise_window_us: Option<i64>,
+    /// With the arbiter: E2P computes only the tiles where the arbiter gave it weight at the previous
+    /// readout (None: every tile, as the settings of its sparsity say).
+    pub e2p_mask: Option<E2pMask>,
+}
+
+/// Where E2P is computed when the arbiter decides: the 16x16-macro-pixel tiles whose largest E2P
+/// weight at the previous readout reached `min_weight` (grown by E2P's halo), and every tile at every
+/// `explore_every`-th step, so that a region E2P left can win it back. A tile left out keeps E2P's
+/// state and output there, and the arbiter scores that output against the next frame as it scores any
+/// estimate: what it would blend is what it measures.
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize)]
+pub struct E2pMask {
+    /// The E2P weight a tile needs somewhere to be computed.
+    pub min_weight: f32,
+    /// Every this many network steps, every tile is computed (at least 1).
+    pub explore_every: u64,
+}
+
+impl Default for E2pMask {
+    fn default() -> Self {
+        Self {
+            min_weight: 0.02,
+            explore_every: 8,
+        }
+    }
 }
 
 impl Default for FuserConfig {
@@ -342,6 +370,7 @@ impl Default for FuserConfig {
             e2p: None,
             firenet: None,
             noise_window_us: None,
+            e2p_mask: None,
         }
     }
 }
@@ -357,7 +386,16 @@ impl Fuser {
             e2p: net,
             firenet,
             noise_window_us,
+            e2p_mask,
         } = config;
+        if let Some(m) = e2p_mask {
+            crate::ensure!(
+                m.explore_every >= 1 && m.min_weight.is_finite() && (0.0..=1.0).contains(&m.min_weight),
+                "the E2P mask needs a weight in [0, 1] and a step count of at least 1, not {} and {}",
+                m.min_weight,
+                m.explore_every
+            );
+        }
         let methods = methods.as_slice();
         crate::ensure!(!methods.is_empty(), "no method asked for");
         crate::ensure!(matches!(mosaic, polfuse_io::MosaicLayout::Polarized(_)), "{NO_MOSAIC}");
@@ -404,6 +442,8 @@ impl Fuser {
             costs: Costs::default(),
             noise: None,
             denoised: EventBatch::new(),
+            e2p_mask,
+            steps: 0,
         };
         Ok(match noise_window_us {
             Some(us) => fuser.with_noise_filter(us),
@@ -562,6 +602,15 @@ impl Fuser {
             events = self.window.len();
             if let Some(net) = &mut self.net {
                 let started = Instant::now();
+                if let Some(m) = self.e2p_mask {
+                    let explore = self.steps.is_multiple_of(m.explore_every);
+                    net.want_tiles(if explore {
+                        None
+                    } else {
+                        e2p_tiles(&self.weights, &self.arbiter, self.geometry, m)
+                    });
+                }
+                self.steps += 1;
                 let r = net.step(&self.window, self.geometry)?;
                 self.costs.network += started.elapsed();
                 tiles = r.tiles;
@@ -671,6 +720,25 @@ impl Fuser {
     }
 }
 
+/// The E2P tiles (16x16 macro-pixels, row-major) whose largest E2P weight in `weights` (the last
+/// blend's, candidate-major planes) reaches the mask's; None before the first blend.
+fn e2p_tiles(weights: &[f32], arbiter: &Option<Arbiter>, g: SensorGeometry, m: E2pMask) -> Option<Vec<bool>> {
+    let a = arbiter.as_ref()?;
+    let e2p = a.candidates().iter().position(|&c| c == Candidate::E2p)?;
+    let (mw, mh) = g.macro_size();
+    let n = mw * mh;
+    let plane = weights.get(e2p * n..(e2p + 1) * n)?;
+    let (gy, gx) = polfuse_e2p::nets::e2p::E2pState::tile_grid(g.height as usize, g.width as usize);
+    let mut wanted = vec![false; gy * gx];
+    for (k, &w) in plane.iter().enumerate() {
+        if w >= m.min_weight {
+            let (u, v) = (k % mw, k / mw);
+            wanted[(v / 16).min(gy - 1) * gx + (u / 16).min(gx - 1)] = true;
+        }
+    }
+    Some(wanted)
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -763,6 +831,57 @@ mod tests {
         fz.events(&burst(400_000, 10, 10, 200)).unwrap();
         assert_eq!(fz.readout(401_000, true).unwrap().events, 200);
         assert_eq!(fz.readout(402_000, true).unwrap().events, 0);
+    }
+
+    /// With the arbiter's mask, E2P is computed where the arbiter gives it weight and everywhere at
+    /// the exploration steps: on a still scene that E2P does not know, it loses its weight, and the
+    /// other steps compute fewer tiles; a mask out of range is refused.
+    #[test]
+    fn the_arbiter_mask_limits_e2p_to_where_it_has_weight() {
+        let sd = polfuse_e2p::checkpoint::load_bytes(Path::new("shipped"), crate::reconstruct::SHIPPED_E2P).unwrap();
+        let g = SensorGeometry { width: 96, height: 64 };
+        let config = FuserConfig {
+            methods: vec![Method::Frames, Method::Cf, Method::E2p, Method::Arbiter],
+            e2p: Some(E2p::new(&sd).unwrap()),
+            e2p_mask: Some(E2pMask {
+                min_weight: 0.05,
+                explore_every: 4,
+            }),
+            ..FuserConfig::default()
+        };
+        let mut fz = Fuser::new(g, polfuse_io::MosaicLayout::E2P, config).unwrap();
+        let pattern = |i: usize| (60 + (i * 7) % 120) as u16;
+        let mut tiles = Vec::new();
+        for n in 0..12 {
+            let t = 20_000 + 40_000 * n;
+            fz.frame(Frame::new(96, 64, 8, t - 500, t + 500, (0..96 * 64).map(pattern).collect()).unwrap())
+                .unwrap();
+            fz.events(&burst(t + 1_000, 40, 30, 50)).unwrap();
+            tiles.push(fz.readout(t + 20_000, true).unwrap().tiles);
+        }
+        let total = tiles[0].1;
+        assert_eq!(total, 6, "a 3x2 grid of 16x16 tiles on the 48x32 macro-pixels");
+        for (k, &(computed, all)) in tiles.iter().enumerate() {
+            assert_eq!(all, total);
+            if k % 4 == 0 {
+                assert_eq!(computed, total, "step {k} explores");
+            }
+        }
+        assert!(
+            tiles[8..]
+                .iter()
+                .enumerate()
+                .any(|(k, &(c, _))| (k + 8) % 4 != 0 && c < total),
+            "E2P lost its weight on the still scene and was skipped somewhere: {tiles:?}"
+        );
+        let bad = FuserConfig {
+            e2p_mask: Some(E2pMask {
+                min_weight: 2.0,
+                explore_every: 4,
+            }),
+            ..FuserConfig::default()
+        };
+        assert!(Fuser::new(g, polfuse_io::MosaicLayout::E2P, bad).is_err());
     }
 
     #[test]
