@@ -613,3 +613,73 @@ fn the_grid_can_start_where_the_user_says() {
     let err = String::from_utf8_lossy(&o.stderr);
     assert!(!o.status.success() && err.contains("--start"), "{err}");
 }
+
+/// `--e2p-mask`: E2P is computed only where the arbiter gave it weight (every tile at the exploration
+/// steps), readouts.csv says how many tiles each step computed, and settings.json records the mask. An
+/// interrupted run resumes to the same readouts, the same bytes up to its checkpoint and close after
+/// it: the checkpoint holds E2P's states and the mask's clock and inputs but not the intermediates
+/// that masked tiles keep, so the first step after the resume computes every tile.
+#[test]
+fn the_arbiter_mask_skips_e2p_tiles_and_resumes() {
+    let dir = tempfile::tempdir().unwrap();
+    let (whole, cut) = (dir.path().join("whole"), dir.path().join("cut"));
+    let base = [
+        "fuse",
+        "--seconds",
+        "0.6",
+        "--checkpoint-every",
+        "3",
+        "--e2p-mask",
+        "0.05",
+        "--e2p-explore-every",
+        "4",
+    ];
+    run_ok(&base, &whole);
+    let csv = std::fs::read_to_string(whole.join("readouts.csv")).unwrap();
+    let rows: Vec<(usize, usize)> = csv
+        .lines()
+        .skip(1)
+        .map(|l| {
+            let f: Vec<usize> = l.split(',').skip(3).map(|v| v.parse().unwrap()).collect();
+            (f[0], f[1])
+        })
+        .collect();
+    assert!(rows.len() >= 10, "{csv}");
+    for (k, &(computed, total)) in rows.iter().enumerate() {
+        if k % 4 == 0 {
+            assert_eq!(computed, total, "readout {k} explores: {csv}");
+        }
+    }
+    assert!(rows.iter().any(|&(c, t)| c < t), "some step skipped tiles: {csv}");
+    let settings = std::fs::read_to_string(whole.join("settings.json")).unwrap();
+    assert!(
+        settings.contains("\"min_weight\": 0.05") && settings.contains("\"explore_every\": 4"),
+        "{settings}"
+    );
+    let o = polfuse()
+        .args(base)
+        .args(["--abort-after", "7", "--out"])
+        .arg(&cut)
+        .output()
+        .unwrap();
+    assert!(!o.status.success(), "the run was not stopped");
+    let o = polfuse()
+        .args(base)
+        .args(["--resume", "--out"])
+        .arg(&cut)
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let times = |d: &Path| readout_times(d);
+    assert_eq!(times(&whole), times(&cut));
+    for m in ["arbiter/dolp.npy", "e2p/dolp.npy", "e2p/intensity.npy"] {
+        let ((sw, w), (sc, c)) = (read_npy(&whole.join(m)), read_npy(&cut.join(m)));
+        assert_eq!(sw, sc, "{m}");
+        let plane = sw[1] * sw[2];
+        // The checkpoint after the 6th readout: the first 6 are the uninterrupted run's, bit for bit.
+        assert_eq!(w[..6 * plane], c[..6 * plane], "{m} before the resume");
+        let mean = w.iter().zip(&c).map(|(a, b)| (a - b).abs()).sum::<f64>() / w.len() as f64;
+        eprintln!("{m}: mean |resumed - uninterrupted| {mean:.2e}");
+        assert!(mean < 0.01, "{m}: mean difference {mean} after the resume");
+    }
+}

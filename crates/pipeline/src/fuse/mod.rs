@@ -343,7 +343,9 @@ pub struct FuserConfig {
 /// weight at the previous readout reached `min_weight` (grown by E2P's halo), and every tile at every
 /// `explore_every`-th step, so that a region E2P left can win it back. A tile left out keeps E2P's
 /// state and output there, and the arbiter scores that output against the next frame as it scores any
-/// estimate: what it would blend is what it measures.
+/// estimate: what it would blend is what it measures. A checkpoint holds the mask's clock and inputs
+/// but not the intermediates that left-out tiles keep, so the first step after a resume computes every
+/// tile: a resumed run's outputs are then close to an uninterrupted run's, not the same bytes.
 #[derive(Debug, Clone, Copy, PartialEq, serde::Serialize)]
 pub struct E2pMask {
     /// The E2P weight a tile needs somewhere to be computed.
