@@ -24,3 +24,37 @@ pub fn decode_all(name: &str, data: &[u8]) -> Vec<(usize, Option<String>)> {
     }
     out
 }
+
+/// The body of the `npy` fuzz target: `data` as a `.npy` stack (written to a file of this process in
+/// the temporary folder, since stacks are read from files), read whole and frame by frame; returns
+/// the error's message. A stack that reads must hold frames × h × w values.
+pub fn npy_stack(data: &[u8]) -> Option<String> {
+    use crate::format::npy::{read_stack, StackReader};
+    let path = std::env::temp_dir().join(format!("polfuse-fuzz-{}.npy", std::process::id()));
+    if let Err(e) = std::fs::write(&path, data) {
+        return Some(format!("cannot write {}: {e}", path.display()));
+    }
+    let whole = read_stack(&path);
+    let streamed = StackReader::open(&path).and_then(|mut r| {
+        let (mut frame, mut n) = (Vec::new(), 0usize);
+        while r.next_frame(&mut frame)? {
+            assert_eq!(frame.len(), r.h * r.w, "a frame holds h x w values");
+            n += 1;
+        }
+        assert_eq!(n, r.frames, "the reader delivers the frames its header states");
+        Ok(n)
+    });
+    let _ = std::fs::remove_file(&path);
+    match (whole, streamed) {
+        (Ok(s), Ok(n)) => {
+            assert_eq!(
+                s.data.len(),
+                s.frames * s.h * s.w,
+                "a stack holds frames x h x w values"
+            );
+            assert_eq!(n, s.frames, "whole and streamed reads agree");
+            None
+        }
+        (Err(e), _) | (_, Err(e)) => Some(e.to_string()),
+    }
+}

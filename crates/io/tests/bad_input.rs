@@ -17,11 +17,13 @@ fn corpus() -> Vec<(String, PathBuf)> {
     for dir in std::fs::read_dir(&root).expect("fuzz/corpus is committed") {
         let dir = dir.unwrap().path();
         // The weight loaders' seeds are polfuse-e2p's (replayed by its hostile_checkpoints test), the
-        // snapshot and thresholds seeds polfuse-pipeline's (its hostile_state test).
-        if dir
-            .file_name()
-            .is_some_and(|n| n == "checkpoint" || n == "checkpoint_state" || n == "thresholds")
-        {
+        // snapshot and thresholds seeds polfuse-pipeline's (its hostile_state test), the stack seed
+        // hostile_npy's.
+        if dir.file_name().is_some_and(|n| {
+            ["checkpoint", "checkpoint_state", "thresholds", "npy"]
+                .iter()
+                .any(|t| n == *t)
+        }) {
             continue;
         }
         for f in std::fs::read_dir(&dir).unwrap() {

@@ -68,3 +68,64 @@ fn a_stack_claiming_a_huge_shape_is_refused() {
     let e = read_stack(&p).expect_err("a huge shape");
     assert!(e.to_string().contains("huge.npy"), "{e}");
 }
+
+/// The `npy` fuzz target's seed (`fuzz/corpus/npy/`) is what this version writes and reads back
+/// through the target's body, whose every truncation is an error, not a panic.
+/// `POLFUSE_WRITE_SEEDS=1 cargo test -p polfuse-io --test hostile_npy` rewrites it after a deliberate
+/// format change.
+#[test]
+fn the_fuzz_seed_is_current_and_reads() {
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("seed.npy");
+    let mut w = NpyWriter::create(&path, 3, 4).unwrap();
+    for k in 0..4 {
+        w.push(&(0..12).map(|i| (i + k) as f32 * 0.5 - 2.0).collect::<Vec<_>>())
+            .unwrap();
+    }
+    w.finish().unwrap();
+    let bytes = std::fs::read(&path).unwrap();
+    let seed = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../fuzz/corpus/npy/stack-4x3x4");
+    if std::env::var_os("POLFUSE_WRITE_SEEDS").is_some() {
+        std::fs::write(&seed, &bytes).unwrap();
+    }
+    assert!(
+        std::fs::read(&seed).unwrap_or_default() == bytes,
+        "{} is not what this version writes: rerun with POLFUSE_WRITE_SEEDS=1",
+        seed.display()
+    );
+    assert_eq!(polfuse_io::fuzzing::npy_stack(&bytes), None);
+    for cut in 0..bytes.len() {
+        let e = polfuse_io::fuzzing::npy_stack(&bytes[..cut]).unwrap_or_else(|| panic!("a stack cut at {cut} read"));
+        assert!(e.contains("polfuse-fuzz-"), "the error names the file: {e}");
+    }
+}
+
+/// Found by the `npy` fuzz target: a header whose shape has a zero H or W (here written as a run of
+/// zeros after an unparsable first dimension) claimed billions of empty frames from a tiny file, and
+/// reading it never ended. Such shapes, and dimensions that do not parse, are refused.
+#[test]
+fn a_shape_of_empty_frames_or_garbage_dimensions_is_refused() {
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("x.npy");
+    for shape in [
+        "(99999999999, 0, 4)",
+        "(5, 3, 0)",
+        "(5\u{1}, 3, 4)",
+        "(5, 3, x4)",
+        "(0, 0, 0)",
+    ] {
+        let dict = format!("{{'descr': '<f4', 'fortran_order': False, 'shape': {shape}, }}");
+        let mut head = dict.into_bytes();
+        while (10 + head.len() + 1) % 64 != 0 {
+            head.push(b' ');
+        }
+        head.push(b'\n');
+        let mut b = b"\x93NUMPY\x01\x00".to_vec();
+        b.extend_from_slice(&(head.len() as u16).to_le_bytes());
+        b.extend_from_slice(&head);
+        b.extend_from_slice(&[0u8; 48]);
+        std::fs::write(&path, &b).unwrap();
+        let e = read_stack(&path).expect_err(shape).to_string();
+        assert!(e.contains("x.npy") && e.contains("H, W > 0"), "{shape}: {e}");
+    }
+}

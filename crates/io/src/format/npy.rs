@@ -204,23 +204,28 @@ impl StackReader {
             });
         }
         let shape = field("shape").unwrap_or_default();
+        // Every dimension must parse: one that does not is damage, not a dimension to skip.
         let dims: Vec<usize> = shape
             .strip_prefix('(')
             .and_then(|s| s.split(')').next())
-            .map(|s| {
+            .and_then(|s| {
                 s.split(',')
                     .filter(|d| !d.trim().is_empty())
-                    .filter_map(|d| d.trim().parse().ok())
-                    .collect()
+                    .map(|d| d.trim().parse().ok())
+                    .collect::<Option<Vec<usize>>>()
             })
             .unwrap_or_default();
-        let [frames, h, w] = dims[..] else {
-            return Err(Error::corrupt(
-                path,
-                at(start),
-                "a shape of 3 dimensions (F, H, W)",
-                shape.chars().take(40).collect::<String>(),
-            ));
+        // Frames of no pixels would let a header claim any number of them from an empty body.
+        let (frames, h, w) = match dims[..] {
+            [frames, h, w] if h > 0 && w > 0 => (frames, h, w),
+            _ => {
+                return Err(Error::corrupt(
+                    path,
+                    at(start),
+                    "a shape of 3 dimensions (F, H, W) with H, W > 0",
+                    shape.chars().take(40).collect::<String>(),
+                ))
+            }
         };
         let n = frames
             .checked_mul(h)
