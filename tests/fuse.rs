@@ -422,9 +422,8 @@ fn simulate_h5(dir: &Path, scene: &str, seconds: &str, seed: &str) -> std::path:
     h5
 }
 
-/// `args` (already run into `whole`) killed after `abort` readouts into `cut` and resumed there give
-/// the same bytes in `files`.
-fn assert_resumes_to_the_same_bytes(args: &[&str], whole: &Path, cut: &Path, abort: &str, files: &[&str]) {
+/// `args` killed after `abort` readouts into `cut`, then resumed there.
+fn abort_and_resume(args: &[&str], cut: &Path, abort: &str) {
     let o = polfuse()
         .args(args)
         .args(["--abort-after", abort, "--out"])
@@ -439,6 +438,12 @@ fn assert_resumes_to_the_same_bytes(args: &[&str], whole: &Path, cut: &Path, abo
         .output()
         .unwrap();
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+}
+
+/// `args` (already run into `whole`) killed after `abort` readouts into `cut` and resumed there give
+/// the same bytes in `files`.
+fn assert_resumes_to_the_same_bytes(args: &[&str], whole: &Path, cut: &Path, abort: &str, files: &[&str]) {
+    abort_and_resume(args, cut, abort);
     for f in files {
         assert_eq!(
             std::fs::read(whole.join(f)).unwrap(),
@@ -656,22 +661,8 @@ fn the_arbiter_mask_skips_e2p_tiles_and_resumes() {
         settings.contains("\"min_weight\": 0.05") && settings.contains("\"explore_every\": 4"),
         "{settings}"
     );
-    let o = polfuse()
-        .args(base)
-        .args(["--abort-after", "7", "--out"])
-        .arg(&cut)
-        .output()
-        .unwrap();
-    assert!(!o.status.success(), "the run was not stopped");
-    let o = polfuse()
-        .args(base)
-        .args(["--resume", "--out"])
-        .arg(&cut)
-        .output()
-        .unwrap();
-    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
-    let times = |d: &Path| readout_times(d);
-    assert_eq!(times(&whole), times(&cut));
+    abort_and_resume(&base, &cut, "7");
+    assert_eq!(readout_times(&whole), readout_times(&cut));
     for m in ["arbiter/dolp.npy", "e2p/dolp.npy", "e2p/intensity.npy"] {
         let ((sw, w), (sc, c)) = (read_npy(&whole.join(m)), read_npy(&cut.join(m)));
         assert_eq!(sw, sc, "{m}");

@@ -5,6 +5,7 @@
 //! interrupted.
 #![cfg(unix)]
 
+use polfuse::io::testing::XorShift;
 use std::path::{Path, PathBuf};
 use std::process::Command;
 use std::time::{Duration, Instant};
@@ -13,17 +14,9 @@ fn polfuse() -> Command {
     Command::new(env!("CARGO_BIN_EXE_polfuse"))
 }
 
-/// splitmix64: the kill times are seeded, so a failure names its seed and delay.
-struct Rng(u64);
-
-impl Rng {
-    fn unit(&mut self) -> f64 {
-        self.0 = self.0.wrapping_add(0x9e37_79b9_7f4a_7c15);
-        let mut z = self.0;
-        z = (z ^ (z >> 30)).wrapping_mul(0xbf58_476d_1ce4_e5b9);
-        z = (z ^ (z >> 27)).wrapping_mul(0x94d0_49bb_1331_11eb);
-        (z ^ (z >> 31)) as f64 / u64::MAX as f64
-    }
+/// A delay within 1.2 times `span` seconds, seeded, so that a failure names its seed and delay.
+fn delay_within(rng: &mut XorShift, span: f64) -> Duration {
+    Duration::from_secs_f64(1.2 * span * rng.next_u64() as f64 / u64::MAX as f64)
 }
 
 /// Every file under `dir`, relative to it, sorted.
@@ -91,11 +84,11 @@ fn kill_and_resume(args: &[&str], seed: u64, kills: usize, early: &[&str]) {
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     let span = started.elapsed().as_secs_f64();
     let finals = files(&whole);
-    let mut rng = Rng(seed);
+    let mut rng = XorShift::new(seed);
     let mut interrupted = 0;
     for k in 0..kills {
         let cut = dir.path().join(format!("cut{k}"));
-        let delay = Duration::from_secs_f64(1.2 * span * rng.unit());
+        let delay = delay_within(&mut rng, span);
         let mut cmd = polfuse();
         cmd.args(args).arg("--checkpoint-every").arg("3").arg("--out").arg(&cut);
         let what = format!("{} killed after {delay:?} (seed {seed}, kill {k})", args[0]);
@@ -159,13 +152,13 @@ fn convert_killed_at_random_moments_leaves_no_output_and_reruns_to_the_same_byte
         assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
         let span = started.elapsed().as_secs_f64();
         let want = std::fs::read(&whole).unwrap();
-        let mut rng = Rng(13);
+        let mut rng = XorShift::new(13);
         let mut interrupted = 0;
         for k in 0..4 {
             let sub = dir.path().join(format!("{ext}{k}"));
             std::fs::create_dir(&sub).unwrap();
             let out = sub.join(format!("out.{ext}"));
-            let delay = Duration::from_secs_f64(1.2 * span * rng.unit());
+            let delay = delay_within(&mut rng, span);
             let mut cmd = polfuse();
             cmd.arg("convert").arg(&input).arg(&out);
             let what = format!("convert to .{ext} killed after {delay:?} (kill {k})");

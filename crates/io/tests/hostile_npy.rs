@@ -50,12 +50,9 @@ fn mutated_and_truncated_stacks_never_panic() {
     assert!(ok > 0 && refused > 0, "{ok} read, {refused} refused");
 }
 
-#[test]
-fn a_stack_claiming_a_huge_shape_is_refused() {
-    let dir = tempfile::tempdir().unwrap();
-    let p = dir.path().join("huge.npy");
-    let header = "{'descr': '<f4', 'fortran_order': False, 'shape': (1000000000, 100000, 100000), }";
-    let mut h = header.to_string();
+/// A version 1 `.npy` of float32 C order whose header states `shape`, with `body` zero bytes after it.
+fn stack_claiming(shape: &str, body: usize) -> Vec<u8> {
+    let mut h = format!("{{'descr': '<f4', 'fortran_order': False, 'shape': {shape}, }}");
     while !(10 + h.len() + 1).is_multiple_of(64) {
         h.push(' ');
     }
@@ -63,8 +60,15 @@ fn a_stack_claiming_a_huge_shape_is_refused() {
     let mut d = b"\x93NUMPY\x01\x00".to_vec();
     d.extend_from_slice(&(h.len() as u16).to_le_bytes());
     d.extend_from_slice(h.as_bytes());
-    d.extend_from_slice(&[0u8; 64]);
-    std::fs::write(&p, &d).unwrap();
+    d.extend_from_slice(&vec![0u8; body]);
+    d
+}
+
+#[test]
+fn a_stack_claiming_a_huge_shape_is_refused() {
+    let dir = tempfile::tempdir().unwrap();
+    let p = dir.path().join("huge.npy");
+    std::fs::write(&p, stack_claiming("(1000000000, 100000, 100000)", 64)).unwrap();
     let e = read_stack(&p).expect_err("a huge shape");
     assert!(e.to_string().contains("huge.npy"), "{e}");
 }
@@ -114,17 +118,7 @@ fn a_shape_of_empty_frames_or_garbage_dimensions_is_refused() {
         "(5, 3, x4)",
         "(0, 0, 0)",
     ] {
-        let dict = format!("{{'descr': '<f4', 'fortran_order': False, 'shape': {shape}, }}");
-        let mut head = dict.into_bytes();
-        while (10 + head.len() + 1) % 64 != 0 {
-            head.push(b' ');
-        }
-        head.push(b'\n');
-        let mut b = b"\x93NUMPY\x01\x00".to_vec();
-        b.extend_from_slice(&(head.len() as u16).to_le_bytes());
-        b.extend_from_slice(&head);
-        b.extend_from_slice(&[0u8; 48]);
-        std::fs::write(&path, &b).unwrap();
+        std::fs::write(&path, stack_claiming(shape, 48)).unwrap();
         let e = read_stack(&path).expect_err(shape).to_string();
         assert!(e.contains("x.npy") && e.contains("H, W > 0"), "{shape}: {e}");
     }

@@ -609,7 +609,7 @@ impl Fuser {
                     net.want_tiles(if explore {
                         None
                     } else {
-                        e2p_tiles(&self.weights, &self.arbiter, self.geometry, m)
+                        e2p_tiles(&self.weights, self.arbiter.as_ref(), self.geometry, m)
                     });
                 }
                 self.steps += 1;
@@ -724,8 +724,9 @@ impl Fuser {
 
 /// The E2P tiles (16x16 macro-pixels, row-major) whose largest E2P weight in `weights` (the last
 /// blend's, candidate-major planes) reaches the mask's; None before the first blend.
-fn e2p_tiles(weights: &[f32], arbiter: &Option<Arbiter>, g: SensorGeometry, m: E2pMask) -> Option<Vec<bool>> {
-    let a = arbiter.as_ref()?;
+fn e2p_tiles(weights: &[f32], arbiter: Option<&Arbiter>, g: SensorGeometry, m: E2pMask) -> Option<Vec<bool>> {
+    use polfuse_e2p::engine::tiles::TILE;
+    let a = arbiter?;
     let e2p = a.candidates().iter().position(|&c| c == Candidate::E2p)?;
     let (mw, mh) = g.macro_size();
     let n = mw * mh;
@@ -735,7 +736,8 @@ fn e2p_tiles(weights: &[f32], arbiter: &Option<Arbiter>, g: SensorGeometry, m: E
     for (k, &w) in plane.iter().enumerate() {
         if w >= m.min_weight {
             let (u, v) = (k % mw, k / mw);
-            wanted[(v / 16).min(gy - 1) * gx + (u / 16).min(gx - 1)] = true;
+            // E2P's tiles are TILE x TILE at half resolution: TILE x TILE macro-pixels.
+            wanted[(v / TILE).min(gy - 1) * gx + (u / TILE).min(gx - 1)] = true;
         }
     }
     Some(wanted)
