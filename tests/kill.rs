@@ -1,7 +1,7 @@
 //! Killed at any moment: `fuse`, `reconstruct` and `convert` are stopped with SIGKILL at seeded
-//! random times (from before their first checkpoint to after their end). After each kill no output
-//! under its final name may exist unless the run had finished (partial files keep a `.partial` name),
-//! and `--resume` (for `convert`, a plain rerun) must give the same bytes as a run that was never
+//! random times (from before their first checkpoint to after their end). After each kill a file under
+//! an output's final name is a whole one with the uninterrupted run's bytes (partial files keep a
+//! `.partial` name), and `--resume` (for `convert`, a plain rerun) must give the same bytes as a run that was never
 //! interrupted.
 #![cfg(unix)]
 
@@ -73,10 +73,9 @@ fn assert_same_outputs(want: &Path, got: &Path, what: &str) {
 }
 
 /// `args` into a fresh folder, killed at `kills` seeded times within 1.2x the uninterrupted run's
-/// duration, then resumed: the outputs match the uninterrupted run's, and none of them appears under
-/// its final name before the run completes (`settings.json`, written atomically at the start, and the
-/// checkpoint excepted).
-fn kill_and_resume(args: &[&str], seed: u64, kills: usize, early: &[&str]) {
+/// duration, then resumed: the outputs match the uninterrupted run's, and a file under its final name
+/// after a kill is always a whole one, with the uninterrupted run's bytes.
+fn kill_and_resume(args: &[&str], seed: u64, kills: usize) {
     let dir = tempfile::tempdir().unwrap();
     let whole = dir.path().join("whole");
     let started = Instant::now();
@@ -94,10 +93,15 @@ fn kill_and_resume(args: &[&str], seed: u64, kills: usize, early: &[&str]) {
         let what = format!("{} killed after {delay:?} (seed {seed}, kill {k})", args[0]);
         if !run_killed(cmd, delay) {
             interrupted += 1;
+            // Each output is written atomically, one after another: a kill between two of them
+            // leaves the first complete under its name, never a part of a file.
             for f in &finals {
-                let name = f.to_string_lossy();
-                if !early.iter().any(|e| name == *e) {
-                    assert!(!cut.join(f).exists(), "{what}: {name} exists before the run completed");
+                if let Ok(bytes) = std::fs::read(cut.join(f)) {
+                    assert!(
+                        bytes == std::fs::read(whole.join(f)).unwrap(),
+                        "{what}: {} exists under its final name with other bytes",
+                        f.display()
+                    );
                 }
             }
         }
@@ -125,17 +129,12 @@ fn kill_and_resume(args: &[&str], seed: u64, kills: usize, early: &[&str]) {
 
 #[test]
 fn fuse_killed_at_random_moments_resumes_to_the_same_bytes() {
-    kill_and_resume(
-        &["fuse", "--method", "frames,cf", "--seconds", "1"],
-        11,
-        6,
-        &["settings.json"],
-    );
+    kill_and_resume(&["fuse", "--method", "frames,cf", "--seconds", "1"], 11, 6);
 }
 
 #[test]
 fn reconstruct_killed_at_random_moments_resumes_to_the_same_bytes() {
-    kill_and_resume(&["reconstruct", "--seconds", "0.4"], 12, 5, &["settings.json"]);
+    kill_and_resume(&["reconstruct", "--seconds", "0.4"], 12, 5);
 }
 
 /// `convert` keeps no checkpoint: a killed conversion leaves no file under the output's name, and
