@@ -107,7 +107,13 @@ pub fn run(args: &ConvertArgs) -> anyhow::Result<()> {
             break;
         }
     }
-    let source = format!("polfuse convert {}", info.path.display());
+    // The recording's own origin (a camera, the simulator) carries over, so that converting a file
+    // back to its format gives the same bytes; a recording that names none is named by its path.
+    let source = if info.source.is_empty() {
+        format!("polfuse convert {}", info.path.display())
+    } else {
+        info.source.clone()
+    };
     let mut out = match ext.as_str() {
         "aedat4" => {
             let compression = super::compression_flag(&args.compression)?;

@@ -161,6 +161,30 @@ pub fn dv_processing_python() -> Option<std::path::PathBuf> {
     None
 }
 
+/// A Python with h5py and NumPy for the tests that read polfuse's files as upstream's code does
+/// (`POLFUSE_H5PY_PYTHON`, else `python3`). Absent, the test says so and checks nothing, unless it
+/// was asked for (the variable or `CI` set), where that is a failure.
+pub fn h5py_python() -> Option<std::path::PathBuf> {
+    let asked = std::env::var_os("POLFUSE_H5PY_PYTHON");
+    let python = asked.clone().unwrap_or_else(|| "python3".into());
+    let ok = std::process::Command::new(&python)
+        .args(["-c", "import h5py, numpy"])
+        .output()
+        .is_ok_and(|o| o.status.success());
+    if ok {
+        return Some(python.into());
+    }
+    let msg = format!(
+        "{} cannot import h5py and numpy (pip install h5py, or set POLFUSE_H5PY_PYTHON)",
+        std::path::Path::new(&python).display()
+    );
+    if asked.is_some() || std::env::var_os("CI").is_some() {
+        panic!("{msg}: it was asked for (POLFUSE_H5PY_PYTHON or CI set)");
+    }
+    eprintln!("NOTE: {msg}: this interoperability test checks nothing on this machine");
+    None
+}
+
 /// Events and frames as `crates/io/tests/dv/dv_interop.py` dumps them: events `(t, x, y, polarity)`,
 /// frames `(timestamp, exposure µs, width, height, samples)`.
 pub type DvDump = (Vec<(i64, u16, u16, bool)>, Vec<(i64, i64, u16, u16, Vec<u16>)>);

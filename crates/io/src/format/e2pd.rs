@@ -1,9 +1,10 @@
 //! E2PD / PDAVIS HDF5 (`e2p/train/my_merge_h5.py` layout), reader and writer. See `formats.md`.
 //!
 //! Root datasets: `/events` u32 N×4 [t_µs, x, y, p∈{0,1}] (top-left rows), `/frame` u8 F×H×W raw mosaic,
-//! `/frame_ts` u32 F, `/frame_idx` u64 F (the events before each frame: polfuse writes the first event
-//! with t ≥ frame_ts; upstream's binary search may land anywhere in a run of events at the frame's
-//! time, and the reader follows the stored indices while they agree with the timestamps, so that
+//! `/frame_ts` u32 F, `/frame_idx` u64 F (the events before each frame: polfuse writes the frame's
+//! place in the stream it was given, kept within the run of events at the frame's time, so a file
+//! read and written again keeps its indices; upstream's binary search may land anywhere in such a
+//! run, and the reader follows the stored indices while they agree with the timestamps, so that
 //! between-frames windows are upstream's; without them, or from the first disagreement on, with a
 //! warning, frames come before the events at their time), and the optional ground truth
 //! `/intensity`, `/aolp`, `/dolp` u8 F×H/2×W/2 in the E2PD encodings; attribute `sensor_resolution` =
@@ -436,6 +437,8 @@ pub struct E2pdWriter {
     event_t: Vec<i64>,
     frames: Vec<u8>,
     frame_t: Vec<i64>,
+    /// Events written before each frame: its place in the stream.
+    frame_pos: Vec<u64>,
     exposure: Vec<u32>,
     truth: Vec<Truth>,
 }
@@ -453,6 +456,7 @@ impl E2pdWriter {
             event_t: Vec::new(),
             frames: Vec::new(),
             frame_t: Vec::new(),
+            frame_pos: Vec::new(),
             exposure: Vec::new(),
             truth: Vec::new(),
         }
@@ -505,6 +509,7 @@ impl E2pdWriter {
         self.rel(f.timestamp_us)?;
         self.frames.extend(f.to_u8());
         self.frame_t.push(f.timestamp_us);
+        self.frame_pos.push(self.event_t.len() as u64);
         self.exposure.push(u32::try_from(f.exposure_us()).unwrap_or(u32::MAX));
         Ok(())
     }
@@ -534,10 +539,18 @@ impl E2pdWriter {
             .with_shape(&[n, 4]);
         if nf > 0 {
             let ts: Vec<u32> = self.frame_t.iter().map(|&t| (t - origin) as u32).collect();
+            // Where the frame came in the stream, kept within the run of events at its time: a
+            // file read with its /frame_idx (upstream's may point inside such a run) is written
+            // back with the same indices, and a frame written out of place gets the nearest one.
             let idx: Vec<u64> = self
                 .frame_t
                 .iter()
-                .map(|&t| self.event_t.partition_point(|&e| e < t) as u64)
+                .zip(&self.frame_pos)
+                .map(|(&t, &pos)| {
+                    let before = self.event_t.partition_point(|&e| e < t) as u64;
+                    let through = self.event_t.partition_point(|&e| e <= t) as u64;
+                    pos.clamp(before, through)
+                })
                 .collect();
             fb.create_dataset("frame")
                 .with_u8_data(&self.frames)
