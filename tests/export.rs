@@ -1,6 +1,7 @@
 //! `polfuse export` end to end: the PNGs of a `fuse` folder (one set per method) and of a
-//! `reconstruct`-style folder, their size and pixels against the stacks, and clear errors for folders
-//! without stacks and for stacks of different shapes.
+//! `reconstruct`-style folder, bare (pixels against the stacks) and labelled (the same pixels
+//! enlarged under captions, with a legend), the GIF of the side by side over time, and clear errors
+//! for folders without stacks, stacks of different shapes and videos polfuse cannot write.
 
 use polfuse_io::format::npy::{read_stack, NpyWriter};
 use polfuse_io::polarization::{aolp_to_unit, unit_to_u8};
@@ -31,7 +32,7 @@ fn exports_every_readout_of_every_method_as_the_viewer_draws_it() {
     let fused = dir.path().join("fused");
     let o = polfuse(&["fuse", "--method", "cf,frames,arbiter", "-o"], &fused);
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
-    let o = polfuse(&["export"], &fused);
+    let o = polfuse(&["export", "--bare"], &fused);
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     let text = String::from_utf8_lossy(&o.stdout);
     assert!(text.contains("120 images (arbiter, cf, frames)"), "{text}");
@@ -82,6 +83,104 @@ fn exports_every_readout_of_every_method_as_the_viewer_draws_it() {
         nonzero += (v > 0.0) as usize;
     }
     assert!(nonzero > 0, "the weight map is all zero");
+    labelled_and_video(&fused, &rgb, i.w, i.h);
+}
+
+/// The labelled export of the same folder: each panel of the filter's readout 7 holds the bare
+/// render's pixels as zoom x zoom blocks, every caption strip and the legend are drawn (pixels differ
+/// from the background), and the GIF holds one frame per readout with every method a row.
+fn labelled_and_video(fused: &Path, bare: &[u8], w: usize, h: usize) {
+    use polfuse::cli::figure::{panel_origin, Style, INK};
+    let out = fused.join("labelled");
+    let o = Command::new(env!("CARGO_BIN_EXE_polfuse"))
+        .arg("export")
+        .arg(fused)
+        .arg("-o")
+        .arg(&out)
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let style = Style {
+        zoom: 2,
+        gain: 1.0,
+        mask: 0.35,
+    };
+    let (fw, fh, rgb) = decode(&out.join("cf/00007.png"));
+    let (fw, fh) = (fw as usize, fh as usize);
+    let (right, top) = panel_origin(3, w, &style);
+    assert!(
+        fw > right && fh >= top + 2 * h,
+        "{fw}x{fh}: three 2x panels, captions and a legend"
+    );
+    let px = |x: usize, y: usize| {
+        let at = (y * fw + x) * 3;
+        [rgb[at], rgb[at + 1], rgb[at + 2]]
+    };
+    for panel in 0..3 {
+        let (x0, y0) = panel_origin(panel, w, &style);
+        for y in 0..h {
+            for x in 0..w {
+                let at = (y * 3 * w + panel * w + x) * 3;
+                let want = [bare[at], bare[at + 1], bare[at + 2]];
+                for (dx, dy) in [(0, 0), (1, 1)] {
+                    assert_eq!(px(x0 + 2 * x + dx, y0 + 2 * y + dy), want, "panel {panel} at {x},{y}");
+                }
+            }
+        }
+        let ink = (0..y0).flat_map(|y| (x0..x0 + 2 * w).map(move |x| (x, y)));
+        assert!(
+            ink.filter(|&(x, y)| px(x, y) == INK).count() > 50,
+            "panel {panel}: no caption"
+        );
+    }
+    let legend = (0..fh).flat_map(|y| (right..fw).map(move |x| (x, y)));
+    assert!(legend.filter(|&(x, y)| px(x, y) == INK).count() > 200, "no legend text");
+
+    let gif_path = fused.join("side_by_side.gif");
+    let o = Command::new(env!("CARGO_BIN_EXE_polfuse"))
+        .arg("export")
+        .arg(fused)
+        .arg("--video")
+        .arg(&gif_path)
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let mut opts = gif::DecodeOptions::new();
+    opts.set_color_output(gif::ColorOutput::RGBA);
+    let mut d = opts.read_info(std::fs::File::open(&gif_path).unwrap()).unwrap();
+    let (gw, gh) = (d.width() as usize, d.height() as usize);
+    // Rows: arbiter (four panels, the widest), cf, frames; the legend beside them.
+    assert!(gw > fw && gh >= 3 * (top + 2 * h), "{gw}x{gh}");
+    let mut frames = Vec::new();
+    while let Some(f) = d.read_next_frame().unwrap() {
+        assert_eq!((f.width as usize, f.height as usize), (gw, gh));
+        frames.push(f.buffer.to_vec());
+    }
+    assert_eq!(frames.len(), 40, "one frame per readout");
+    assert!(frames[0] != frames[39], "the video does not change over time");
+    let distinct: std::collections::HashSet<&[u8]> = frames[7].chunks(4).collect();
+    assert!(distinct.len() > 50, "frame 7 has {} colours", distinct.len());
+    // MP4 goes through ffmpeg: without it, one clear line and no file.
+    let mp4 = fused.join("side_by_side.mp4");
+    let o = Command::new(env!("CARGO_BIN_EXE_polfuse"))
+        .arg("export")
+        .arg(fused)
+        .arg("--video")
+        .arg(&mp4)
+        .output()
+        .unwrap();
+    let ffmpeg = Command::new("ffmpeg").arg("-version").output().is_ok();
+    if ffmpeg {
+        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+        assert!(std::fs::metadata(&mp4).unwrap().len() > 1000);
+    } else {
+        let e = String::from_utf8_lossy(&o.stderr);
+        assert!(
+            !o.status.success() && e.contains("ffmpeg, which is not installed"),
+            "{e}"
+        );
+        assert!(!mp4.exists());
+    }
 }
 
 #[test]
@@ -100,6 +199,7 @@ fn a_reconstruct_folder_exports_its_windows_and_bad_folders_are_clear_errors() {
     let o = Command::new(env!("CARGO_BIN_EXE_polfuse"))
         .arg("export")
         .arg(&rec)
+        .arg("--bare")
         .arg("-o")
         .arg(&out)
         .output()
@@ -109,6 +209,18 @@ fn a_reconstruct_folder_exports_its_windows_and_bad_folders_are_clear_errors() {
         let (w, h, _) = decode(&out.join(format!("{k:05}.png")));
         assert_eq!((w, h), (15, 4));
     }
+    // Labelled, a folder without settings.json names its panels "events".
+    let o = polfuse(
+        &["export", "--zoom", "1", "-o", out.join("labelled").to_str().unwrap()],
+        &rec,
+    );
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let (w, h, _) = decode(&out.join("labelled/00002.png"));
+    assert!(w > 15 && h > 4, "{w}x{h}");
+    // A video of a format polfuse does not write.
+    let o = polfuse(&["export", "--video", "x.avi"], &rec);
+    let e = String::from_utf8_lossy(&o.stderr);
+    assert!(!o.status.success() && e.contains("must end in .gif or .mp4"), "{e}");
     // Stacks of different lengths.
     let mut w = NpyWriter::create(&rec.join("aolp.npy"), 4, 5).unwrap();
     w.push(&[0.0; 20]).unwrap();

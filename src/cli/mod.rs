@@ -11,6 +11,8 @@ pub mod convert_weights;
 pub mod e2p_args;
 pub mod eval;
 pub mod export;
+pub mod export_video;
+pub mod figure;
 pub mod filter_args;
 pub mod fuse;
 pub mod info;
