@@ -42,8 +42,8 @@ fn every_method_gets_errors_and_compute() {
 }
 
 /// `--plot` draws run time against error: an SVG of the stated size with a panel per error, every
-/// method's mean point labelled, and the table of means; a name that is not .svg is refused before the
-/// bench runs.
+/// method's mean point labelled (with a point per swept sparse tolerance), and the table of means; the same as PNG (text from the bitmap font);
+/// a name that is neither is refused before the bench runs.
 #[test]
 fn the_plot_shows_every_method_in_every_panel() {
     let dir = tempfile::tempdir().unwrap();
@@ -57,6 +57,8 @@ fn the_plot_shows_every_method_in_every_panel() {
             "0.2",
             "--thresholds",
             "0.2",
+            "--sweep-tolerance",
+            "0.1",
             "--plot",
         ])
         .arg(&svg)
@@ -65,7 +67,8 @@ fn the_plot_shows_every_method_in_every_panel() {
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     let text = std::fs::read_to_string(&svg).unwrap();
     assert!(
-        text.starts_with("<svg width=\"1200\" height=\"560\""),
+        // Two rows more in the table for the sweep's two methods.
+        text.starts_with("<svg width=\"1200\" height=\"604\""),
         "{}",
         &text[..80]
     );
@@ -73,21 +76,53 @@ fn the_plot_shows_every_method_in_every_panel() {
         assert!(text.contains(panel), "no {panel}");
     }
     // Per method: its label in each of the 3 panels and in the table.
-    for m in ["frames", "cf", "e2p", "arbiter"] {
+    for m in ["frames", "cf", "e2p", "arbiter", "e2p@0.1", "arbiter@0.1"] {
         let labels = text.matches(&format!("\n{m}\n")).count();
         assert!(labels >= 4, "{m} labelled {labels} times");
     }
     // A small and a large point per method and panel.
     assert!(
-        text.matches("<circle").count() >= 2 * 4 * 3,
+        text.matches("<circle").count() >= 2 * 6 * 3,
         "{} points",
         text.matches("<circle").count()
     );
+    // The same as PNG: its size, the method colours' points, text in the title's band.
+    let png_path = dir.path().join("bench.png");
+    let o = Command::new(env!("CARGO_BIN_EXE_polfuse"))
+        .args([
+            "bench",
+            "--scenes",
+            "static",
+            "--seconds",
+            "0.2",
+            "--thresholds",
+            "0.2",
+            "--plot",
+        ])
+        .arg(&png_path)
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let d = png::Decoder::new(std::io::BufReader::new(std::fs::File::open(&png_path).unwrap()));
+    let mut r = d.read_info().unwrap();
+    let mut rgb = vec![0; r.output_buffer_size().unwrap()];
+    let info = r.next_frame(&mut rgb).unwrap();
+    assert_eq!(
+        (info.width, info.height, info.color_type),
+        (1200, 560, png::ColorType::Rgb)
+    );
+    let px: Vec<[u8; 3]> = rgb.chunks(3).map(|c| [c[0], c[1], c[2]]).collect();
+    for colour in [[31, 119, 180], [255, 127, 14], [44, 160, 44], [214, 39, 40]] {
+        let n = px.iter().filter(|&&p| p == colour).count();
+        assert!(n > 100, "{colour:?}: {n} pixels");
+    }
+    let title_ink = px[..1200 * 24].iter().filter(|&&p| p == [0, 0, 0]).count();
+    assert!(title_ink > 300, "the title is drawn ({title_ink} black pixels)");
     let o = Command::new(env!("CARGO_BIN_EXE_polfuse"))
         .args(["bench", "--plot"])
-        .arg(dir.path().join("bench.png"))
+        .arg(dir.path().join("bench.jpg"))
         .output()
         .unwrap();
     let err = String::from_utf8_lossy(&o.stderr);
-    assert!(!o.status.success() && err.contains("writes SVG"), "{err}");
+    assert!(!o.status.success() && err.contains("writes SVG or PNG"), "{err}");
 }

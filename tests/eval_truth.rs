@@ -125,3 +125,20 @@ fn a_recording_without_truth_is_refused_not_replaced_by_a_simulation() {
     let err = String::from_utf8_lossy(&o.stderr);
     assert!(err.contains("plain.aedat4") && err.contains("no ground truth"), "{err}");
 }
+
+/// A recording is scored at its own truth samples; a readout grid asked for it (`--truth-every-ms`,
+/// which sets a simulated preset's grid) is refused by name rather than silently ignored.
+#[test]
+fn a_grid_asked_for_a_recording_is_refused_not_ignored() {
+    let fixture = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/data/e2pd_truth.h5");
+    let f = fixture.to_str().unwrap();
+    let o = polfuse(&["eval", f, "--protocol", "truth", "--truth-every-ms", "10"]);
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(!o.status.success(), "the grid was ignored");
+    assert!(
+        err.contains("e2pd_truth.h5") && err.contains("--truth-every-ms 10"),
+        "{err}"
+    );
+    let o = polfuse(&["eval", f, "--protocol", "truth"]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+}

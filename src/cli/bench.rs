@@ -31,9 +31,14 @@ pub struct BenchArgs {
     /// Print one JSON object.
     #[arg(long)]
     pub json: bool,
-    /// Also draw run time against error (SVG): a panel per error, a point per method and scene.
-    #[arg(long, value_name = "FILE.svg")]
+    /// Also draw run time against error (SVG or PNG, by the name): a panel per error, a point per
+    /// method and scene.
+    #[arg(long, value_name = "FILE.svg|FILE.png")]
     pub plot: Option<std::path::PathBuf>,
+    /// Also run sparse E2P at each of these tolerances (and the arbiter on it), as extra methods
+    /// `e2p@T` and `arbiter@T`: a point per tolerance in the table, the JSON and the plot.
+    #[arg(long, value_delimiter = ',', value_name = "T,...", value_parser = super::values::non_negative_f32)]
+    pub sweep_tolerance: Vec<f32>,
     #[command(flatten)]
     pub network: NetworkArgs,
     #[command(flatten)]
@@ -97,6 +102,31 @@ pub fn run(args: &BenchArgs) -> anyhow::Result<()> {
                 tile_share: (method == "e2p").then_some(n.e2p_tile_share),
             });
         }
+        for &t in &args.sweep_tolerance {
+            let mut sparse = args.network.clone();
+            sparse.e2p.tolerance = t;
+            let r = truth::run(
+                scene,
+                args.seconds,
+                args.seed,
+                &filter,
+                every_us,
+                Some(sparse.setup(every_us)?),
+            )?;
+            let n = r.network.as_ref().expect("a network was given");
+            for (method, errors) in [("e2p", n.e2p), ("arbiter", n.arbiter)] {
+                rows.push(Row {
+                    scene: scene.clone(),
+                    method: format!("{method}@{t}"),
+                    errors,
+                    compute_ms_per_s: r.compute_ms_per_s.get(method).copied().unwrap_or(f64::NAN),
+                    own_ms_per_s: (method == "arbiter")
+                        .then(|| r.compute_ms_per_s.get("arbiter_own").copied())
+                        .flatten(),
+                    tile_share: (method == "e2p").then_some(n.e2p_tile_share),
+                });
+            }
+        }
         bar.inc(1);
     }
     bar.finish_and_clear();
@@ -126,24 +156,27 @@ pub fn run(args: &BenchArgs) -> anyhow::Result<()> {
         return Ok(());
     }
     println!(
-        "{} s per scene, seed {}, readouts every {} ms (E2P steps at each)",
+        "{} s per scene, seed {}, readouts every {} ms (E2P steps at each); errors against exact truth, \
+         lower is better; tiles: the share of E2P's tiles computed",
         args.seconds, args.seed, args.every_ms
     );
     println!(
-        "{:<18} {:<8} {:>16} {:>14} {:>10} {:>16} {:>12}",
-        "scene", "method", "intensity |Δln|", "AoLP (w) deg", "DoLP MAE", "compute ms / s", "own ms / s"
+        "{:<18} {:<12} {:>16} {:>14} {:>10} {:>16} {:>12} {:>7}",
+        "scene", "method", "intensity |Δln|", "AoLP (w) deg", "DoLP MAE", "compute ms / s", "own ms / s", "tiles"
     );
     for r in &rows {
         let own = r.own_ms_per_s.map_or(String::new(), |v| format!("{v:.1}"));
+        let tiles = r.tile_share.map_or(String::new(), |v| format!("{v:.3}"));
         println!(
-            "{:<18} {:<8} {:>16.4} {:>14.2} {:>10.4} {:>16.1} {:>12}",
+            "{:<18} {:<12} {:>16.4} {:>14.2} {:>10.4} {:>16.1} {:>12} {:>7}",
             r.scene,
             r.method,
             r.errors.intensity_log_mae,
             r.errors.aolp_weighted_mae_deg,
             r.errors.dolp_mae,
             r.compute_ms_per_s,
-            own
+            own,
+            tiles
         );
     }
     Ok(())

@@ -1,8 +1,9 @@
-//! `polfuse bench --plot FILE.svg`: run time against error as a picture, one panel per error (intensity
+//! `polfuse bench --plot FILE.svg|FILE.png`: run time against error as a picture, one panel per error (intensity
 //! |Δ ln|, DoLP-weighted AoLP error, DoLP MAE) with compute per second of recording on a log axis, one
 //! small point per method and scene and one large labelled point per method (the mean error over the
 //! scenes at the geometric mean compute), and the table of those means beneath.
 
+use plotters::coord::Shift;
 use plotters::prelude::*;
 use std::path::Path;
 
@@ -16,13 +17,17 @@ pub struct Point<'a> {
 }
 
 const PANELS: [&str; 3] = ["intensity |Δ ln|", "AoLP (w), degrees", "DoLP MAE"];
-const COLOURS: [RGBColor; 6] = [
+const COLOURS: [RGBColor; 10] = [
     RGBColor(31, 119, 180),
     RGBColor(255, 127, 14),
     RGBColor(44, 160, 44),
     RGBColor(214, 39, 40),
     RGBColor(148, 103, 189),
     RGBColor(140, 86, 75),
+    RGBColor(227, 119, 194),
+    RGBColor(127, 127, 127),
+    RGBColor(188, 189, 34),
+    RGBColor(23, 190, 207),
 ];
 
 /// Per method in order of first appearance: (name, mean errors, geometric-mean compute).
@@ -45,26 +50,73 @@ fn means<'a>(points: &[Point<'a>]) -> Vec<(&'a str, [f64; 3], f64)> {
         .collect()
 }
 
-/// Refuses a name that is not `.svg`.
-pub fn check_path(path: &Path) -> anyhow::Result<()> {
-    anyhow::ensure!(
-        path.extension().is_some_and(|e| e.eq_ignore_ascii_case("svg")),
-        "{}: --plot writes SVG (give a .svg name); PNG would need a font rasteriser that polfuse does not \
-         build in (convert the SVG with rsvg-convert or a browser)",
-        path.display()
-    );
-    Ok(())
+/// The picture's format, from the name: SVG or PNG.
+#[derive(Clone, Copy, Debug, PartialEq)]
+enum Kind {
+    Svg,
+    Png,
 }
 
-/// Writes the picture to `path` (SVG; `title` above it).
-pub fn write(path: &Path, title: &str, points: &[Point]) -> anyhow::Result<()> {
-    check_path(path)?;
-    anyhow::ensure!(!points.is_empty(), "nothing to plot");
-    let means = means(points);
-    let (w, h) = (1200u32, 560u32);
-    let mut svg = String::new();
+fn kind(path: &Path) -> anyhow::Result<Kind> {
+    match path
+        .extension()
+        .and_then(|e| e.to_str())
+        .map(str::to_ascii_lowercase)
+        .as_deref()
     {
-        let root = SVGBackend::with_string(&mut svg, (w, h)).into_drawing_area();
+        Some("svg") => Ok(Kind::Svg),
+        Some("png") => Ok(Kind::Png),
+        _ => anyhow::bail!(
+            "{}: --plot writes SVG or PNG (give a .svg or .png name)",
+            path.display()
+        ),
+    }
+}
+
+/// Refuses a name that is neither `.svg` nor `.png`.
+pub fn check_path(path: &Path) -> anyhow::Result<()> {
+    kind(path).map(|_| ())
+}
+
+/// Writes the picture to `path` (SVG or PNG by its name; `title` above it).
+pub fn write(path: &Path, title: &str, points: &[Point]) -> anyhow::Result<()> {
+    let kind = kind(path)?;
+    anyhow::ensure!(!points.is_empty(), "nothing to plot");
+    // 560 px tall for up to four methods; a table row more per method beyond.
+    let (w, h) = (1200u32, 560 + 22 * (means(points).len().saturating_sub(4)) as u32);
+    let bytes = match kind {
+        Kind::Svg => {
+            let mut svg = String::new();
+            draw(
+                SVGBackend::with_string(&mut svg, (w, h)).into_drawing_area(),
+                title,
+                points,
+            )?;
+            svg.into_bytes()
+        }
+        Kind::Png => {
+            let mut rgb = vec![0u8; (w * h * 3) as usize];
+            let backend = super::bitmap_text::BitmapText(BitMapBackend::with_buffer(&mut rgb, (w, h)));
+            draw(backend.into_drawing_area(), title, points)?;
+            super::figure::Canvas {
+                width: w as usize,
+                height: h as usize,
+                rgb,
+            }
+            .png()?
+        }
+    };
+    // The I/O error names the file already.
+    Ok(polfuse_io::format::atomic::write_atomic(path, &bytes)?)
+}
+
+/// Draws the panels and the table on `root`.
+fn draw<DB: DrawingBackend>(root: DrawingArea<DB, Shift>, title: &str, points: &[Point]) -> anyhow::Result<()>
+where
+    DB::ErrorType: 'static,
+{
+    let means = means(points);
+    {
         root.fill(&WHITE)?;
         let root = root.titled(title, ("sans-serif", 18))?;
         let (plots, table) = root.split_vertically(380);
@@ -101,7 +153,7 @@ pub fn write(path: &Path, title: &str, points: &[Point]) -> anyhow::Result<()> {
         }
         // The table of the means beneath the panels, a column at a time (SVG collapses runs of spaces).
         let font = ("sans-serif", 14).into_font();
-        let columns = [40, 170, 340, 500, 640];
+        let columns = [40, 260, 540, 760, 960];
         let header = [
             "method",
             "intensity |Δ ln|",
@@ -143,6 +195,5 @@ pub fn write(path: &Path, title: &str, points: &[Point]) -> anyhow::Result<()> {
         ))?;
         root.present()?;
     }
-    // The I/O error names the file already.
-    Ok(polfuse_io::format::atomic::write_atomic(path, svg.as_bytes())?)
+    Ok(())
 }

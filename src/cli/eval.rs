@@ -44,9 +44,10 @@ pub struct EvalArgs {
     /// Truth protocol: simulator seed (scene and sensor; 11 and 12 are kept for validation).
     #[arg(long, default_value_t = 0)]
     pub seed: u64,
-    /// Truth protocol: the methods are read out and scored every this many ms.
-    #[arg(long, default_value_t = 5.0, allow_negative_numbers = true, value_parser = super::values::positive)]
-    pub truth_every_ms: f64,
+    /// Truth protocol without FILE: the methods are read out and scored every this many ms [default:
+    /// 5]. A FILE is scored at its truth samples (E2PD keeps truth at the frame times only).
+    #[arg(long, allow_negative_numbers = true, value_parser = super::values::positive)]
+    pub truth_every_ms: Option<f64>,
     /// Truth protocol: also score E2P (one step every --e2p-every-ms on the events since the last) and
     /// the arbiter, at the samples where E2P steps.
     #[arg(long)]
@@ -162,8 +163,17 @@ fn print_full_table(r: &crate::eval::truth::TruthResult) {
 pub fn run(args: &EvalArgs) -> anyhow::Result<()> {
     let open = || args.reader.open(args.file.as_deref());
     if args.protocol == Protocol::Truth && args.file.is_some() {
+        if let (Some(ms), Some(file)) = (args.truth_every_ms, &args.file) {
+            anyhow::bail!(
+                "{}: a recording is scored at its truth samples (E2PD keeps truth at the frame times only), \
+                 so --truth-every-ms {ms} has nothing to score; it sets the grid of a simulated preset \
+                 (--scene, without FILE)",
+                file.display()
+            );
+        }
         return truth_of_recording(args);
     }
+    let truth_every_ms = args.truth_every_ms.unwrap_or(5.0);
     if args.protocol == Protocol::Truth {
         let (mut filter, calibrate) = args.filter.config(polfuse_io::MosaicLayout::E2P)?;
         let mut calibration = None;
@@ -191,7 +201,7 @@ pub fn run(args: &EvalArgs) -> anyhow::Result<()> {
         let at = if args.at_frames {
             ScoreAt::Samples
         } else {
-            ScoreAt::Grid((args.truth_every_ms * 1000.0).round() as i64)
+            ScoreAt::Grid((truth_every_ms * 1000.0).round() as i64)
         };
         let p = polfuse_sim::preset(&args.scene, args.seed, polfuse_io::SensorGeometry::DAVIS346)?;
         let mut r =
@@ -227,7 +237,7 @@ pub fn run(args: &EvalArgs) -> anyhow::Result<()> {
                 "(errors against exact truth, lower is better: intensity |Δ ln|, AoLP (w) = DoLP-weighted \
                  AoLP error, DoLP mean absolute error; compute: ms per second of recording, with readouts \
                  every {} ms{})",
-                args.truth_every_ms,
+                truth_every_ms,
                 if args.with_e2p {
                     format!(" and E2P every {} ms", args.e2p_every_ms)
                 } else {

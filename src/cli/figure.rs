@@ -14,6 +14,16 @@ pub const BACKGROUND: [u8; 3] = [40, 40, 40];
 /// The colour of text.
 pub const INK: [u8; 3] = [235, 235, 235];
 
+/// The 8x8 bitmap of `ch` (rows top down, bit 0 leftmost): ASCII, Latin-1 and Greek, else '?'.
+pub fn glyph(ch: char) -> [u8; 8] {
+    font8x8::BASIC_FONTS
+        .get(ch)
+        .or_else(|| font8x8::LATIN_FONTS.get(ch))
+        .or_else(|| font8x8::GREEK_FONTS.get(ch))
+        .or_else(|| font8x8::BASIC_FONTS.get('?'))
+        .unwrap_or([0; 8])
+}
+
 /// An RGB image being drawn.
 #[derive(Clone, Debug, PartialEq)]
 pub struct Canvas {
@@ -79,12 +89,7 @@ impl Canvas {
     /// the font lacks are drawn as '?'. Returns the width drawn.
     pub fn text(&mut self, x: usize, y: usize, text: &str, scale: usize) -> usize {
         for (i, ch) in text.chars().enumerate() {
-            let glyph = font8x8::BASIC_FONTS
-                .get(ch)
-                .or_else(|| font8x8::LATIN_FONTS.get(ch))
-                .or_else(|| font8x8::BASIC_FONTS.get('?'))
-                .unwrap_or([0; 8]);
-            for (row, bits) in glyph.iter().enumerate() {
+            for (row, bits) in glyph(ch).iter().enumerate() {
                 for col in 0..8 {
                     if bits >> col & 1 == 1 {
                         for d in 0..scale * scale {

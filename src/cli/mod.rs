@@ -4,6 +4,7 @@
 pub mod arbiter_args;
 pub mod bench;
 pub mod bench_plot;
+pub mod bitmap_text;
 pub mod calibrate;
 pub mod checkpoint_args;
 pub mod convert;
