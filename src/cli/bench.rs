@@ -70,8 +70,12 @@ pub fn run(args: &BenchArgs) -> anyhow::Result<()> {
     }
     let every_us = (args.every_ms * 1000.0).round() as i64;
     anyhow::ensure!(every_us > 0, "--every-ms must be positive");
-    let bar = ProgressBar::new(args.scenes.len() as u64);
-    bar.set_style(ProgressStyle::with_template("{bar:30} {pos}/{len} {msg} [{elapsed}]").expect("template"));
+    // One step per simulated run: each scene once, and once more per swept tolerance.
+    let runs = args.scenes.len() * (1 + args.sweep_tolerance.len());
+    let bar = ProgressBar::new(runs as u64);
+    bar.set_style(
+        ProgressStyle::with_template("{bar:30} {pos}/{len} runs: {msg} [{elapsed} < {eta}]").expect("template"),
+    );
     let mut rows = Vec::new();
     for scene in &args.scenes {
         bar.set_message(scene.clone());
@@ -102,7 +106,9 @@ pub fn run(args: &BenchArgs) -> anyhow::Result<()> {
                 tile_share: (method == "e2p").then_some(n.e2p_tile_share),
             });
         }
+        bar.inc(1);
         for &t in &args.sweep_tolerance {
+            bar.set_message(format!("{scene}, sparse E2P at tolerance {t}"));
             let mut sparse = args.network.clone();
             sparse.e2p.tolerance = t;
             let r = truth::run(
@@ -126,8 +132,8 @@ pub fn run(args: &BenchArgs) -> anyhow::Result<()> {
                     tile_share: (method == "e2p").then_some(n.e2p_tile_share),
                 });
             }
+            bar.inc(1);
         }
-        bar.inc(1);
     }
     bar.finish_and_clear();
     if let Some(p) = &args.plot {

@@ -1,7 +1,10 @@
-//! Progress of the long jobs: a bar with a total and the time left when the length is known (from the
-//! file's index, as AEDAT 4's packet table gives it, or from `--seconds`), else a spinner. The span is
-//! never found by reading the recording an extra time: for an hour of events that pass would cost
-//! minutes.
+//! Progress of the long jobs: a bar with a total and the time left when the length is known, else a
+//! spinner. The length comes from `--seconds` or from the span a reader finds at opening without
+//! reading the data: AEDAT 4's packet table, AEDAT 3.1's packet headers, E2PD's and event_cnn's first
+//! and last rows, RPG text's first and last lines. AEDAT 2.0 gives none: its 31-bit timestamps wrap
+//! every 35.8 minutes and the file does not say how often, so its first and last records do not give
+//! its length. The span is never found by reading the recording an extra time: for an hour of events
+//! that pass would cost minutes.
 
 use super::reader_args::ReaderArgs;
 use indicatif::{ProgressBar, ProgressStyle};

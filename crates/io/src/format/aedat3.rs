@@ -63,6 +63,65 @@ pub struct Aedat3Reader {
     frames: bool,
     finished: bool,
     error: Option<Error>,
+    /// First and last polarity event times, from a walk over the packet headers at opening.
+    span: Option<(i64, i64)>,
+}
+
+/// The first and last polarity event times: a walk from packet header to packet header (28 bytes
+/// read per packet, the bodies skipped) and two 4-byte reads; None where a header does not parse
+/// (the reader then reports the damage where it reaches it). Leaves `src` where it found it.
+fn event_span(src: &mut ByteSource) -> Option<(i64, i64)> {
+    let start = src.pos();
+    let mut first = None;
+    let mut last = None;
+    let mut ok = true;
+    while !src.at_end() {
+        let pos = src.pos();
+        let mut h = [0u8; PACKET_HEADER as usize];
+        if src.read_exact(&mut h, "a packet header").is_err() {
+            ok = false;
+            break;
+        }
+        let i16_at = |o: usize| i16::from_le_bytes([h[o], h[o + 1]]);
+        let i32_at = |o: usize| i32::from_le_bytes(h[o..o + 4].try_into().expect("28 bytes"));
+        let (ty, size, ts_off, overflow, capacity, number) =
+            (i16_at(0), i32_at(4), i32_at(8), i32_at(12), i32_at(16), i32_at(20));
+        let body = size.max(0) as u64 * capacity.max(0) as u64;
+        if size <= 0
+            || number < 0
+            || number > capacity
+            || overflow < 0
+            || ts_off < 0
+            || ts_off + 4 > size
+            || body > src.remaining()
+        {
+            ok = false;
+            break;
+        }
+        if ty == POLARITY && number > 0 {
+            let high = (overflow as i64) << 31;
+            let mut ts_at = |k: i32| -> Option<i64> {
+                src.seek_to(pos + PACKET_HEADER + k as u64 * size as u64 + ts_off as u64)
+                    .ok()?;
+                let mut b = [0u8; 4];
+                src.read_exact(&mut b, "a timestamp").ok()?;
+                Some(high | i32::from_le_bytes(b) as i64)
+            };
+            if first.is_none() {
+                first = ts_at(0);
+            }
+            last = ts_at(number - 1);
+        }
+        if src.seek_to(pos + PACKET_HEADER + body).is_err() {
+            ok = false;
+            break;
+        }
+    }
+    let _ = src.seek_to(start);
+    if !ok {
+        return None;
+    }
+    first.zip(last)
 }
 
 impl Aedat3Reader {
@@ -129,6 +188,7 @@ impl Aedat3Reader {
             size_bytes: src.len(),
         };
         let orderer = TimeOrderer::new(info.path.clone(), options.max_frame_lag_us, options.max_batch_events);
+        let span = event_span(&mut src);
         Ok(Self {
             src,
             info,
@@ -139,6 +199,7 @@ impl Aedat3Reader {
             frames: options.frames,
             finished: false,
             error: None,
+            span,
         })
     }
 
@@ -336,6 +397,11 @@ impl Aedat3Reader {
 impl RecordingReader for Aedat3Reader {
     fn info(&self) -> &RecordingInfo {
         &self.info
+    }
+
+    /// The first and last polarity events' times, found at opening from the packet headers.
+    fn indexed_span(&self) -> Option<(i64, i64)> {
+        self.span
     }
 
     fn next_item(&mut self) -> Result<Option<Item>> {

@@ -108,6 +108,44 @@ pub struct RpgTextReader {
     events_done: bool,
     max_batch: usize,
     error: Option<Error>,
+    /// First and last times of the events and images, from the file's first lines and its tail.
+    span: Option<(i64, i64)>,
+}
+
+/// The times of the first event line and of the last (the last 4 kB of the file), merged with the
+/// images' times; None where either line does not parse (the reader reports the damage in order).
+fn text_span(events: &Path, images: &[(i64, PathBuf, u64)]) -> Option<(i64, i64)> {
+    use std::io::{Seek, SeekFrom};
+    let mut f = std::fs::File::open(events).ok()?;
+    let len = f.metadata().ok()?.len();
+    let mut head = BufReader::new(&mut f);
+    let mut first = None;
+    for _ in 0..2 {
+        let mut line = String::new();
+        if head.read_line(&mut line).ok()? == 0 {
+            break;
+        }
+        if parse_size_line(line.trim()).is_none() {
+            first = parse_event(line.trim()).map(|e| e.0);
+            break;
+        }
+    }
+    f.seek(SeekFrom::Start(len.saturating_sub(4096))).ok()?;
+    let mut tail = String::new();
+    f.read_to_string(&mut tail).ok()?;
+    let last = tail
+        .lines()
+        .rev()
+        .map(str::trim)
+        .find(|l| !l.is_empty())
+        .and_then(parse_event)
+        .map(|e| e.0);
+    let events = first.zip(last);
+    let frames = images.first().zip(images.last()).map(|(a, b)| (a.0, b.0));
+    match (events, frames) {
+        (Some((a, b)), Some((c, d))) => Some((a.min(c), b.max(d))),
+        (one, other) => one.or(other),
+    }
 }
 
 impl RpgTextReader {
@@ -128,13 +166,16 @@ impl RpgTextReader {
         } else {
             Vec::new()
         };
-        Self::new(
+        let span = text_span(&events, &images);
+        let mut r = Self::new(
             events,
             Box::new(BufReader::with_capacity(1 << 20, f)),
             size,
             images,
             options,
-        )
+        )?;
+        r.span = span;
+        Ok(r)
     }
 
     /// Reads an in-memory events.txt (no images).
@@ -193,6 +234,7 @@ impl RpgTextReader {
             events_done: false,
             max_batch: options.max_batch_events.max(1),
             error: None,
+            span: None,
         };
         if size_line.is_none() && !first.trim().is_empty() {
             if let Err(e) = r.take_line(&first.clone(), 1) {
@@ -441,6 +483,11 @@ pub fn read_png(p: &Path) -> Result<(u16, u16, PngPixels)> {
 impl RecordingReader for RpgTextReader {
     fn info(&self) -> &RecordingInfo {
         &self.info
+    }
+
+    /// The first and last event lines' times and the images' (read at opening from the file's ends).
+    fn indexed_span(&self) -> Option<(i64, i64)> {
+        self.span
     }
 
     fn next_item(&mut self) -> Result<Option<Item>> {
