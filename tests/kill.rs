@@ -137,10 +137,11 @@ fn reconstruct_killed_at_random_moments_resumes_to_the_same_bytes() {
     kill_and_resume(&["reconstruct", "--seconds", "0.4"], 12, 5);
 }
 
-/// `convert` keeps no checkpoint: a killed conversion leaves no file under the output's name, and
-/// running it again gives the uninterrupted conversion's bytes.
+/// `convert` keeps no checkpoint: a killed conversion leaves no file under the output's name, or the
+/// whole one when the kill came after its rename, and running it again gives the uninterrupted
+/// conversion's bytes.
 #[test]
-fn convert_killed_at_random_moments_leaves_no_output_and_reruns_to_the_same_bytes() {
+fn convert_killed_at_random_moments_leaves_no_partial_output_and_reruns_to_the_same_bytes() {
     let dir = tempfile::tempdir().unwrap();
     let input = dir.path().join("sample.aedat4");
     std::fs::write(&input, polfuse::sample::BYTES).unwrap();
@@ -168,10 +169,11 @@ fn convert_killed_at_random_moments_leaves_no_output_and_reruns_to_the_same_byte
                 );
             } else {
                 interrupted += 1;
-                assert!(
-                    !out.exists(),
-                    "{what}: the output exists before the conversion completed"
-                );
+                // Killed after the rename but before the process ended, the output is whole;
+                // before the rename, there is none.
+                if let Ok(bytes) = std::fs::read(&out) {
+                    assert!(bytes == want, "{what}: a partial output under the final name");
+                }
             }
             let o = polfuse().arg("convert").arg(&input).arg(&out).output().unwrap();
             assert!(

@@ -1,4 +1,5 @@
 #![deny(missing_docs)]
+#![deny(clippy::undocumented_unsafe_blocks, clippy::missing_safety_doc)]
 /*!
 `polfuse-e2p`: E2P (Mei et al., "Deep Polarization Reconstruction with PDAVIS Events", CVPR 2023) and the
 Polarization FireNet baseline on polfuse's own CPU engine.

@@ -1,4 +1,5 @@
 #![deny(missing_docs)]
+#![deny(clippy::undocumented_unsafe_blocks, clippy::missing_safety_doc)]
 /*!
 `polfuse-fusion`: the per-pixel complementary filter of Scheerlinck et al. (2018) on the raw PDAVIS
 mosaic, the frame-only baseline, contrast-threshold calibration, and the arbiter that blends an

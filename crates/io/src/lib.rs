@@ -1,4 +1,5 @@
 #![deny(missing_docs)]
+#![forbid(unsafe_code)]
 /*!
 `polfuse-io`: the PDAVIS data model, polarization math, and readers and writers for the recording
 formats of event cameras.

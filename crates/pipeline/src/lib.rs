@@ -1,4 +1,5 @@
 #![deny(missing_docs)]
+#![forbid(unsafe_code)]
 /*!
 `polfuse-pipeline`: PDAVIS polarization as a library, between the crates that read, filter, reconstruct
 and simulate ([`polfuse_io`], [`polfuse_fusion`], [`polfuse_e2p`], [`polfuse_sim`]) and the programs

@@ -1,4 +1,5 @@
 #![deny(missing_docs)]
+#![forbid(unsafe_code)]
 /*!
 `polfuse-sim`: PDAVIS data with exact ground truth.
 

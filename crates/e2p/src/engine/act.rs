@@ -128,6 +128,9 @@ pub(crate) fn exp256(x: __m256) -> __m256 {
     _mm256_mul_ps(p, _mm256_castsi256_ps(bits))
 }
 
+/// # Safety
+/// The CPU must have AVX2 and FMA. Every load and store stays inside `x` (whole chunks, then a copy
+/// of the tail through a local buffer).
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx2,fma")]
 unsafe fn apply_avx2(act: Act, x: &mut [f32]) {
@@ -151,6 +154,9 @@ unsafe fn apply_avx2(act: Act, x: &mut [f32]) {
     }
 }
 
+/// # Safety
+/// The CPU must have AVX-512F. Every load and store stays inside `x` (whole chunks, then the tail
+/// under a mask).
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx512f")]
 unsafe fn apply_avx512(act: Act, x: &mut [f32]) {
@@ -252,9 +258,10 @@ mod tests {
             eprintln!("NOTE: no AVX2 here; nothing to check");
             return;
         }
-        // SAFETY (both closures): AVX2 and FMA checked above.
         check_against_libm(
+            // SAFETY: AVX2 and FMA checked above.
             |act, y| unsafe { apply_avx2(act, y) },
+            // SAFETY: AVX2 and FMA checked above; the store fills the local 8-lane array.
             |x| unsafe {
                 let mut out = [0.0f32; 8];
                 _mm256_storeu_ps(out.as_mut_ptr(), exp256(_mm256_set1_ps(x)));

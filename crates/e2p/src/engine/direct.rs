@@ -314,6 +314,7 @@ pub struct Rect {
 pub(super) struct SendPtr(pub(super) *mut f32);
 // SAFETY: tasks write disjoint output elements (see forward_into).
 unsafe impl Send for SendPtr {}
+// SAFETY: as for Send: no two tasks touch the same element.
 unsafe impl Sync for SendPtr {}
 
 #[cfg_attr(not(target_arch = "x86_64"), allow(dead_code))]
@@ -403,12 +404,18 @@ fn fill_padded(
 }
 
 /// Off x86-64 no `Packed` is ever built (`available()` is false), so this is never called.
+///
+/// # Safety
+/// None needed: it only panics.
 #[cfg(not(target_arch = "x86_64"))]
 unsafe fn run_vectors(_: &Packed, _: &Geo, _: &[f32], _: &[(usize, usize, usize)], _: *mut f32) {
     unreachable!("the direct kernel runs only where available() is true")
 }
 
 /// Runs the vectors with this CPU's kernel.
+///
+/// # Safety
+/// `buf` and `out` as for [`run_vectors_avx512`]; the kernel is the one `kernel()` found present.
 #[cfg(target_arch = "x86_64")]
 unsafe fn run_vectors(p: &Packed, g: &Geo, buf: &[f32], vs: &[(usize, usize, usize)], out: *mut f32) {
     // SAFETY: the kernel's instructions are present (`kernel()`); the rest as in forward_into.
@@ -421,6 +428,12 @@ unsafe fn run_vectors(p: &Packed, g: &Geo, buf: &[f32], vs: &[(usize, usize, usi
     }
 }
 
+/// The AVX-512 kernel over the vectors `vs`, in groups of up to three.
+///
+/// # Safety
+/// The CPU must have AVX-512F. `buf` must be the padded input `forward_into` prepares (every tap of
+/// every vector in `vs` inside it), and `out` must point to an output of `g`'s shape, of which the
+/// vectors `vs` are written (masked at the right edge) and nothing else.
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx512f")]
 unsafe fn run_vectors_avx512(p: &Packed, g: &Geo, buf: &[f32], vs: &[(usize, usize, usize)], out: *mut f32) {
@@ -446,6 +459,9 @@ unsafe fn run_vectors_avx512(p: &Packed, g: &Geo, buf: &[f32], vs: &[(usize, usi
 
 /// N output vectors × one block of OCB channels. The loops index the accumulators with constant
 /// bounds so that they stay in registers (an iterator over a runtime count spilled them).
+///
+/// # Safety
+/// As [`run_vectors_avx512`], for the N vectors `vs` and output block `b`.
 #[allow(clippy::needless_range_loop)]
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx512f")]
@@ -493,8 +509,10 @@ unsafe fn block<const N: usize>(
                 let at = (o * g.oh + oy) * g.ow + ox;
                 let mut y = acc[v][j];
                 if let Some(r) = g.res {
+                    // SAFETY: the residual has the output's shape; lanes past n are masked.
                     y = _mm512_add_ps(y, unsafe { _mm512_maskz_loadu_ps(mask, r.add(at)) });
                 }
+                // SAFETY: (o, oy, ox..ox + n) is inside the output; lanes past n are not written.
                 unsafe { _mm512_mask_storeu_ps(out.add(at), mask, g.act.vec(y)) };
             }
         }

@@ -10,6 +10,11 @@ use super::direct::{Geo, Packed, OCB};
 use std::arch::x86_64::*;
 
 /// Computes the vectors `vs` ((buffer offset, oy, ox) each) for every output channel.
+///
+/// # Safety
+/// The CPU must have AVX2 and FMA. `buf` must be the padded input `forward_into` prepares (every tap of
+/// every vector in `vs` inside it), and `out` must point to an output of `g`'s shape, of which the
+/// vectors `vs` are written (masked at the right edge) and nothing else.
 #[target_feature(enable = "avx2,fma")]
 pub(super) unsafe fn run_vectors(p: &Packed, g: &Geo, buf: &[f32], vs: &[(usize, usize, usize)], out: *mut f32) {
     let blocks = p.out_c.div_ceil(OCB);
@@ -24,6 +29,9 @@ pub(super) unsafe fn run_vectors(p: &Packed, g: &Geo, buf: &[f32], vs: &[(usize,
 }
 
 /// Eight pixels (half `half` of the vector at `v`) × one block of 8 output channels.
+///
+/// # Safety
+/// As [`run_vectors`], for the one vector `v`, block `b` and half `half` (0 or 1).
 #[allow(clippy::needless_range_loop)]
 #[target_feature(enable = "avx2,fma")]
 #[inline]
@@ -50,6 +58,7 @@ unsafe fn half_block(
     let taps = g.offsets().len();
     let wblock = &p.w[b * taps * OCB..(b + 1) * taps * OCB];
     for (&off, w) in g.offsets().iter().zip(wblock.chunks_exact(OCB)) {
+        // SAFETY: src + off + 7 is inside the buffer (above).
         let x = unsafe { _mm256_loadu_ps(src.add(off)) };
         for j in 0..OCB {
             acc[j] = _mm256_fmadd_ps(x, _mm256_set1_ps(w[j]), acc[j]);

@@ -47,6 +47,7 @@ pub fn spans(tiles: &[(usize, Rect)]) -> Vec<Rect> {
 struct SendPtr(*mut f32);
 // SAFETY: tiles are disjoint, so the tasks write disjoint elements.
 unsafe impl Send for SendPtr {}
+// SAFETY: as for Send.
 unsafe impl Sync for SendPtr {}
 
 /// For every tile, in parallel, and every channel row segment of it in `out` (c × h × w), calls

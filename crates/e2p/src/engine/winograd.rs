@@ -220,6 +220,7 @@ unsafe fn tiles(
             }
             return;
         }
+        // SAFETY: as above, with the AVX-512 kernel, which `applies` chose (it requires AVX-512F).
         unsafe {
             match nv {
                 3 => job.run::<3>(v, m, o.0),
@@ -248,11 +249,17 @@ struct Job<'a> {
 }
 
 impl Job<'_> {
+    /// # Safety
+    /// Never called off x86-64 (`applies` is false there); it only panics.
     #[cfg(not(target_arch = "x86_64"))]
     unsafe fn run<const N: usize>(&self, _: &mut [f32], _: &mut [f32], _: *mut f32) {
         unreachable!("Winograd runs only with AVX-512")
     }
 
+    /// # Safety
+    /// The CPU must have AVX-512F; `v` and `m` must be sized as `tiles` sizes them for N tile
+    /// vectors; `out` must point to the whole output map, of which this job writes only its own tile
+    /// row and columns, and `res`, when set, to a residual of the output's shape.
     #[allow(clippy::needless_range_loop)]
     #[cfg(target_arch = "x86_64")]
     #[target_feature(enable = "avx512f")]
@@ -325,6 +332,7 @@ impl Job<'_> {
         // block of output channels.
         let blocks = self.p.out_c.div_ceil(OCB);
         for xi in 0..XI {
+            // SAFETY: v holds XI·stride values, so the offset stays inside it.
             let vx = unsafe { v.as_ptr().add(xi * stride) };
             for b in 0..blocks {
                 let mut acc = [[_mm512_setzero_ps(); OCB]; N];
@@ -342,6 +350,7 @@ impl Job<'_> {
                         }
                     }
                 }
+                // SAFETY: m holds blocks·XI·OCB·NT·16 values, so block (b, ξ) starts inside it.
                 let mb = unsafe { m.as_mut_ptr().add((b * XI + xi) * OCB * NT * LANES) };
                 for (n, an) in acc.iter().enumerate() {
                     for (j, &a) in an.iter().enumerate() {
@@ -406,6 +415,8 @@ impl Job<'_> {
 
     /// Y = Aᵀ M A for block `b`, plus bias and residual, then the activation, stored (masked at the
     /// right and bottom edges).
+    /// # Safety
+    /// As [`Job::run`], which calls it with its own `m` and output block `b`.
     #[allow(clippy::needless_range_loop)]
     #[cfg(target_arch = "x86_64")]
     #[target_feature(enable = "avx512f")]

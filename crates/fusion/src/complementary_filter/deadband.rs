@@ -142,12 +142,20 @@ impl Deadband<'_> {
         }
     }
 
+    /// The safe code compiled for AVX-512F and AVX-512DQ, so that the compiler vectorises it.
+    ///
+    /// # Safety
+    /// The CPU must have AVX-512F and AVX-512DQ; the body is safe code.
     #[cfg(target_arch = "x86_64")]
     #[target_feature(enable = "avx512f,avx512dq")]
     unsafe fn run_avx512(&self, macro_rows: usize, out: &mut [f32]) {
         self.run(macro_rows, out)
     }
 
+    /// The safe code compiled for AVX2, so that the compiler vectorises it.
+    ///
+    /// # Safety
+    /// The CPU must have AVX2; the body is safe code.
     #[cfg(target_arch = "x86_64")]
     #[target_feature(enable = "avx2")]
     unsafe fn run_avx2(&self, macro_rows: usize, out: &mut [f32]) {

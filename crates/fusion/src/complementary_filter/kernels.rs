@@ -62,12 +62,20 @@ fn decay_chunk_generic(beta: &mut [f64], lf: &[f32], pull: &mut [f64]) {
     }
 }
 
+/// The safe code compiled for AVX-512F, so that the compiler vectorises it.
+///
+/// # Safety
+/// The CPU must have AVX-512F; the body is safe code.
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx512f")]
 unsafe fn decay_chunk_avx512(beta: &mut [f64], lf: &[f32], pull: &mut [f64]) {
     decay_chunk_generic(beta, lf, pull)
 }
 
+/// The safe code compiled for AVX2, so that the compiler vectorises it.
+///
+/// # Safety
+/// The CPU must have AVX2; the body is safe code.
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx2")]
 unsafe fn decay_chunk_avx2(beta: &mut [f64], lf: &[f32], pull: &mut [f64]) {
@@ -109,12 +117,20 @@ impl Readout {
         }
     }
 
+    /// The safe code compiled for AVX-512F and AVX-512DQ, so that the compiler vectorises it.
+    ///
+    /// # Safety
+    /// The CPU must have AVX-512F and AVX-512DQ; the body is safe code.
     #[cfg(target_arch = "x86_64")]
     #[target_feature(enable = "avx512f,avx512dq")]
     pub(super) unsafe fn run_avx512(&self, clock: &[Clock], level: &[Level], out: &mut [f32]) {
         self.run(clock, level, out)
     }
 
+    /// The safe code compiled for AVX2, so that the compiler vectorises it.
+    ///
+    /// # Safety
+    /// The CPU must have AVX2; the body is safe code.
     #[cfg(target_arch = "x86_64")]
     #[target_feature(enable = "avx2")]
     pub(super) unsafe fn run_avx2(&self, clock: &[Clock], level: &[Level], out: &mut [f32]) {

@@ -64,6 +64,7 @@ pub(super) unsafe fn run<const N: usize>(job: &Job, v: &mut [f32], m: &mut [f32]
                     for k in 0..4 {
                         // SAFETY: masked loads touch only lanes inside the plane.
                         a[k] = unsafe { _mm256_maskload_ps(row.wrapping_add(8 * k), mk[k]) };
+                        // SAFETY: as above, with the mask of the lanes shifted by 2.
                         a[4 + k] = unsafe { _mm256_maskload_ps(row.wrapping_add(2 + 8 * k), mk[4 + k]) };
                     }
                     for half in 0..2 {
@@ -98,7 +99,9 @@ pub(super) unsafe fn run<const N: usize>(job: &Job, v: &mut [f32], m: &mut [f32]
         // SAFETY: inside v and the weights (see the parent).
         let vx = unsafe { v.as_ptr().add(xi * stride) };
         for b in 0..blocks {
+            // SAFETY: the weights hold blocks·XI·in_c·OCB values: block (b, ξ) starts inside them.
             let u = unsafe { job.wino.as_ptr().add((b * XI + xi) * in_c * OCB) };
+            // SAFETY: m holds blocks·XI·OCB·NT·16 values: block (b, ξ) starts inside it.
             let mb = unsafe { m.as_mut_ptr().add((b * XI + xi) * OCB * NT * LANES) };
             // Output channels 0..6 for each 16-tile vector, then 6..8 for all of them at once.
             for n in 0..N {
@@ -131,6 +134,7 @@ unsafe fn sums6(vx: *const f32, u: *const f32, mb: *mut f32, h0: usize, in_c: us
     for i in 0..in_c {
         // SAFETY: V[ξ][i] holds NT·16 values; halves h0, h0 + 1 are among them.
         let at = unsafe { vx.add(i * NT * LANES + 8 * h0) };
+        // SAFETY: halves h0 and h0 + 1 (16 values from `at`) are inside V[ξ][i].
         let x = unsafe { [_mm256_loadu_ps(at), _mm256_loadu_ps(at.add(8))] };
         for j in 0..6 {
             // SAFETY: U[b][ξ][i] holds OCB weights.
@@ -166,8 +170,10 @@ unsafe fn sums2<const N: usize>(vx: *const f32, u: *const f32, mb: *mut f32, in_
                 _mm256_broadcast_ss(&*u.add(i * OCB + 7)),
             )
         };
+        // SAFETY: as for `sums6`: channel i's NT·16 values of this ξ lie inside v.
         let at = unsafe { vx.add(i * NT * LANES) };
         for h in 0..2 * N {
+            // SAFETY: 8·h + 8 ≤ 16·N ≤ NT·16, inside channel i's values.
             let x = unsafe { _mm256_loadu_ps(at.add(8 * h)) };
             acc[h][0] = _mm256_fmadd_ps(x, w6, acc[h][0]);
             acc[h][1] = _mm256_fmadd_ps(x, w7, acc[h][1]);
@@ -182,6 +188,9 @@ unsafe fn sums2<const N: usize>(vx: *const f32, u: *const f32, mb: *mut f32, in_
 }
 
 /// As `Job::output` (AVX-512), with AVX2.
+///
+/// # Safety
+/// The CPU must have AVX2 and FMA; `m`, `b` and `out` as for `Job::output`.
 #[allow(clippy::needless_range_loop)]
 #[target_feature(enable = "avx2,fma")]
 unsafe fn output<const N: usize>(job: &Job, m: &[f32], b: usize, out: *mut f32) {
