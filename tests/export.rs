@@ -3,7 +3,7 @@
 //! enlarged under captions, with a legend), the GIF of the side by side over time, and clear errors
 //! for folders without stacks, stacks of different shapes and videos polfuse cannot write.
 
-use polfuse_io::format::npy::{read_stack, NpyWriter};
+use polfuse_io::output::npy::{read_stack, NpyWriter};
 use polfuse_io::polarization::{aolp_to_unit, unit_to_u8};
 use std::path::Path;
 use std::process::Command;

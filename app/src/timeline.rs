@@ -3,7 +3,7 @@
 
 use anyhow::Context;
 use polfuse::fuse::{Method, Readout};
-use polfuse_io::format::npy::read_stack;
+use polfuse_io::output::npy::read_stack;
 use polfuse_io::PolarizationImage;
 use std::collections::VecDeque;
 use std::path::Path;
@@ -168,7 +168,7 @@ mod tests {
         let sub = dir.path().join("cf");
         std::fs::create_dir_all(&sub).unwrap();
         for q in ["intensity", "aolp", "dolp"] {
-            let mut w = polfuse_io::format::npy::NpyWriter::create(&sub.join(format!("{q}.npy")), 2, 3).unwrap();
+            let mut w = polfuse_io::output::npy::NpyWriter::create(&sub.join(format!("{q}.npy")), 2, 3).unwrap();
             w.push(&[0.25; 6]).unwrap();
             w.push(&[0.5; 6]).unwrap();
             w.finish().unwrap();

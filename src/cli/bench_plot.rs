@@ -107,7 +107,7 @@ pub fn write(path: &Path, title: &str, points: &[Point]) -> anyhow::Result<()> {
         }
     };
     // The I/O error names the file already.
-    Ok(polfuse_io::format::atomic::write_atomic(path, &bytes)?)
+    Ok(polfuse_io::output::atomic::write_atomic(path, &bytes)?)
 }
 
 /// Draws the panels and the table on `root`.

@@ -96,7 +96,7 @@ pub fn run(args: &CalibrateArgs) -> anyhow::Result<()> {
     let doc =
         serde_json::json!({ "source": info.path.display().to_string(), "calibration": c, "thresholds": thresholds });
     let text = serde_json::to_string_pretty(&doc)?;
-    polfuse_io::format::atomic::write_atomic(&args.out, text.as_bytes())?;
+    polfuse_io::output::atomic::write_atomic(&args.out, text.as_bytes())?;
     if args.json {
         println!("{text}");
         return Ok(());

@@ -4,8 +4,8 @@
 
 use anyhow::Context;
 use clap::Args;
-use polfuse_io::format::atomic::write_atomic;
-use polfuse_io::format::snapshot::{SnapshotReader, SnapshotWriter};
+use polfuse_io::output::atomic::write_atomic;
+use polfuse_io::output::snapshot::{SnapshotReader, SnapshotWriter};
 use std::path::{Path, PathBuf};
 
 /// Resumption flags.

@@ -12,6 +12,7 @@ use clap::Args;
 use polfuse_io::format::aedat2::Aedat2Writer;
 use polfuse_io::format::aedat4::{Aedat4Writer, WriterOptions};
 use polfuse_io::format::e2pd::E2pdWriter;
+use polfuse_io::format::RecordingWriter;
 use polfuse_io::{Item, MosaicLayout, RecordingReader, SensorGeometry};
 use std::path::PathBuf;
 
@@ -33,48 +34,6 @@ pub struct ConvertArgs {
 const PEEK_EVENTS: usize = 1 << 22;
 
 /// One of the writers.
-enum Out {
-    /// With the frame bit depth its header declares (None: no frame came before the writer started).
-    Aedat4(Aedat4Writer, Option<u8>),
-    Aedat2(Aedat2Writer),
-    E2pd(E2pdWriter, Option<i64>),
-}
-
-impl Out {
-    fn write(&mut self, item: &Item) -> polfuse_io::Result<()> {
-        match (self, item) {
-            (Out::Aedat4(w, _), Item::Events(b)) => w.write_events(b),
-            // Undeclared, samples of 9 to 15 bits would read back as full 16-bit ones: scale them up.
-            (Out::Aedat4(w, None), Item::Frame(f)) if f.bit_depth > 8 && f.bit_depth < 16 => {
-                let s = 16 - f.bit_depth;
-                let mut wide = f.clone();
-                wide.bit_depth = 16;
-                wide.pixels.iter_mut().for_each(|v| *v <<= s);
-                w.write_frame(&wide)
-            }
-            (Out::Aedat4(w, _), Item::Frame(f)) => w.write_frame(f),
-            (Out::Aedat2(w), Item::Events(b)) => w.write_events(b),
-            (Out::Aedat2(w), Item::Frame(f)) => w.write_frame(f),
-            (Out::E2pd(w, _), Item::Events(b)) => w.write_events(b),
-            (Out::E2pd(w, last), Item::Frame(f)) => {
-                *last = Some(f.timestamp_us);
-                w.write_frame(f)
-            }
-            // E2PD keeps truth at the frame times only, as its layout does.
-            (Out::E2pd(w, last), Item::Truth(t)) if *last == Some(t.timestamp_us) => w.write_truth(t),
-            _ => Ok(()),
-        }
-    }
-
-    fn finish(self) -> polfuse_io::Result<()> {
-        match self {
-            Out::Aedat4(w, _) => w.finish(),
-            Out::Aedat2(w) => w.finish(),
-            Out::E2pd(w, _) => w.finish(),
-        }
-    }
-}
-
 /// Runs `polfuse convert`.
 pub fn run(args: &ConvertArgs) -> anyhow::Result<()> {
     let same = match (args.input.canonicalize(), args.output.canonicalize()) {
@@ -114,7 +73,7 @@ pub fn run(args: &ConvertArgs) -> anyhow::Result<()> {
     } else {
         info.source.clone()
     };
-    let mut out = match ext.as_str() {
+    let mut out: Box<dyn RecordingWriter> = match ext.as_str() {
         "aedat4" => {
             let compression = super::compression_flag(&args.compression)?;
             let opts = WriterOptions {
@@ -124,7 +83,7 @@ pub fn run(args: &ConvertArgs) -> anyhow::Result<()> {
                 compression,
                 ..Default::default()
             };
-            Out::Aedat4(Aedat4Writer::create(&args.output, g, opts)?, bits)
+            Box::new(Aedat4Writer::create(&args.output, g, opts)?)
         }
         "aedat" => {
             anyhow::ensure!(
@@ -134,7 +93,7 @@ pub fn run(args: &ConvertArgs) -> anyhow::Result<()> {
                 g.width,
                 g.height
             );
-            Out::Aedat2(Aedat2Writer::new(
+            Box::new(Aedat2Writer::new(
                 &args.output,
                 g,
                 "eu.seebetter.ini.chips.davis.Davis346B",
@@ -148,7 +107,7 @@ pub fn run(args: &ConvertArgs) -> anyhow::Result<()> {
                 args.output.display(),
                 info.mosaic
             );
-            Out::E2pd(E2pdWriter::new(&args.output, g, None, &source), None)
+            Box::new(E2pdWriter::new(&args.output, g, None, &source))
         }
         other => anyhow::bail!(
             "{}: the output must end in .aedat4, .aedat or .h5, not '.{other}'",
@@ -174,7 +133,7 @@ pub fn run(args: &ConvertArgs) -> anyhow::Result<()> {
             }
             Item::Truth(_) => {}
         }
-        out.write(&item)
+        out.write_item(&item)
             .with_context(|| format!("writing {}", args.output.display()))?;
     }
     bar.set_message("writing");
@@ -204,8 +163,8 @@ mod tests {
             frame_bit_depth: declared,
             ..Default::default()
         };
-        let mut out = Out::Aedat4(Aedat4Writer::create(&p, g, opts).unwrap(), declared);
-        out.write(&Item::Frame(f.clone())).unwrap();
+        let mut out: Box<dyn RecordingWriter> = Box::new(Aedat4Writer::create(&p, g, opts).unwrap());
+        out.write_item(&Item::Frame(f.clone())).unwrap();
         out.finish().unwrap();
         let mut r = polfuse_io::open(&p, &Default::default()).unwrap();
         let items = polfuse_io::format::read_all(r.as_mut()).unwrap();

@@ -16,7 +16,7 @@ pub struct ConvertArgs {
 pub fn run(args: &ConvertArgs) -> anyhow::Result<()> {
     let sd = polfuse_e2p::checkpoint::load(&args.input)?;
     let bytes = polfuse_e2p::checkpoint::safetensors::encode(&sd);
-    polfuse_io::format::atomic::write_atomic(&args.output, &bytes)?;
+    polfuse_io::output::atomic::write_atomic(&args.output, &bytes)?;
     println!(
         "{}: {} tensors, {} parameters -> {}",
         args.input.display(),

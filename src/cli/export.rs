@@ -13,8 +13,8 @@ use anyhow::Context;
 use clap::Args;
 use indicatif::{ProgressBar, ProgressStyle};
 use polfuse_io::display::{panels_png, AOLP_MASK};
-use polfuse_io::format::atomic::write_atomic;
-use polfuse_io::format::npy::StackReader;
+use polfuse_io::output::atomic::write_atomic;
+use polfuse_io::output::npy::StackReader;
 use polfuse_io::PolarizationImage;
 use std::path::{Path, PathBuf};
 

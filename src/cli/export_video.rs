@@ -8,7 +8,7 @@
 use super::export::{bar, Set};
 use super::figure::{self, Canvas, Style, BACKGROUND, INK};
 use polfuse_io::display::{hot, hsv};
-use polfuse_io::format::atomic::AtomicFile;
+use polfuse_io::output::atomic::AtomicFile;
 use std::io::Write;
 use std::path::Path;
 use std::process::{Child, Command, Stdio};

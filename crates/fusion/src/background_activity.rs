@@ -101,7 +101,7 @@ impl BackgroundActivityFilter {
     }
 
     /// Writes the filter's state for a checkpoint.
-    pub fn save(&self, w: &mut polfuse_io::format::snapshot::SnapshotWriter) {
+    pub fn save(&self, w: &mut polfuse_io::output::snapshot::SnapshotWriter) {
         w.i64(self.window_us);
         w.bool(self.base.is_some());
         w.i64(self.base.unwrap_or(0));
@@ -111,7 +111,7 @@ impl BackgroundActivityFilter {
     }
 
     /// Restores what [`save`](Self::save) wrote into a filter of the same geometry and window.
-    pub fn restore(&mut self, r: &mut polfuse_io::format::snapshot::SnapshotReader) -> polfuse_io::Result<()> {
+    pub fn restore(&mut self, r: &mut polfuse_io::output::snapshot::SnapshotReader) -> polfuse_io::Result<()> {
         let window = r.i64()?;
         if window != self.window_us {
             return Err(r.error(
@@ -255,16 +255,16 @@ mod tests {
         second.extend_from_range(&ev, a..a + b);
         let mut f = BackgroundActivityFilter::new(G, 3_000);
         f.filter(&first);
-        let mut w = polfuse_io::format::snapshot::SnapshotWriter::new();
+        let mut w = polfuse_io::output::snapshot::SnapshotWriter::new();
         f.save(&mut w);
         let bytes = w.into_bytes();
         let mut g = BackgroundActivityFilter::new(G, 3_000);
-        let mut r = polfuse_io::format::snapshot::SnapshotReader::new(std::path::Path::new("x"), &bytes).unwrap();
+        let mut r = polfuse_io::output::snapshot::SnapshotReader::new(std::path::Path::new("x"), &bytes).unwrap();
         g.restore(&mut r).unwrap();
         assert_eq!(f.filter(&second), g.filter(&second));
         assert_eq!(f.counts(), g.counts());
         let mut other = BackgroundActivityFilter::new(G, 1_000);
-        let mut r = polfuse_io::format::snapshot::SnapshotReader::new(std::path::Path::new("x"), &bytes).unwrap();
+        let mut r = polfuse_io::output::snapshot::SnapshotReader::new(std::path::Path::new("x"), &bytes).unwrap();
         assert!(other.restore(&mut r).is_err(), "another window was accepted");
     }
 

@@ -29,7 +29,7 @@ pub fn decode_all(name: &str, data: &[u8]) -> Vec<(usize, Option<String>)> {
 /// the temporary folder, since stacks are read from files), read whole and frame by frame; returns
 /// the error's message. A stack that reads must hold frames × h × w values.
 pub fn npy_stack(data: &[u8]) -> Option<String> {
-    use crate::format::npy::{read_stack, StackReader};
+    use crate::output::npy::{read_stack, StackReader};
     let path = std::env::temp_dir().join(format!("polfuse-fuzz-{}.npy", std::process::id()));
     if let Err(e) = std::fs::write(&path, data) {
         return Some(format!("cannot write {}: {e}", path.display()));

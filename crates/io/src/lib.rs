@@ -12,8 +12,8 @@ Main types:
   E2PD and event_cnn_minimal HDF5 and RPG text from the content; [`format::Recording`] adds seeking and
   [`window::Windows`] cuts time windows. Writers: [`format::aedat4::Aedat4Writer`],
   [`format::aedat2::Aedat2Writer`], [`format::e2pd::E2pdWriter`] (all atomic).
-- Outputs and jobs: [`format::npy`] (streamed float32 stacks, resumable, and [`format::npy::read_stack`]),
-  [`format::atomic`] (atomic and resumable files), [`format::snapshot`] (checkpoint state of long jobs).
+- Outputs and jobs: [`output::npy`] (streamed float32 stacks, resumable, and [`output::npy::read_stack`]),
+  [`output::atomic`] (atomic and resumable files), [`output::snapshot`] (checkpoint state of long jobs).
 - [`display`]: the upstream display encodings (HSV AoLP masked by DoLP, HOT DoLP).
 - [`summary::summarize`] for `polfuse info`.
 
@@ -31,6 +31,7 @@ pub mod frame;
 #[doc(hidden)]
 pub mod fuzzing;
 pub mod geometry;
+pub mod output;
 pub mod polarization;
 pub mod recording;
 pub mod summary;

@@ -8,9 +8,9 @@
 
 use crate::error::{Error, Result};
 use crate::event::EventBatch;
-use crate::format::snapshot::{SnapshotReader, SnapshotWriter};
 use crate::format::Recording;
 use crate::frame::Frame;
+use crate::output::snapshot::{SnapshotReader, SnapshotWriter};
 use crate::recording::{Item, Truth};
 
 /// How to cut windows.

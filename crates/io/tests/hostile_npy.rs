@@ -3,7 +3,7 @@
 //! naming the file, never a panic, and a header that claims a huge shape is refused before anything
 //! is allocated for it.
 
-use polfuse_io::format::npy::{read_stack, NpyWriter};
+use polfuse_io::output::npy::{read_stack, NpyWriter};
 use polfuse_io::testing::XorShift;
 
 #[test]

@@ -4,8 +4,8 @@
 
 use polfuse_io::format::aedat4::{Aedat4Writer, WriterOptions};
 use polfuse_io::format::e2pd::E2pdWriter;
-use polfuse_io::format::snapshot::{SnapshotReader, SnapshotWriter};
 use polfuse_io::format::Recording;
+use polfuse_io::output::snapshot::{SnapshotReader, SnapshotWriter};
 use polfuse_io::testing::pattern;
 use polfuse_io::window::{Position, Window, WindowSpec, Windows};
 use polfuse_io::{EventBatch, Frame, PolarizationImage, ReaderOptions, SensorGeometry, Truth};

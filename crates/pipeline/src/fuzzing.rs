@@ -5,7 +5,7 @@
 use crate::fuse::{Fuser, FuserConfig, GridState};
 use polfuse_e2p::nets::e2p::E2pState;
 use polfuse_fusion::{Arbiter, ArbiterConfig, Candidate, CfConfig, ComplementaryFilter, Thresholds};
-use polfuse_io::format::snapshot::{SnapshotReader, SnapshotWriter};
+use polfuse_io::output::snapshot::{SnapshotReader, SnapshotWriter};
 use polfuse_io::{Event, EventBatch, Frame, MosaicLayout, PolarizationImage, SensorGeometry};
 use std::path::Path;
 

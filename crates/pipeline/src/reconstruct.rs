@@ -6,7 +6,7 @@ use polfuse_e2p::engine::Tensor;
 use polfuse_e2p::nets::e2p::{E2p, E2pState};
 use polfuse_e2p::nets::firenet::PolarizationFireNet;
 use polfuse_e2p::voxel::events_to_voxel;
-use polfuse_io::format::snapshot::{SnapshotReader, SnapshotWriter};
+use polfuse_io::output::snapshot::{SnapshotReader, SnapshotWriter};
 use polfuse_io::polarization::unit_to_aolp;
 use polfuse_io::{EventBatch, PolarizationImage, SensorGeometry};
 

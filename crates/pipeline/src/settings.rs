@@ -137,6 +137,6 @@ pub fn write(
     all.extend(own);
     let mut text = serde_json::to_string_pretty(&record)?;
     text.push('\n');
-    polfuse_io::format::atomic::write_atomic(&dir.join("settings.json"), text.as_bytes())?;
+    polfuse_io::output::atomic::write_atomic(&dir.join("settings.json"), text.as_bytes())?;
     Ok(())
 }

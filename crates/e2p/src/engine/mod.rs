@@ -69,7 +69,7 @@ impl Tensor {
 
 impl Tensor {
     /// Writes shape and values for a checkpoint.
-    pub fn save(&self, w: &mut polfuse_io::format::snapshot::SnapshotWriter) {
+    pub fn save(&self, w: &mut polfuse_io::output::snapshot::SnapshotWriter) {
         for d in [self.c, self.h, self.w] {
             w.u64(d as u64);
         }
@@ -77,7 +77,7 @@ impl Tensor {
     }
 
     /// Reads what [`Tensor::save`] wrote.
-    pub fn load(r: &mut polfuse_io::format::snapshot::SnapshotReader) -> polfuse_io::Result<Tensor> {
+    pub fn load(r: &mut polfuse_io::output::snapshot::SnapshotReader) -> polfuse_io::Result<Tensor> {
         let (c, h, w) = (r.u64()? as usize, r.u64()? as usize, r.u64()? as usize);
         let data = r.f32s()?;
         let n = c.checked_mul(h).and_then(|v| v.checked_mul(w)).unwrap_or(usize::MAX);

@@ -174,7 +174,7 @@ pub struct E2pState {
 impl E2pState {
     /// Writes the six recurrent states for a checkpoint. The kept intermediates are not saved: the
     /// first step after [`E2pState::restore`] is computed dense (exactly what a dense run computes).
-    pub fn save(&self, w: &mut polfuse_io::format::snapshot::SnapshotWriter) {
+    pub fn save(&self, w: &mut polfuse_io::output::snapshot::SnapshotWriter) {
         for s in self.i.iter().chain(&self.a).chain(&self.d) {
             w.bool(s.is_some());
             if let Some(t) = s {
@@ -184,7 +184,7 @@ impl E2pState {
     }
 
     /// Reads what [`E2pState::save`] wrote.
-    pub fn restore(r: &mut polfuse_io::format::snapshot::SnapshotReader) -> polfuse_io::Result<Self> {
+    pub fn restore(r: &mut polfuse_io::output::snapshot::SnapshotReader) -> polfuse_io::Result<Self> {
         let mut s = E2pState::default();
         for slot in s.i.iter_mut().chain(s.a.iter_mut()).chain(s.d.iter_mut()) {
             *slot = if r.bool()? { Some(Tensor::load(r)?) } else { None };

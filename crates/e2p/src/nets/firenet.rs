@@ -116,7 +116,7 @@ impl PolarizationFireNet {
     }
 
     /// Writes the four sequences' recurrent states for a checkpoint.
-    pub fn save(&self, w: &mut polfuse_io::format::snapshot::SnapshotWriter) {
+    pub fn save(&self, w: &mut polfuse_io::output::snapshot::SnapshotWriter) {
         for s in &self.states {
             s.head.save(w);
             s.res0.save(w);
@@ -124,7 +124,7 @@ impl PolarizationFireNet {
     }
 
     /// Restores what [`PolarizationFireNet::save`] wrote.
-    pub fn restore(&mut self, r: &mut polfuse_io::format::snapshot::SnapshotReader) -> polfuse_io::Result<()> {
+    pub fn restore(&mut self, r: &mut polfuse_io::output::snapshot::SnapshotReader) -> polfuse_io::Result<()> {
         for s in &mut self.states {
             *s = FireNetState {
                 head: Tensor::load(r)?,

@@ -56,7 +56,7 @@ mod tests;
 use crate::error::{Error, Result};
 use noise::NoiseTable;
 pub use planes::Planes;
-use polfuse_io::format::snapshot::{SnapshotReader, SnapshotWriter};
+use polfuse_io::output::snapshot::{SnapshotReader, SnapshotWriter};
 use polfuse_io::{EventBatch, Frame, MosaicLayout, PolarizationImage, PolarizerAngle, SensorGeometry, Stokes};
 use reliability::{Moments, Reliability, BINS, DOLP_CLASS, MAX_CANDIDATES, QUANTITIES, REGIMES};
 

@@ -11,7 +11,7 @@
 //! until a bin has data it holds a prior (18 e⁻ read noise and 10⁴ e⁻ at full scale, the simulator's APS
 //! defaults, plus quantisation).
 
-use polfuse_io::format::snapshot::{SnapshotReader, SnapshotWriter};
+use polfuse_io::output::snapshot::{SnapshotReader, SnapshotWriter};
 
 /// Level bins over the unit range [0, 1].
 const BINS: usize = 32;

@@ -34,7 +34,7 @@
 // Candidate and quantity indices address several small arrays at once (weights, moments, images).
 #![allow(clippy::needless_range_loop)]
 
-use polfuse_io::format::snapshot::{SnapshotReader, SnapshotWriter};
+use polfuse_io::output::snapshot::{SnapshotReader, SnapshotWriter};
 
 /// Most candidates an arbiter blends.
 pub const MAX_CANDIDATES: usize = 4;

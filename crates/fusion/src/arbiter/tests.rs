@@ -1,5 +1,5 @@
 use super::*;
-use polfuse_io::format::snapshot::{SnapshotReader, SnapshotWriter};
+use polfuse_io::output::snapshot::{SnapshotReader, SnapshotWriter};
 use polfuse_io::Event;
 use proptest::prelude::*;
 use std::path::Path;

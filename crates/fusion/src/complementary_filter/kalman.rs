@@ -59,7 +59,7 @@
 #![allow(clippy::needless_range_loop)]
 
 use super::{Clock, Level};
-use polfuse_io::format::snapshot::{SnapshotReader, SnapshotWriter};
+use polfuse_io::output::snapshot::{SnapshotReader, SnapshotWriter};
 use rayon::prelude::*;
 
 /// The prior's weight, in pixels at typical features.
@@ -641,7 +641,7 @@ mod tests {
     use super::*;
     use crate::complementary_filter::{CfConfig, ComplementaryFilter};
     use crate::thresholds::Thresholds;
-    use polfuse_io::format::snapshot::{SnapshotReader, SnapshotWriter};
+    use polfuse_io::output::snapshot::{SnapshotReader, SnapshotWriter};
     use polfuse_io::testing::XorShift;
     use polfuse_io::{Event, EventBatch, Frame, MosaicLayout, SensorGeometry};
 

@@ -19,7 +19,7 @@
 use crate::error::{Error, Result};
 use crate::log_domain::LogDomain;
 use crate::thresholds::Thresholds;
-use polfuse_io::format::snapshot::{SnapshotReader, SnapshotWriter};
+use polfuse_io::output::snapshot::{SnapshotReader, SnapshotWriter};
 use polfuse_io::{EventBatch, Frame, MosaicLayout, SensorGeometry};
 use std::f64::consts::PI;
 

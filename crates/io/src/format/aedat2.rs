@@ -11,12 +11,12 @@
 
 use crate::error::{Error, Position, Result};
 use crate::event::{Event, EventBatch};
-use crate::format::atomic::AtomicFile;
 use crate::format::order::TimeOrderer;
+use crate::format::reader::{Format, ReaderOptions, RecordingReader};
 use crate::format::source::ByteSource;
-use crate::format::{Format, ReaderOptions, RecordingReader};
 use crate::frame::{midpoint, Frame};
 use crate::geometry::{Orientation, SensorGeometry};
+use crate::output::atomic::AtomicFile;
 use crate::recording::{Item, RecordingInfo};
 use std::path::{Path, PathBuf};
 

@@ -10,12 +10,12 @@
 
 use crate::error::{Error, Position, Result};
 use crate::event::{Event, EventBatch};
-use crate::format::atomic::write_atomic;
 use crate::format::order::TimeOrderer;
+use crate::format::reader::{Format, ReaderOptions, RecordingReader};
 use crate::format::source::ByteSource;
-use crate::format::{Format, ReaderOptions, RecordingReader};
 use crate::frame::{midpoint, Frame};
 use crate::geometry::SensorGeometry;
+use crate::output::atomic::write_atomic;
 use crate::recording::{Item, RecordingInfo};
 use std::path::{Path, PathBuf};
 

@@ -15,11 +15,11 @@
 use super::hdf5_util::{attr_ints, h5err, open_file, sensor_resolution};
 use crate::error::{Error, Position, Result};
 use crate::event::{Event, EventBatch};
-use crate::format::atomic::write_atomic;
 use crate::format::order::{merge_next, MergeStep};
-use crate::format::{Format, ReaderOptions, RecordingReader};
+use crate::format::reader::{Format, ReaderOptions, RecordingReader};
 use crate::frame::Frame;
 use crate::geometry::SensorGeometry;
+use crate::output::atomic::write_atomic;
 use crate::polarization::{unit_to_aolp, PolarizationImage};
 use crate::recording::{Item, RecordingInfo, Truth};
 use hdf5_pure::{AttrValue, Dataset, File, FileBuilder};
@@ -512,6 +512,11 @@ impl E2pdWriter {
         self.frame_pos.push(self.event_t.len() as u64);
         self.exposure.push(u32::try_from(f.exposure_us()).unwrap_or(u32::MAX));
         Ok(())
+    }
+
+    /// The time of the last frame written, if any.
+    pub fn last_frame_us(&self) -> Option<i64> {
+        self.frame_t.last().copied()
     }
 
     /// Adds ground truth for a frame time (intensity in units of the APS full scale, [0, 1]).

@@ -8,7 +8,7 @@ use super::hdf5_util::{attr_f64, h5err, seconds_to_us, sensor_resolution};
 use crate::error::{Error, Position, Result};
 use crate::event::{Event, EventBatch};
 use crate::format::order::{merge_next, MergeStep};
-use crate::format::{Format, ReaderOptions, RecordingReader};
+use crate::format::reader::{Format, ReaderOptions, RecordingReader};
 use crate::frame::Frame;
 use crate::recording::{Item, RecordingInfo};
 use hdf5_pure::{Dataset, File};

@@ -2,7 +2,8 @@
 //! access and error mapping.
 
 use crate::error::{Error, Position, Result};
-use crate::format::{e2pd, event_cnn, ReaderOptions, RecordingReader};
+use crate::format::reader::{ReaderOptions, RecordingReader};
+use crate::format::{e2pd, event_cnn};
 use hdf5_pure::{AttrValue, File};
 use std::collections::HashMap;
 use std::path::Path;

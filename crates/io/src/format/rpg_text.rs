@@ -9,7 +9,7 @@
 use crate::error::{Error, Position, Result};
 use crate::event::{Event, EventBatch};
 use crate::format::order::{merge_next, MergeStep};
-use crate::format::{Format, ReaderOptions, RecordingReader};
+use crate::format::reader::{Format, ReaderOptions, RecordingReader};
 use crate::frame::Frame;
 use crate::geometry::SensorGeometry;
 use crate::recording::{Item, RecordingInfo};

@@ -1,8 +1,8 @@
 //! Checkpoints of a [`Fuser`]: every method's state, the latest frame, the pending window and the
-//! networks' last outputs, written to and read from a snapshot (`polfuse_io::format::snapshot`).
+//! networks' last outputs, written to and read from a snapshot (`polfuse_io::output::snapshot`).
 
 use super::Fuser;
-use polfuse_io::format::snapshot::{SnapshotReader, SnapshotWriter};
+use polfuse_io::output::snapshot::{SnapshotReader, SnapshotWriter};
 use polfuse_io::{EventBatch, Frame, PolarizationImage};
 
 impl Fuser {

@@ -1,8 +1,8 @@
 //! A whole recording through a [`Fuser`] on a regular readout grid, resumable from a checkpoint.
 
 use super::{Fuser, Readout};
-use polfuse_io::format::snapshot::{SnapshotReader, SnapshotWriter};
 use polfuse_io::format::Recording;
+use polfuse_io::output::snapshot::{SnapshotReader, SnapshotWriter};
 use polfuse_io::Item;
 
 /// Where a grid run stands after a readout: enough to continue it from a checkpoint.

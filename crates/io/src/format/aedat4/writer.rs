@@ -6,9 +6,9 @@ use super::header;
 use super::packet::{self, TableEntry};
 use crate::error::{Error, Result};
 use crate::event::EventBatch;
-use crate::format::atomic::AtomicFile;
 use crate::frame::Frame;
 use crate::geometry::{MosaicLayout, SensorGeometry};
+use crate::output::atomic::AtomicFile;
 use std::path::Path;
 
 /// Settings of the AEDAT 4 writer.
@@ -132,6 +132,11 @@ impl Aedat4Writer {
         }
         self.last_event_t = batch.t[batch.len() - 1];
         Ok(())
+    }
+
+    /// The frame bit depth the header declares (None: not declared).
+    pub fn declared_bit_depth(&self) -> Option<u8> {
+        self.options.frame_bit_depth
     }
 
     /// Appends a frame (frames in timestamp order).
