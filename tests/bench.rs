@@ -41,30 +41,27 @@ fn every_method_gets_errors_and_compute() {
     assert!(cost("arbiter") >= cost("e2p") && cost("arbiter") >= cost("cf"));
 }
 
+/// `bench` on 0.2 s of `static` with `extra` flags, drawing its picture to `path`.
+fn plot(path: &std::path::Path, extra: &[&str]) {
+    let o = Command::new(env!("CARGO_BIN_EXE_polfuse"))
+        .args(["bench", "--scenes", "static", "--seconds", "0.2", "--thresholds", "0.2"])
+        .args(extra)
+        .arg("--plot")
+        .arg(path)
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+}
+
 /// `--plot` draws run time against error: an SVG of the stated size with a panel per error, every
-/// method's mean point labelled (with a point per swept sparse tolerance), and the table of means; the same as PNG (text from the bitmap font);
-/// a name that is neither is refused before the bench runs.
+/// method's mean point labelled (with a point per swept sparse tolerance), and the table of means;
+/// the same as PNG (text from the bitmap font); a name that is neither is refused before the bench
+/// runs.
 #[test]
 fn the_plot_shows_every_method_in_every_panel() {
     let dir = tempfile::tempdir().unwrap();
     let svg = dir.path().join("bench.svg");
-    let o = Command::new(env!("CARGO_BIN_EXE_polfuse"))
-        .args([
-            "bench",
-            "--scenes",
-            "static",
-            "--seconds",
-            "0.2",
-            "--thresholds",
-            "0.2",
-            "--sweep-tolerance",
-            "0.1",
-            "--plot",
-        ])
-        .arg(&svg)
-        .output()
-        .unwrap();
-    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    plot(&svg, &["--sweep-tolerance", "0.1"]);
     let text = std::fs::read_to_string(&svg).unwrap();
     assert!(
         // Two rows more in the table for the sweep's two methods.
@@ -88,29 +85,9 @@ fn the_plot_shows_every_method_in_every_panel() {
     );
     // The same as PNG: its size, the method colours' points, text in the title's band.
     let png_path = dir.path().join("bench.png");
-    let o = Command::new(env!("CARGO_BIN_EXE_polfuse"))
-        .args([
-            "bench",
-            "--scenes",
-            "static",
-            "--seconds",
-            "0.2",
-            "--thresholds",
-            "0.2",
-            "--plot",
-        ])
-        .arg(&png_path)
-        .output()
-        .unwrap();
-    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
-    let d = png::Decoder::new(std::io::BufReader::new(std::fs::File::open(&png_path).unwrap()));
-    let mut r = d.read_info().unwrap();
-    let mut rgb = vec![0; r.output_buffer_size().unwrap()];
-    let info = r.next_frame(&mut rgb).unwrap();
-    assert_eq!(
-        (info.width, info.height, info.color_type),
-        (1200, 560, png::ColorType::Rgb)
-    );
+    plot(&png_path, &[]);
+    let (width, height, rgb) = polfuse::io::testing::read_png_rgb(&png_path);
+    assert_eq!((width, height), (1200, 560));
     let px: Vec<[u8; 3]> = rgb.chunks(3).map(|c| [c[0], c[1], c[2]]).collect();
     for colour in [[31, 119, 180], [255, 127, 14], [44, 160, 44], [214, 39, 40]] {
         let n = px.iter().filter(|&&p| p == colour).count();

@@ -5,9 +5,7 @@
 //! the same bytes when a file is converted again; and the files polfuse writes open in a loader that
 //! makes upstream's checks (`tests/upstream_loader.py`, with h5py).
 
-use polfuse::io::format::ReaderOptions;
-use polfuse::io::testing::read_npy;
-use polfuse::io::Item;
+use polfuse::io::testing::{events_before_frames, read_npy};
 use std::path::{Path, PathBuf};
 use std::process::Command;
 
@@ -30,19 +28,8 @@ fn run(cmd: &mut Command) -> String {
     String::from_utf8_lossy(&o.stdout).into_owned()
 }
 
-/// Events delivered before each frame by polfuse's reader.
-fn events_before_frames(path: &Path) -> Vec<usize> {
-    let mut r = polfuse::io::open(path, &ReaderOptions::default()).unwrap();
-    let (mut n, mut before) = (0, Vec::new());
-    while let Some(item) = r.next_item().unwrap() {
-        match item {
-            Item::Events(b) => n += b.len(),
-            Item::Frame(_) => before.push(n),
-            _ => {}
-        }
-    }
-    before
-}
+/// Upstream's raw output and polfuse's value to the same encoding.
+type Encode = fn(f64, f64) -> (f64, f64);
 
 /// `reconstruct --window between-frames --no-trailing-window` on the fixture: one window per frame
 /// with exactly the events `/frame_idx` assigns it, and for the frames but the last (upstream's
@@ -77,9 +64,20 @@ fn upstream_windows_and_v16_outputs_on_a_my_merge_h5_file() {
     assert_eq!(counts, want(&FRAME_IDX), "events per window follow /frame_idx");
     assert_ne!(counts, want(&RUN_STARTS), "the fixture tells the two rules apart");
 
-    let pi = std::f64::consts::PI;
+    // Upstream's raw output and polfuse's value, both as upstream post-processes them: intensity
+    // as is, AoLP and DoLP clipped to [0, 1] (polfuse's AoLP is in radians, π·a − π/2).
+    let quantities: [(&str, Encode); 3] = [
+        ("intensity", |u, g| (u, g)),
+        ("aolp", |u, g| {
+            (
+                u.clamp(0.0, 1.0),
+                (g + std::f64::consts::FRAC_PI_2) / std::f64::consts::PI,
+            )
+        }),
+        ("dolp", |u, g| (u.clamp(0.0, 1.0), g)),
+    ];
     let mut worst: f64 = 0.0;
-    for (name, unit) in [("intensity", None), ("aolp", Some(pi)), ("dolp", Some(1.0))] {
+    for (name, encode) in quantities {
         let (up_shape, up) = read_npy(&data(&format!("e2pd_upstream_v16_{name}.npy")));
         let (shape, got) = read_npy(&out.join(format!("{name}.npy")));
         assert_eq!(shape[1..], up_shape[1..], "{name}: macro-pixel grid");
@@ -89,12 +87,7 @@ fn upstream_windows_and_v16_outputs_on_a_my_merge_h5_file() {
             "{name}: one window per frame, upstream one fewer"
         );
         for (k, (&u, &g)) in up.iter().zip(&got).enumerate() {
-            let (want, got) = match unit {
-                None => (u, g),
-                // polfuse's AoLP is in radians, π·a − π/2 of the clipped output; its DoLP is clipped.
-                Some(s) if s == pi => (u.clamp(0.0, 1.0), (g + pi / 2.0) / pi),
-                Some(_) => (u.clamp(0.0, 1.0), g),
-            };
+            let (want, got) = encode(u, g);
             let e = (want - got).abs();
             assert!(e <= 2e-5, "{name}[{k}]: polfuse {got} against upstream's {want}");
             worst = worst.max(e);
@@ -119,8 +112,8 @@ fn convert_round_trips_of_e2pd_are_byte_identical() {
         let (bytes_a, bytes_b) = (std::fs::read(&a).unwrap(), std::fs::read(&b).unwrap());
         assert!(bytes_a == bytes_b, "{}: converted twice, other bytes", input.display());
         assert_eq!(
-            events_before_frames(&a),
-            events_before_frames(&input),
+            events_before_frames(&a, 1 << 16),
+            events_before_frames(&input, 1 << 16),
             "{}: frames where the input had them",
             input.display()
         );
@@ -131,7 +124,7 @@ fn convert_round_trips_of_e2pd_are_byte_identical() {
             );
         }
     }
-    assert_eq!(events_before_frames(&data("e2pd_upstream.h5")), FRAME_IDX);
+    assert_eq!(events_before_frames(&data("e2pd_upstream.h5"), 1 << 16), FRAME_IDX);
 }
 
 /// The files polfuse writes (`simulate`, and `convert` of the embedded AEDAT 4 sample and of the

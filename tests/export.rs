@@ -5,6 +5,7 @@
 
 use polfuse_io::output::npy::{read_stack, NpyWriter};
 use polfuse_io::polarization::{aolp_to_unit, unit_to_u8};
+use polfuse_io::testing::read_png_rgb;
 use std::path::Path;
 use std::process::Command;
 
@@ -14,16 +15,6 @@ fn polfuse(args: &[&str], dir: &Path) -> std::process::Output {
         .arg(dir)
         .output()
         .unwrap()
-}
-
-fn decode(p: &Path) -> (u32, u32, Vec<u8>) {
-    let d = png::Decoder::new(std::io::BufReader::new(std::fs::File::open(p).unwrap()));
-    let mut r = d.read_info().unwrap();
-    let mut buf = vec![0; r.output_buffer_size().unwrap()];
-    let info = r.next_frame(&mut buf).unwrap();
-    assert_eq!(info.color_type, png::ColorType::Rgb);
-    buf.truncate(info.buffer_size());
-    (info.width, info.height, buf)
 }
 
 #[test]
@@ -43,7 +34,7 @@ fn exports_every_readout_of_every_method_as_the_viewer_draws_it() {
     // Readout 7 of the filter: each panel's pixels from the stacks.
     let stack = |q: &str| read_stack(&fused.join("cf").join(format!("{q}.npy"))).unwrap();
     let (i, a, d) = (stack("intensity"), stack("aolp"), stack("dolp"));
-    let (w, h, rgb) = decode(&fused.join("png/cf/00007.png"));
+    let (w, h, rgb) = read_png_rgb(&fused.join("png/cf/00007.png"));
     assert_eq!((w as usize, h as usize), (3 * i.w, i.h));
     let (hsv, hot) = (polfuse_io::display::hsv(), polfuse_io::display::hot());
     let (mut masked, mut shown) = (0, 0);
@@ -70,7 +61,7 @@ fn exports_every_readout_of_every_method_as_the_viewer_draws_it() {
     assert!(masked > 0 && shown > 0, "{masked} masked, {shown} shown");
     // The arbiter's images add its E2P weight as a fourth panel.
     let weight = read_stack(&fused.join("arbiter/weight.npy")).unwrap();
-    let (w4, h4, rgb4) = decode(&fused.join("png/arbiter/00007.png"));
+    let (w4, h4, rgb4) = read_png_rgb(&fused.join("png/arbiter/00007.png"));
     assert_eq!((w4 as usize, h4 as usize), (4 * i.w, i.h));
     let mut nonzero = 0;
     for (k, &v) in weight.frame(7).iter().enumerate() {
@@ -92,20 +83,14 @@ fn exports_every_readout_of_every_method_as_the_viewer_draws_it() {
 fn labelled_and_video(fused: &Path, bare: &[u8], w: usize, h: usize) {
     use polfuse::cli::figure::{panel_origin, Style, INK};
     let out = fused.join("labelled");
-    let o = Command::new(env!("CARGO_BIN_EXE_polfuse"))
-        .arg("export")
-        .arg(fused)
-        .arg("-o")
-        .arg(&out)
-        .output()
-        .unwrap();
+    let o = polfuse(&["export", "-o", out.to_str().unwrap()], fused);
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     let style = Style {
         zoom: 2,
         gain: 1.0,
         mask: 0.35,
     };
-    let (fw, fh, rgb) = decode(&out.join("cf/00007.png"));
+    let (fw, fh, rgb) = read_png_rgb(&out.join("cf/00007.png"));
     let (fw, fh) = (fw as usize, fh as usize);
     let (right, top) = panel_origin(3, w, &style);
     assert!(
@@ -137,13 +122,7 @@ fn labelled_and_video(fused: &Path, bare: &[u8], w: usize, h: usize) {
     assert!(legend.filter(|&(x, y)| px(x, y) == INK).count() > 200, "no legend text");
 
     let gif_path = fused.join("side_by_side.gif");
-    let o = Command::new(env!("CARGO_BIN_EXE_polfuse"))
-        .arg("export")
-        .arg(fused)
-        .arg("--video")
-        .arg(&gif_path)
-        .output()
-        .unwrap();
+    let o = polfuse(&["export", "--video", gif_path.to_str().unwrap()], fused);
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     let mut opts = gif::DecodeOptions::new();
     opts.set_color_output(gif::ColorOutput::RGBA);
@@ -162,13 +141,7 @@ fn labelled_and_video(fused: &Path, bare: &[u8], w: usize, h: usize) {
     assert!(distinct.len() > 50, "frame 7 has {} colours", distinct.len());
     // MP4 goes through ffmpeg: without it, one clear line and no file.
     let mp4 = fused.join("side_by_side.mp4");
-    let o = Command::new(env!("CARGO_BIN_EXE_polfuse"))
-        .arg("export")
-        .arg(fused)
-        .arg("--video")
-        .arg(&mp4)
-        .output()
-        .unwrap();
+    let o = polfuse(&["export", "--video", mp4.to_str().unwrap()], fused);
     let ffmpeg = Command::new("ffmpeg").arg("-version").output().is_ok();
     if ffmpeg {
         assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
@@ -196,17 +169,10 @@ fn a_reconstruct_folder_exports_its_windows_and_bad_folders_are_clear_errors() {
         w.finish().unwrap();
     }
     let out = dir.path().join("pngs");
-    let o = Command::new(env!("CARGO_BIN_EXE_polfuse"))
-        .arg("export")
-        .arg(&rec)
-        .arg("--bare")
-        .arg("-o")
-        .arg(&out)
-        .output()
-        .unwrap();
+    let o = polfuse(&["export", "--bare", "-o", out.to_str().unwrap()], &rec);
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     for k in 0..3 {
-        let (w, h, _) = decode(&out.join(format!("{k:05}.png")));
+        let (w, h, _) = read_png_rgb(&out.join(format!("{k:05}.png")));
         assert_eq!((w, h), (15, 4));
     }
     // Labelled, a folder without settings.json names its panels "events".
@@ -215,7 +181,7 @@ fn a_reconstruct_folder_exports_its_windows_and_bad_folders_are_clear_errors() {
         &rec,
     );
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
-    let (w, h, _) = decode(&out.join("labelled/00002.png"));
+    let (w, h, _) = read_png_rgb(&out.join("labelled/00002.png"));
     assert!(w > 15 && h > 4, "{w}x{h}");
     // A video of a format polfuse does not write.
     let o = polfuse(&["export", "--video", "x.avi"], &rec);

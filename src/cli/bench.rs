@@ -61,6 +61,24 @@ struct Row {
     tile_share: Option<f64>,
 }
 
+impl Row {
+    /// `method`'s errors on `scene` from the run `r`, listed as `name`, with its compute, the
+    /// arbiter's own and E2P's tile share from the same run.
+    fn of(scene: &str, name: String, method: &str, errors: Errors, r: &truth::TruthResult) -> Row {
+        let cost = |key: &str| r.compute_ms_per_s.get(key).copied();
+        Row {
+            scene: scene.to_string(),
+            method: name,
+            errors,
+            compute_ms_per_s: cost(method).unwrap_or(f64::NAN),
+            own_ms_per_s: (method == "arbiter").then(|| cost("arbiter_own")).flatten(),
+            tile_share: (method == "e2p")
+                .then(|| r.network.as_ref().map(|n| n.e2p_tile_share))
+                .flatten(),
+        }
+    }
+}
+
 /// Runs `polfuse bench`.
 pub fn run(args: &BenchArgs) -> anyhow::Result<()> {
     let (filter, auto) = args.filter.config(polfuse_io::MosaicLayout::E2P)?;
@@ -95,16 +113,7 @@ pub fn run(args: &BenchArgs) -> anyhow::Result<()> {
         ];
         scored.extend(n.firenet.map(|e| ("firenet", e)));
         for (method, errors) in scored {
-            rows.push(Row {
-                scene: scene.clone(),
-                method: method.into(),
-                errors,
-                compute_ms_per_s: r.compute_ms_per_s.get(method).copied().unwrap_or(f64::NAN),
-                own_ms_per_s: (method == "arbiter")
-                    .then(|| r.compute_ms_per_s.get("arbiter_own").copied())
-                    .flatten(),
-                tile_share: (method == "e2p").then_some(n.e2p_tile_share),
-            });
+            rows.push(Row::of(scene, method.into(), method, errors, &r));
         }
         bar.inc(1);
         for &t in &args.sweep_tolerance {
@@ -121,16 +130,7 @@ pub fn run(args: &BenchArgs) -> anyhow::Result<()> {
             )?;
             let n = r.network.as_ref().expect("a network was given");
             for (method, errors) in [("e2p", n.e2p), ("arbiter", n.arbiter)] {
-                rows.push(Row {
-                    scene: scene.clone(),
-                    method: format!("{method}@{t}"),
-                    errors,
-                    compute_ms_per_s: r.compute_ms_per_s.get(method).copied().unwrap_or(f64::NAN),
-                    own_ms_per_s: (method == "arbiter")
-                        .then(|| r.compute_ms_per_s.get("arbiter_own").copied())
-                        .flatten(),
-                    tile_share: (method == "e2p").then_some(n.e2p_tile_share),
-                });
+                rows.push(Row::of(scene, format!("{method}@{t}"), method, errors, &r));
             }
             bar.inc(1);
         }

@@ -2,7 +2,7 @@
 //! (8 px glyphs below 14 pt, 16 px from 14 pt on), so that `bench --plot FILE.png` needs no font
 //! rasteriser or system fonts. Everything but text goes to plotters' own `BitMapBackend`.
 
-use super::figure::glyph;
+use super::figure::text_pixels;
 use plotters::prelude::BitMapBackend;
 use plotters_backend::text_anchor::{HPos, VPos};
 use plotters_backend::{BackendColor, BackendCoord, BackendStyle, BackendTextStyle, DrawingBackend, DrawingErrorKind};
@@ -101,22 +101,11 @@ impl<'a> DrawingBackend for BitmapText<'a> {
         };
         let turn = style.transform();
         let (w, h) = self.get_size();
-        for (i, ch) in text.chars().enumerate() {
-            for (row, bits) in glyph(ch).iter().enumerate() {
-                for col in 0..8 {
-                    if bits >> col & 1 == 0 {
-                        continue;
-                    }
-                    for d in 0..s * s {
-                        let x = (i as i32 * 8 + col) * s + d % s + dx;
-                        let y = row as i32 * s + d / s + dy;
-                        let (x, y) = turn.transform(x, y);
-                        let (x, y) = (pos.0 + x, pos.1 + y);
-                        if x >= 0 && y >= 0 && x < w as i32 && y < h as i32 {
-                            self.0.draw_pixel((x, y), colour)?;
-                        }
-                    }
-                }
+        for (x, y) in text_pixels(text, s as usize) {
+            let (x, y) = turn.transform(x as i32 + dx, y as i32 + dy);
+            let (x, y) = (pos.0 + x, pos.1 + y);
+            if x >= 0 && y >= 0 && x < w as i32 && y < h as i32 {
+                self.0.draw_pixel((x, y), colour)?;
             }
         }
         Ok(())

@@ -189,6 +189,7 @@ pub fn run(args: &ExportArgs) -> anyhow::Result<()> {
     let out = args.out.clone().unwrap_or_else(|| args.dir.join("png"));
     let total: usize = sets.iter().map(Set::frames).sum();
     let progress = bar(total, "images");
+    let mut figures = figure::Figures::new(style);
     for set in &mut sets {
         let dst = out.join(&set.name);
         std::fs::create_dir_all(&dst).with_context(|| format!("{}: cannot create the folder", dst.display()))?;
@@ -198,7 +199,7 @@ pub fn run(args: &ExportArgs) -> anyhow::Result<()> {
                 panels_png(&img, args.gain, args.mask, weight.as_deref())?
             } else {
                 let row = figure::panels(&set.label, &img, weight.as_deref(), &style);
-                figure::figure(&[row], &style).png()?
+                figures.compose(&[row]).png()?
             };
             write_atomic(&dst.join(format!("{k:05}.png")), &png)?;
             progress.inc(1);

@@ -198,13 +198,14 @@ pub(crate) fn run(path: &Path, sets: &mut [Set], style: &Style, fps: f64) -> any
     anyhow::ensure!(frames > 0, "{}: no readouts to write", path.display());
     let mut encoder: Option<Encoder> = None;
     let progress = bar(frames, "video frames");
+    let mut figures = figure::Figures::new(*style);
     for _ in 0..frames {
         let mut rows = Vec::new();
         for s in sets.iter_mut() {
             let (img, weight) = s.next()?;
             rows.push(figure::panels(&s.label, &img, weight.as_deref(), style));
         }
-        let fig = figure::figure(&rows, style);
+        let fig = figures.compose(&rows);
         if encoder.is_none() {
             encoder = Some(Encoder::start(path, fig.width, fig.height, fps)?);
         }

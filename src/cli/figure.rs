@@ -5,7 +5,7 @@
 //! bar (grey, with the gain). Text is drawn with the 8x8 bitmap font of `font8x8`.
 
 use font8x8::UnicodeFonts;
-use polfuse_io::display::{aolp_rgb, dolp_rgb, hot, hsv, intensity_rgb};
+use polfuse_io::display::{aolp_rgb, dolp_rgb, hot, hsv, intensity_rgb, weight_rgb};
 use polfuse_io::polarization::{aolp_to_unit, unit_to_u8};
 use polfuse_io::PolarizationImage;
 
@@ -22,6 +22,20 @@ pub fn glyph(ch: char) -> [u8; 8] {
         .or_else(|| font8x8::GREEK_FONTS.get(ch))
         .or_else(|| font8x8::BASIC_FONTS.get('?'))
         .unwrap_or([0; 8])
+}
+
+/// The lit pixels of `text` in the bitmap font, each font pixel a `scale` x `scale` square, as
+/// offsets (right, down) from the text's top-left corner.
+pub fn text_pixels(text: &str, scale: usize) -> impl Iterator<Item = (usize, usize)> + '_ {
+    text.chars().enumerate().flat_map(move |(i, ch)| {
+        let g = glyph(ch);
+        (0..64)
+            .filter(move |&k| g[k / 8] >> (k % 8) & 1 == 1)
+            .flat_map(move |k| {
+                let (row, col) = (k / 8, k % 8);
+                (0..scale * scale).map(move |d| ((i * 8 + col) * scale + d % scale, row * scale + d / scale))
+            })
+    })
 }
 
 /// An RGB image being drawn.
@@ -88,17 +102,8 @@ impl Canvas {
     /// `text` with its top-left corner at (x, y), each font pixel a `scale` x `scale` square; glyphs
     /// the font lacks are drawn as '?'. Returns the width drawn.
     pub fn text(&mut self, x: usize, y: usize, text: &str, scale: usize) -> usize {
-        for (i, ch) in text.chars().enumerate() {
-            for (row, bits) in glyph(ch).iter().enumerate() {
-                for col in 0..8 {
-                    if bits >> col & 1 == 1 {
-                        for d in 0..scale * scale {
-                            let gx = x + (i * 8 + col) * scale + d % scale;
-                            self.put(gx, y + row * scale + d / scale, INK);
-                        }
-                    }
-                }
-            }
+        for (dx, dy) in text_pixels(text, scale) {
+            self.put(x + dx, y + dy, INK);
         }
         text.chars().count() * 8 * scale
     }
@@ -131,14 +136,7 @@ impl Canvas {
 
     /// As an RGB PNG.
     pub fn png(&self) -> anyhow::Result<Vec<u8>> {
-        let mut out = Vec::new();
-        let mut enc = png::Encoder::new(&mut out, self.width as u32, self.height as u32);
-        enc.set_color(png::ColorType::Rgb);
-        enc.set_depth(png::BitDepth::Eight);
-        let mut w = enc.write_header()?;
-        w.write_image_data(&self.rgb)?;
-        w.finish()?;
-        Ok(out)
+        Ok(polfuse_io::display::rgb_png(self.width, self.height, &self.rgb)?)
     }
 }
 
@@ -179,10 +177,7 @@ pub fn panels(method: &str, img: &PolarizationImage, weight: Option<&[f32]>, sty
         ("DoLP", dolp_rgb(img)),
     ];
     if let Some(wt) = weight {
-        maps.push((
-            "E2P weight",
-            wt.iter().map(|&v| hot()[unit_to_u8(v as f64) as usize]).collect(),
-        ));
+        maps.push(("E2P weight", weight_rgb(wt)));
     }
     let (pw, top) = panel_origin(1, w, style);
     let mut c = Canvas::new(maps.len() * pw, top + h * z);
@@ -273,11 +268,28 @@ pub fn legend(style: &Style, height: usize) -> Canvas {
     c
 }
 
-/// The whole figure of one readout: a row per method, the legend beside them.
-pub fn figure(rows: &[Canvas], style: &Style) -> Canvas {
-    let body = Canvas::vstack(rows);
-    let legend = legend(style, body.height);
-    Canvas::hstack(&[body, legend])
+/// Figures of readouts one after another: a row per method, the legend beside them. The legend is
+/// drawn once and reused while the rows keep their height (every readout of a folder).
+pub struct Figures {
+    style: Style,
+    legend: Option<(usize, Canvas)>,
+}
+
+impl Figures {
+    /// Figures drawn in `style`.
+    pub fn new(style: Style) -> Self {
+        Self { style, legend: None }
+    }
+
+    /// The figure of one readout from its method rows.
+    pub fn compose(&mut self, rows: &[Canvas]) -> Canvas {
+        let body = Canvas::vstack(rows);
+        if self.legend.as_ref().is_none_or(|(h, _)| *h != body.height) {
+            self.legend = Some((body.height, legend(&self.style, body.height)));
+        }
+        let legend = &self.legend.as_ref().expect("drawn above").1;
+        Canvas::hstack(&[body, legend.clone()])
+    }
 }
 
 #[cfg(test)]

@@ -93,6 +93,12 @@ pub fn dolp_rgb(img: &PolarizationImage) -> Vec<[u8; 3]> {
     img.dolp.iter().map(|&d| lut[unit_to_u8(d as f64) as usize]).collect()
 }
 
+/// A weight map (values in [0, 1], such as the arbiter's E2P weight) through HOT.
+pub fn weight_rgb(weights: &[f32]) -> Vec<[u8; 3]> {
+    let lut = hot();
+    weights.iter().map(|&v| lut[unit_to_u8(v as f64) as usize]).collect()
+}
+
 /// Intensity, AoLP and DoLP of `img` side by side (as the viewer shows them), and `weight` (values in
 /// [0, 1], one per macro-pixel, such as the arbiter's E2P weight) through HOT as a fourth panel when
 /// given, encoded as an RGB PNG of 3·width (or 4·width) × height.
@@ -106,7 +112,7 @@ pub fn panels_png(img: &PolarizationImage, gain: f64, mask: f64, weight: Option<
                 wt.len()
             )));
         }
-        panels.push(wt.iter().map(|&v| hot()[unit_to_u8(v as f64) as usize]).collect());
+        panels.push(weight_rgb(wt));
     }
     let n = panels.len();
     let mut rgb = Vec::with_capacity(n * w * h * 3);
@@ -115,13 +121,18 @@ pub fn panels_png(img: &PolarizationImage, gain: f64, mask: f64, weight: Option<
             rgb.extend(p[y * w..(y + 1) * w].iter().flatten());
         }
     }
-    let bad = |e: png::EncodingError| crate::Error::InvalidData(format!("PNG of {}x{h}: {e}", n * w));
+    rgb_png(n * w, h, &rgb)
+}
+
+/// Row-major RGB samples (3 bytes a pixel) of `width` x `height` as an 8-bit RGB PNG.
+pub fn rgb_png(width: usize, height: usize, rgb: &[u8]) -> crate::Result<Vec<u8>> {
+    let bad = |e: png::EncodingError| crate::Error::InvalidData(format!("PNG of {width}x{height}: {e}"));
     let mut out = Vec::new();
-    let mut enc = png::Encoder::new(&mut out, (n * w) as u32, h as u32);
+    let mut enc = png::Encoder::new(&mut out, width as u32, height as u32);
     enc.set_color(png::ColorType::Rgb);
     enc.set_depth(png::BitDepth::Eight);
     let mut writer = enc.write_header().map_err(bad)?;
-    writer.write_image_data(&rgb).map_err(bad)?;
+    writer.write_image_data(rgb).map_err(bad)?;
     writer.finish().map_err(bad)?;
     Ok(out)
 }

@@ -137,52 +137,70 @@ pub fn read_npy(path: &std::path::Path) -> (Vec<usize>, Vec<f64>) {
     (shape, vals)
 }
 
-/// A Python interpreter that imports iniVation's `dv_processing`, for the AEDAT 4 interoperability
-/// tests: `POLFUSE_DV_PYTHON` when set (`.ci/run` points it at its virtual environment), else `python3`.
-/// None, with a note, when there is none; a failure when `POLFUSE_DV_PYTHON` or `CI` is set.
-pub fn dv_processing_python() -> Option<std::path::PathBuf> {
-    let asked = std::env::var_os("POLFUSE_DV_PYTHON");
+/// A Python that imports `modules` for an interoperability test: the interpreter the variable `var`
+/// names when set (`.ci/run` points it at its virtual environment), else `python3`. None, with a
+/// note, when there is none; a failure when `var` or `CI` is set, where the test was asked for.
+fn python_with(var: &str, modules: &str, install: &str) -> Option<std::path::PathBuf> {
+    let asked = std::env::var_os(var);
     let python = asked.clone().unwrap_or_else(|| "python3".into());
     let ok = std::process::Command::new(&python)
-        .args(["-c", "import dv_processing"])
+        .args(["-c", &format!("import {modules}")])
         .output()
         .is_ok_and(|o| o.status.success());
     if ok {
         return Some(python.into());
     }
     let msg = format!(
-        "{} cannot import dv_processing (pip install dv-processing, or set POLFUSE_DV_PYTHON)",
+        "{} cannot import {modules} ({install}, or set {var})",
         std::path::Path::new(&python).display()
     );
     if asked.is_some() || std::env::var_os("CI").is_some() {
-        panic!("{msg}: it was asked for (POLFUSE_DV_PYTHON or CI set)");
+        panic!("{msg}: it was asked for ({var} or CI set)");
     }
     eprintln!("NOTE: {msg}: this interoperability test checks nothing on this machine");
     None
 }
 
+/// A Python that imports iniVation's `dv_processing`, for the AEDAT 4 interoperability tests
+/// (`POLFUSE_DV_PYTHON`, else `python3`; see [`python_with`]).
+pub fn dv_processing_python() -> Option<std::path::PathBuf> {
+    python_with("POLFUSE_DV_PYTHON", "dv_processing", "pip install dv-processing")
+}
+
 /// A Python with h5py and NumPy for the tests that read polfuse's files as upstream's code does
-/// (`POLFUSE_H5PY_PYTHON`, else `python3`). Absent, the test says so and checks nothing, unless it
-/// was asked for (the variable or `CI` set), where that is a failure.
+/// (`POLFUSE_H5PY_PYTHON`, else `python3`; see [`python_with`]).
 pub fn h5py_python() -> Option<std::path::PathBuf> {
-    let asked = std::env::var_os("POLFUSE_H5PY_PYTHON");
-    let python = asked.clone().unwrap_or_else(|| "python3".into());
-    let ok = std::process::Command::new(&python)
-        .args(["-c", "import h5py, numpy"])
-        .output()
-        .is_ok_and(|o| o.status.success());
-    if ok {
-        return Some(python.into());
+    python_with("POLFUSE_H5PY_PYTHON", "h5py, numpy", "pip install h5py")
+}
+
+/// The events `path`'s reader delivers before each frame (batches of at most `max_batch` events),
+/// in item order: where the frames fall in the event stream.
+pub fn events_before_frames(path: &std::path::Path, max_batch: usize) -> Vec<usize> {
+    let opts = crate::ReaderOptions {
+        max_batch_events: max_batch,
+        ..Default::default()
+    };
+    let mut r = crate::open(path, &opts).unwrap_or_else(|e| panic!("{e}"));
+    let (mut n, mut before) = (0usize, Vec::new());
+    while let Some(item) = r.next_item().unwrap_or_else(|e| panic!("{e}")) {
+        match item {
+            crate::Item::Events(b) => n += b.len(),
+            crate::Item::Frame(_) => before.push(n),
+            crate::Item::Truth(_) => {}
+        }
     }
-    let msg = format!(
-        "{} cannot import h5py and numpy (pip install h5py, or set POLFUSE_H5PY_PYTHON)",
-        std::path::Path::new(&python).display()
-    );
-    if asked.is_some() || std::env::var_os("CI").is_some() {
-        panic!("{msg}: it was asked for (POLFUSE_H5PY_PYTHON or CI set)");
-    }
-    eprintln!("NOTE: {msg}: this interoperability test checks nothing on this machine");
-    None
+    before
+}
+
+/// An RGB PNG's width, height and samples (it must be RGB, 8 bits).
+pub fn read_png_rgb(path: &std::path::Path) -> (u32, u32, Vec<u8>) {
+    let f = std::fs::File::open(path).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
+    let mut r = png::Decoder::new(std::io::BufReader::new(f)).read_info().unwrap();
+    let mut buf = vec![0; r.output_buffer_size().unwrap()];
+    let info = r.next_frame(&mut buf).unwrap();
+    assert_eq!(info.color_type, png::ColorType::Rgb, "{}", path.display());
+    buf.truncate(info.buffer_size());
+    (info.width, info.height, buf)
 }
 
 /// Events and frames as `crates/io/tests/dv/dv_interop.py` dumps them: events `(t, x, y, polarity)`,

@@ -5,6 +5,7 @@ mod common;
 
 use polfuse_io::format::read_all;
 use polfuse_io::polarization::aolp_to_unit;
+use polfuse_io::testing::events_before_frames;
 use polfuse_io::{Format, Item, ReaderOptions};
 
 #[test]
@@ -95,24 +96,6 @@ fn tiny_e2pd_truth_matches_the_upstream_loader() {
         assert_eq!(ev.t[lo] as f64, e[0]);
         assert_eq!(ev.x[lo] as f64, e[1]);
     }
-}
-
-/// Events delivered before each frame, in item order.
-fn events_before_frames(path: &std::path::Path, max_batch: usize) -> Vec<usize> {
-    let opts = ReaderOptions {
-        max_batch_events: max_batch,
-        ..Default::default()
-    };
-    let mut r = polfuse_io::open(path, &opts).unwrap();
-    let (mut n, mut before) = (0usize, Vec::new());
-    while let Some(item) = r.next_item().unwrap() {
-        match item {
-            Item::Events(b) => n += b.len(),
-            Item::Frame(_) => before.push(n),
-            _ => {}
-        }
-    }
-    before
 }
 
 /// A file laid out as upstream's my_merge_h5.py writes it (tests/data/e2pd_frame_idx_fixture.py), with

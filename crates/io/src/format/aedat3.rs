@@ -67,41 +67,95 @@ pub struct Aedat3Reader {
     span: Option<(i64, i64)>,
 }
 
+/// A packet's 28-byte header.
+struct PacketHeader {
+    ty: i16,
+    size: i32,
+    ts_off: i32,
+    overflow: i32,
+    capacity: i32,
+    number: i32,
+}
+
+/// What is wrong with a packet header.
+enum BadHeader {
+    /// At this offset from the header's start: what was expected, what was found.
+    Corrupt(u64, String, String),
+    /// The body it announces runs past the end of the file.
+    Truncated(String),
+}
+
+impl PacketHeader {
+    fn parse(h: &[u8; PACKET_HEADER as usize]) -> Self {
+        let i16_at = |o: usize| i16::from_le_bytes([h[o], h[o + 1]]);
+        let i32_at = |o: usize| i32::from_le_bytes(h[o..o + 4].try_into().expect("28 bytes"));
+        Self {
+            ty: i16_at(0),
+            size: i32_at(4),
+            ts_off: i32_at(8),
+            overflow: i32_at(12),
+            capacity: i32_at(16),
+            number: i32_at(20),
+        }
+    }
+
+    /// The body's length in bytes, with the header's fields checked against each other and the
+    /// body against the `remaining` bytes of the file.
+    fn body_len(&self, remaining: u64) -> std::result::Result<u64, BadHeader> {
+        let Self {
+            size,
+            ts_off,
+            overflow,
+            capacity,
+            number,
+            ..
+        } = *self;
+        if size <= 0 || capacity < 0 || number < 0 || number > capacity || overflow < 0 {
+            return Err(BadHeader::Corrupt(
+                0,
+                "a packet header with eventSize > 0 and 0 <= eventNumber <= eventCapacity".into(),
+                format!("size {size}, number {number}, capacity {capacity}, overflow {overflow}"),
+            ));
+        }
+        if ts_off < 0 || ts_off as i64 + 4 > size as i64 {
+            return Err(BadHeader::Corrupt(
+                8,
+                format!("an eventTSOffset inside the {size}-byte event"),
+                ts_off.to_string(),
+            ));
+        }
+        let body = size as u64 * capacity as u64;
+        if body > remaining {
+            return Err(BadHeader::Truncated(format!(
+                "a packet body of {capacity} x {size} bytes"
+            )));
+        }
+        Ok(body)
+    }
+}
+
 /// The first and last polarity event times: a walk from packet header to packet header (28 bytes
 /// read per packet, the bodies skipped) and two 4-byte reads; None where a header does not parse
 /// (the reader then reports the damage where it reaches it). Leaves `src` where it found it.
 fn event_span(src: &mut ByteSource) -> Option<(i64, i64)> {
     let start = src.pos();
-    let mut first = None;
-    let mut last = None;
-    let mut ok = true;
+    let span = walk_headers(src);
+    let _ = src.seek_to(start);
+    span
+}
+
+fn walk_headers(src: &mut ByteSource) -> Option<(i64, i64)> {
+    let (mut first, mut last) = (None, None);
     while !src.at_end() {
         let pos = src.pos();
         let mut h = [0u8; PACKET_HEADER as usize];
-        if src.read_exact(&mut h, "a packet header").is_err() {
-            ok = false;
-            break;
-        }
-        let i16_at = |o: usize| i16::from_le_bytes([h[o], h[o + 1]]);
-        let i32_at = |o: usize| i32::from_le_bytes(h[o..o + 4].try_into().expect("28 bytes"));
-        let (ty, size, ts_off, overflow, capacity, number) =
-            (i16_at(0), i32_at(4), i32_at(8), i32_at(12), i32_at(16), i32_at(20));
-        let body = size.max(0) as u64 * capacity.max(0) as u64;
-        if size <= 0
-            || number < 0
-            || number > capacity
-            || overflow < 0
-            || ts_off < 0
-            || ts_off + 4 > size
-            || body > src.remaining()
-        {
-            ok = false;
-            break;
-        }
-        if ty == POLARITY && number > 0 {
-            let high = (overflow as i64) << 31;
+        src.read_exact(&mut h, "a packet header").ok()?;
+        let hd = PacketHeader::parse(&h);
+        let body = hd.body_len(src.remaining()).ok()?;
+        if hd.ty == POLARITY && hd.number > 0 {
+            let high = (hd.overflow as i64) << 31;
             let mut ts_at = |k: i32| -> Option<i64> {
-                src.seek_to(pos + PACKET_HEADER + k as u64 * size as u64 + ts_off as u64)
+                src.seek_to(pos + PACKET_HEADER + k as u64 * hd.size as u64 + hd.ts_off as u64)
                     .ok()?;
                 let mut b = [0u8; 4];
                 src.read_exact(&mut b, "a timestamp").ok()?;
@@ -110,16 +164,9 @@ fn event_span(src: &mut ByteSource) -> Option<(i64, i64)> {
             if first.is_none() {
                 first = ts_at(0);
             }
-            last = ts_at(number - 1);
+            last = ts_at(hd.number - 1);
         }
-        if src.seek_to(pos + PACKET_HEADER + body).is_err() {
-            ok = false;
-            break;
-        }
-    }
-    let _ = src.seek_to(start);
-    if !ok {
-        return None;
+        src.seek_to(pos + PACKET_HEADER + body).ok()?;
     }
     first.zip(last)
 }
@@ -214,32 +261,12 @@ impl Aedat3Reader {
         let pos = self.src.pos();
         let mut h = [0u8; PACKET_HEADER as usize];
         self.src.read_exact(&mut h, "a 28-byte packet header")?;
-        let i16_at = |o: usize| i16::from_le_bytes([h[o], h[o + 1]]);
-        let i32_at = |o: usize| i32::from_le_bytes(h[o..o + 4].try_into().expect("28 bytes"));
-        let (ty, size, ts_off, overflow, capacity, number) =
-            (i16_at(0), i32_at(4), i32_at(8), i32_at(12), i32_at(16), i32_at(20));
-        if size <= 0 || capacity < 0 || number < 0 || number > capacity || overflow < 0 {
-            return Err(self.corrupt(
-                pos,
-                "a packet header with eventSize > 0 and 0 <= eventNumber <= eventCapacity",
-                format!("size {size}, number {number}, capacity {capacity}, overflow {overflow}"),
-            ));
-        }
-        if ts_off < 0 || ts_off + 4 > size {
-            return Err(self.corrupt(
-                pos + 8,
-                format!("an eventTSOffset inside the {size}-byte event"),
-                ts_off.to_string(),
-            ));
-        }
-        let body = size as u64 * capacity as u64;
-        if body > self.src.remaining() {
-            return Err(Error::truncated(
-                &self.info.path,
-                Position::Byte(pos),
-                format!("a packet body of {capacity} x {size} bytes"),
-            ));
-        }
+        let hd = PacketHeader::parse(&h);
+        let body = hd.body_len(self.src.remaining()).map_err(|bad| match bad {
+            BadHeader::Corrupt(at, expected, found) => self.corrupt(pos + at, expected, found),
+            BadHeader::Truncated(what) => Error::truncated(&self.info.path, Position::Byte(pos), what),
+        })?;
+        let (ty, size, ts_off, overflow) = (hd.ty, hd.size, hd.ts_off, hd.overflow);
         let mut buf = std::mem::take(&mut self.buf);
         self.src.read_into(&mut buf, body, "a packet body")?;
         let r = match ty {
