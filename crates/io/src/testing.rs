@@ -162,13 +162,15 @@ fn python_with(var: &str, modules: &str, install: &str) -> Option<std::path::Pat
 }
 
 /// A Python that imports iniVation's `dv_processing`, for the AEDAT 4 interoperability tests
-/// (`POLFUSE_DV_PYTHON`, else `python3`; see [`python_with`]).
+/// (`POLFUSE_DV_PYTHON`, else `python3`). None, with a note, when there is none; a failure when the
+/// variable or `CI` is set.
 pub fn dv_processing_python() -> Option<std::path::PathBuf> {
     python_with("POLFUSE_DV_PYTHON", "dv_processing", "pip install dv-processing")
 }
 
 /// A Python with h5py and NumPy for the tests that read polfuse's files as upstream's code does
-/// (`POLFUSE_H5PY_PYTHON`, else `python3`; see [`python_with`]).
+/// (`POLFUSE_H5PY_PYTHON`, else `python3`). None, with a note, when there is none; a failure when
+/// the variable or `CI` is set.
 pub fn h5py_python() -> Option<std::path::PathBuf> {
     python_with("POLFUSE_H5PY_PYTHON", "h5py, numpy", "pip install h5py")
 }
