@@ -147,10 +147,15 @@ fn convert_killed_at_random_moments_leaves_no_partial_output_and_reruns_to_the_s
     std::fs::write(&input, polfuse::sample::BYTES).unwrap();
     for ext in ["aedat4", "aedat", "h5"] {
         let whole = dir.path().join(format!("whole.{ext}"));
-        let started = Instant::now();
-        let o = polfuse().arg("convert").arg(&input).arg(&whole).output().unwrap();
-        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
-        let span = started.elapsed().as_secs_f64();
+        // The span of a warm run: the first one, with cold caches, takes up to twice as long, and
+        // delays drawn from it would land after the killed runs had ended.
+        let mut span = f64::MAX;
+        for _ in 0..2 {
+            let started = Instant::now();
+            let o = polfuse().arg("convert").arg(&input).arg(&whole).output().unwrap();
+            assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+            span = span.min(started.elapsed().as_secs_f64());
+        }
         let want = std::fs::read(&whole).unwrap();
         let mut rng = XorShift::new(13);
         let mut interrupted = 0;
