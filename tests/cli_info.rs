@@ -116,3 +116,65 @@ fn info_estimates_the_noise_rate_from_isolated_events() {
     let share = j["isolated_events"]["fraction"].as_f64().unwrap();
     assert!(share < 0.2, "{share} of the embedded sample's events isolated");
 }
+
+#[test]
+fn a_simulation_labels_its_noise_and_the_hot_pixels_are_found_and_dropped() {
+    let dir = tempfile::tempdir().unwrap();
+    let file = dir.path().join("noisy.h5");
+    let o = polfuse()
+        .args(["simulate", "--scene", "static", "--seconds", "0.5", "--seed", "5"])
+        .args(["--shot-noise-hz", "0.5", "--hot-pixel-fraction", "0.0001", "--out"])
+        .arg(&file)
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    // 0.0001 of 89,960 pixels: 9 hot pixels, each at 100 Hz.
+    let o = polfuse().arg("info").arg(&file).arg("--json").output().unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let j: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    assert_eq!(j["hot_pixels"], 9);
+    let s = &j["noise_filter_on_labels"];
+    let n = |cause: &str, what: &str| s[cause][what].as_u64().unwrap() as f64;
+    assert_eq!(n("signal", "events"), 0.0, "a still scene made signal events");
+    assert!((n("shot", "events") - 0.5 * 0.5 * 89_960.0).abs() < 1000.0, "{s}");
+    assert!((n("hot", "events") - 9.0 * 50.0).abs() < 100.0, "{s}");
+    assert_eq!(
+        n("noise", "events"),
+        j["events"].as_f64().unwrap(),
+        "every event is noise here"
+    );
+    // The 5 ms filter: a noise event survives when one of 8 neighbours fired within 5 ms (about 2 %).
+    let kept = n("noise", "kept") / n("noise", "events");
+    assert!(kept < 0.04, "{kept} of the noise kept");
+    // The calibration finds the same hot pixels, saves them with the thresholds, and the noise
+    // filter of `fuse` drops their events.
+    let cal = dir.path().join("cal.json");
+    let o = polfuse()
+        .arg("calibrate")
+        .arg(&file)
+        .arg("--out")
+        .arg(&cal)
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    assert!(String::from_utf8_lossy(&o.stdout).contains("hot pixels: 9"));
+    let saved: serde_json::Value = serde_json::from_slice(&std::fs::read(&cal).unwrap()).unwrap();
+    let hot = saved["thresholds"]["hot_pixels"].as_array().unwrap();
+    assert_eq!(hot.len(), 9);
+    let out = dir.path().join("fused");
+    let o = polfuse()
+        .arg("fuse")
+        .arg(&file)
+        .args(["--method", "cf,e2p", "--noise-filter-ms", "5", "--thresholds"])
+        .arg(&cal)
+        .arg("-o")
+        .arg(&out)
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let text = String::from_utf8_lossy(&o.stdout);
+    assert!(text.contains("9 hot pixels among them"), "{text}");
+    let settings: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(out.join("settings.json")).unwrap()).unwrap();
+    assert_eq!(settings.to_string().matches("hot_pixels").count(), 1, "{settings}");
+}

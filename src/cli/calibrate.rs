@@ -137,6 +137,13 @@ pub fn run(args: &CalibrateArgs) -> anyhow::Result<()> {
             );
         }
     }
+    let hot = polfuse_fusion::hot_pixels::HotPixelOptions::default();
+    println!(
+        "hot pixels: {} (at least {} Hz and {}x their busiest neighbour; `fuse --noise-filter-ms` drops their events)",
+        c.hot_pixels.len(),
+        hot.min_rate_hz,
+        hot.ratio
+    );
     println!("saved to {}", args.out.display());
     Ok(())
 }

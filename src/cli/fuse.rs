@@ -387,9 +387,11 @@ pub fn run(args: &FuseArgs) -> anyhow::Result<()> {
     );
     if let Some((passed, dropped)) = fuser.noise_counts() {
         println!(
-            "noise filter: {dropped} of {} events dropped ({:.1} %) before E2P, FireNet and the arbiter",
+            "noise filter: {dropped} of {} events dropped ({:.1} %, {} hot pixels among them) before E2P, \
+             FireNet and the arbiter",
             passed + dropped,
-            100.0 * dropped as f64 / (passed + dropped).max(1) as f64
+            100.0 * dropped as f64 / (passed + dropped).max(1) as f64,
+            fuser.hot_pixel_count()
         );
     }
     super::print_how_to_look(&args.out);

@@ -3,8 +3,11 @@
 use super::reader_args::ReaderArgs;
 use clap::Args;
 use polfuse_fusion::background_activity::BackgroundActivityFilter;
+use polfuse_fusion::hot_pixels::HotPixelOptions;
+use polfuse_io::format::Format;
 use polfuse_io::summary::{summarize, Summary};
-use polfuse_io::{EventBatch, Item, MosaicLayout, RecordingInfo, RecordingReader};
+use polfuse_io::{Item, MosaicLayout, RecordingInfo, RecordingReader};
+use polfuse_sim::dvs::EventCause;
 use std::path::PathBuf;
 
 /// Arguments of `polfuse info`.
@@ -16,20 +19,27 @@ pub struct InfoArgs {
     /// Print one JSON object instead of text.
     #[arg(long)]
     pub json: bool,
+    /// The background-activity filter's window for the noise estimate (and the labels' score), ms: an
+    /// event with no neighbour within it counts as isolated, as `fuse --noise-filter-ms` drops it.
+    #[arg(long, default_value_t = 5.0, value_parser = super::values::positive)]
+    pub noise_filter_ms: f64,
     #[command(flatten)]
     pub reader: ReaderArgs,
 }
 
-/// The background-activity filter's window for the noise estimate: an event with no neighbour within
-/// this long is counted as isolated (what sensor noise gives), as `fuse --noise-filter-ms 5` drops it.
-const NOISE_WINDOW_US: i64 = 5_000;
-
 /// A reader that also passes its events through a background-activity filter, to count the isolated
-/// ones in the same pass as the summary.
+/// ones in the same pass as the summary, counts each pixel's events (for the hot pixels) and, where the
+/// file labels its events (a simulation's `/event_label`), scores the filter's decisions by cause.
 struct Isolated<'a> {
     inner: &'a mut dyn RecordingReader,
     filter: Option<BackgroundActivityFilter>,
-    scratch: EventBatch,
+    keep: Vec<bool>,
+    per_pixel: Vec<u32>,
+    labels: Option<Vec<u8>>,
+    /// Events seen, the index of the next one's label.
+    seen: usize,
+    /// Per cause code (signal, shot, leak, hot): events, and those the filter kept.
+    scored: [[u64; 2]; 4],
 }
 
 impl RecordingReader for Isolated<'_> {
@@ -40,11 +50,43 @@ impl RecordingReader for Isolated<'_> {
     fn next_item(&mut self) -> polfuse_io::Result<Option<Item>> {
         let item = self.inner.next_item()?;
         if let (Some(Item::Events(b)), Some(f)) = (&item, &mut self.filter) {
-            self.scratch.clear();
-            f.filter_into(b, &mut self.scratch);
+            self.keep.clear();
+            f.decide_into(b, &mut self.keep);
+            let w = self.inner.info().geometry.width as usize;
+            for (&x, &y) in b.x.iter().zip(&b.y) {
+                if let Some(n) = self.per_pixel.get_mut(y as usize * w + x as usize) {
+                    *n = n.saturating_add(1);
+                }
+            }
+            if let Some(labels) = &self.labels {
+                for (&k, &code) in self.keep.iter().zip(labels.iter().skip(self.seen)) {
+                    if let Some(s) = self.scored.get_mut(code as usize) {
+                        s[0] += 1;
+                        s[1] += k as u64;
+                    }
+                }
+            }
+            self.seen += b.len();
         }
         Ok(item)
     }
+}
+
+/// The noise filter's decisions on labelled events: per cause, (events, kept).
+fn scored_json(scored: &[[u64; 2]; 4]) -> serde_json::Value {
+    let mut j = serde_json::Map::new();
+    for c in EventCause::ALL {
+        let [n, kept] = scored[c as usize];
+        j.insert(c.name().into(), serde_json::json!({"events": n, "kept": kept}));
+    }
+    let noise: [u64; 2] = [1, 2, 3]
+        .iter()
+        .fold([0, 0], |a, &c| [a[0] + scored[c][0], a[1] + scored[c][1]]);
+    j.insert(
+        "noise".into(),
+        serde_json::json!({"events": noise[0], "kept": noise[1]}),
+    );
+    serde_json::Value::Object(j)
 }
 
 /// Isolated events: their count, their share of all events and their rate per pixel (Hz).
@@ -67,12 +109,21 @@ fn noise(filter: &BackgroundActivityFilter, info: &RecordingInfo, s: &Summary) -
 
 /// Runs `polfuse info`.
 pub fn run(args: &InfoArgs) -> anyhow::Result<()> {
+    let window_us = (args.noise_filter_ms * 1000.0).round().max(1.0) as i64;
     let mut opened: Box<dyn RecordingReader> = args.reader.open(args.file.as_deref())?;
     let geometry = opened.info().geometry;
+    let labels = match (opened.info().format, args.file.as_deref()) {
+        (Format::E2pd, Some(path)) => polfuse_io::format::e2pd::read_event_labels(path)?,
+        _ => None,
+    };
     let mut reader = Isolated {
         inner: opened.as_mut(),
-        filter: Some(BackgroundActivityFilter::new(geometry, NOISE_WINDOW_US)),
-        scratch: EventBatch::new(),
+        filter: Some(BackgroundActivityFilter::new(geometry, window_us)),
+        keep: Vec::new(),
+        per_pixel: vec![0; geometry.pixels()],
+        labels,
+        seen: 0,
+        scored: [[0; 2]; 4],
     };
     let bar = super::spinner("");
     let mut items = 0u64;
@@ -85,14 +136,25 @@ pub fn run(args: &InfoArgs) -> anyhow::Result<()> {
     bar.finish_and_clear();
     let info = reader.info().clone();
     let noise = noise(reader.filter.as_ref().expect("made above"), &info, &summary);
+    let hot = polfuse_fusion::hot_pixels::detect(
+        &reader.per_pixel,
+        geometry,
+        summary.duration_s(),
+        HotPixelOptions::default(),
+    );
+    let scored = reader.labels.is_some().then_some(reader.scored);
     if args.json {
         let mut j = to_json(&info, &summary);
         j["isolated_events"] = serde_json::json!({
-            "window_us": NOISE_WINDOW_US,
+            "window_us": window_us,
             "count": noise.isolated,
             "fraction": noise.fraction,
             "rate_per_pixel_hz": noise.rate_per_pixel_hz,
         });
+        j["hot_pixels"] = serde_json::json!(hot.len());
+        if let Some(s) = &scored {
+            j["noise_filter_on_labels"] = scored_json(s);
+        }
         println!("{}", serde_json::to_string_pretty(&j)?);
     } else {
         print_text(&info, &summary);
@@ -102,9 +164,31 @@ pub fn run(args: &InfoArgs) -> anyhow::Result<()> {
             noise.isolated,
             100.0 * noise.fraction,
             noise.rate_per_pixel_hz,
-            NOISE_WINDOW_US / 1000,
-            NOISE_WINDOW_US / 1000
+            args.noise_filter_ms,
+            args.noise_filter_ms
         );
+        println!(
+            "hot pixels  {} (at least {} Hz and {}x their busiest neighbour)",
+            hot.len(),
+            HotPixelOptions::default().min_rate_hz,
+            HotPixelOptions::default().ratio
+        );
+        if let Some(s) = &scored {
+            let share = |c: &[u64; 2]| 100.0 * c[1] as f64 / c[0].max(1) as f64;
+            let noise = [1, 2, 3].iter().fold([0, 0], |a, &c| [a[0] + s[c][0], a[1] + s[c][1]]);
+            println!(
+                "labels      the {} ms filter keeps {:.1} % of {} signal events and {:.1} % of {} noise events \
+                 (shot {:.1} %, leak {:.1} %, hot {:.1} %)",
+                args.noise_filter_ms,
+                share(&s[0]),
+                s[0][0],
+                share(&noise),
+                noise[0],
+                share(&s[1]),
+                share(&s[2]),
+                share(&s[3])
+            );
+        }
     }
     Ok(())
 }

@@ -31,6 +31,15 @@ pub struct SimulateArgs {
     /// Polarizer extinction ratio (default: ideal polarizers).
     #[arg(long)]
     pub extinction_ratio: Option<f64>,
+    /// Sensor noise: shot-noise events per pixel and second (default: the preset's).
+    #[arg(long, value_parser = super::values::non_negative)]
+    pub shot_noise_hz: Option<f64>,
+    /// Sensor noise: leak events per pixel and second (default: the preset's).
+    #[arg(long, value_parser = super::values::non_negative)]
+    pub leak_hz: Option<f64>,
+    /// Sensor noise: the share of hot pixels, each firing ON events at 100 Hz (default: the preset's).
+    #[arg(long, value_parser = super::values::non_negative)]
+    pub hot_pixel_fraction: Option<f64>,
     /// AEDAT 4 packet compression: lz4, zstd or none.
     #[arg(long, default_value = "lz4")]
     pub compression: String,
@@ -58,11 +67,30 @@ pub fn run(args: &SimulateArgs) -> anyhow::Result<()> {
     );
     let g = SensorGeometry::DAVIS346;
     let p = preset(&args.scene, args.seed, g)?;
-    let cfg = SimConfig {
+    let mut cfg = SimConfig {
         extinction_ratio: args.extinction_ratio,
         truth_every_us: args.truth_every_ms.map(|ms| (ms * 1000.0).round() as i64),
         ..p.sim_config(args.seed)
     };
+    anyhow::ensure!(
+        args.hot_pixel_fraction.is_none_or(|f| f <= 1.0),
+        "--hot-pixel-fraction must be in [0, 1]"
+    );
+    let mut noise = String::new();
+    for (flag, value, field) in [
+        ("shot-noise-hz", args.shot_noise_hz, &mut cfg.dvs.shot_noise_hz),
+        ("leak-hz", args.leak_hz, &mut cfg.dvs.leak_hz),
+        (
+            "hot-pixel-fraction",
+            args.hot_pixel_fraction,
+            &mut cfg.dvs.hot_pixel_fraction,
+        ),
+    ] {
+        if let Some(v) = value {
+            *field = v;
+            noise.push_str(&format!(" --{flag} {v}"));
+        }
+    }
     let end = (args.seconds * 1e6).round() as i64;
     let mut sim = Simulator::new(p.scene.as_ref(), cfg)?;
     let bar = ProgressBar::new(end as u64);
@@ -70,7 +98,7 @@ pub fn run(args: &SimulateArgs) -> anyhow::Result<()> {
         ProgressStyle::with_template("{bar:40} {percent}% of simulated time, {msg} [{elapsed} / ~{eta}]")
             .expect("static template"),
     );
-    let source = format!("polfuse simulate --scene {} --seed {}", args.scene, args.seed);
+    let source = format!("polfuse simulate --scene {} --seed {}{noise}", args.scene, args.seed);
     let ext = out
         .extension()
         .and_then(|e| e.to_str())
@@ -88,12 +116,14 @@ pub fn run(args: &SimulateArgs) -> anyhow::Result<()> {
             let mut w = E2pdWriter::new(&out, g, Some(0), &source);
             // E2PD stores truth per frame only: keep the sample the simulator emits right after each
             // frame, and do not hold the extra --truth-every-ms samples in memory.
+            // Each event's cause goes into /event_label, for scoring noise filters (`polfuse info`).
             let mut last_frame = None;
-            sim.run(end, &mut |item| {
+            sim.run_labelled(end, &mut |item, causes| {
                 match &item {
                     Item::Events(b) => {
                         progress(b.last_t().unwrap_or(0), b.len());
-                        w.write_events(b).map_err(map)?
+                        w.write_events(b).map_err(map)?;
+                        w.write_event_labels(&causes.iter().map(|&c| c as u8).collect::<Vec<u8>>());
                     }
                     Item::Frame(f) => {
                         last_frame = Some(f.timestamp_us);

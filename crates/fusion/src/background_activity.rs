@@ -9,6 +9,9 @@
 //! without reaching the next. One 32-bit timestamp per pixel, relative to a base that moves forward
 //! every 2^30 µs (18 minutes), with a border of one pixel so that the test needs no bounds checks:
 //! O(1) per event, a 360 kB map for a DAVIS346, streaming, deterministic, for hours.
+//!
+//! Hot pixels (see [`crate::hot_pixels`]) are dropped before the test and never recorded: a pixel that
+//! fires on its own all the time would otherwise support every neighbour's noise.
 
 use polfuse_io::{EventBatch, SensorGeometry};
 
@@ -24,6 +27,8 @@ pub struct BackgroundActivityFilter {
     window_us: i64,
     passed: u64,
     dropped: u64,
+    /// Per pixel (row-major, no border): a hot pixel, whose events are dropped; empty when none is.
+    hot: Vec<bool>,
 }
 
 /// Time of a pixel that has not fired (far enough back that no window reaches it).
@@ -44,41 +49,78 @@ impl BackgroundActivityFilter {
             window_us: window_us.clamp(0, REBASE / 2),
             passed: 0,
             dropped: 0,
+            hot: Vec::new(),
         }
+    }
+
+    /// The filter, also dropping every event of the listed hot pixels (indices y·width + x; those
+    /// outside the sensor are ignored).
+    pub fn with_hot_pixels(mut self, hot: &[u32]) -> Self {
+        self.hot = vec![false; self.width * self.height];
+        for &i in hot {
+            if let Some(h) = self.hot.get_mut(i as usize) {
+                *h = true;
+            }
+        }
+        if !self.hot.contains(&true) {
+            self.hot.clear();
+        }
+        self
+    }
+
+    /// Hot pixels it drops.
+    pub fn hot_pixel_count(&self) -> usize {
+        self.hot.iter().filter(|&&h| h).count()
+    }
+
+    /// Whether the event at (x, y, t) passes; records it (unless it is outside the sensor or hot).
+    #[inline]
+    fn admit(&mut self, t: i64, x: usize, y: usize) -> bool {
+        if x >= self.width || y >= self.height || (!self.hot.is_empty() && self.hot[y * self.width + x]) {
+            self.dropped += 1;
+            return false;
+        }
+        let stride = self.width + 2;
+        let c = (y + 1) * stride + x + 1;
+        let base = *self.base.get_or_insert(t);
+        if t - base >= REBASE {
+            self.rebase(t);
+        }
+        let base = self.base.expect("set above");
+        // Times before the base (input going back) count as the base.
+        let rel = (t - base).max(0) as i32;
+        let since = rel - self.window_us as i32;
+        // The newest of the 8 neighbours, without branches (three rows of three, the centre
+        // excluded; the border makes every index valid).
+        let l = &self.last;
+        let up = l[c - stride - 1].max(l[c - stride]).max(l[c - stride + 1]);
+        let down = l[c + stride - 1].max(l[c + stride]).max(l[c + stride + 1]);
+        let supported = up.max(down).max(l[c - 1]).max(l[c + 1]) >= since;
+        self.last[c] = rel;
+        if supported {
+            self.passed += 1;
+        } else {
+            self.dropped += 1;
+        }
+        supported
     }
 
     /// Keeps the events of `batch` (time-ordered) that have a neighbour's support, in order, appended
     /// to `out`. Events outside the sensor are dropped.
     pub fn filter_into(&mut self, batch: &EventBatch, out: &mut EventBatch) {
-        let stride = self.width + 2;
         for i in 0..batch.len() {
-            let (x, y, t) = (batch.x[i] as usize, batch.y[i] as usize, batch.t[i]);
-            if x >= self.width || y >= self.height {
-                self.dropped += 1;
-                continue;
-            }
-            let c = (y + 1) * stride + x + 1;
-            let base = *self.base.get_or_insert(t);
-            if t - base >= REBASE {
-                self.rebase(t);
-            }
-            let base = self.base.expect("set above");
-            // Times before the base (input going back) count as the base.
-            let rel = (t - base).max(0) as i32;
-            let since = rel - self.window_us as i32;
-            // The newest of the 8 neighbours, without branches (three rows of three, the centre
-            // excluded; the border makes every index valid).
-            let l = &self.last;
-            let up = l[c - stride - 1].max(l[c - stride]).max(l[c - stride + 1]);
-            let down = l[c + stride - 1].max(l[c + stride]).max(l[c + stride + 1]);
-            let supported = up.max(down).max(l[c - 1]).max(l[c + 1]) >= since;
-            self.last[c] = rel;
-            if supported {
+            if self.admit(batch.t[i], batch.x[i] as usize, batch.y[i] as usize) {
                 out.push(batch.get(i));
-                self.passed += 1;
-            } else {
-                self.dropped += 1;
             }
+        }
+    }
+
+    /// The filter's decision on every event of `batch` (time-ordered), in order, appended to `keep`:
+    /// what [`filter_into`](Self::filter_into) does, for scoring a filter against labelled events.
+    pub fn decide_into(&mut self, batch: &EventBatch, keep: &mut Vec<bool>) {
+        keep.reserve(batch.len());
+        for i in 0..batch.len() {
+            keep.push(self.admit(batch.t[i], batch.x[i] as usize, batch.y[i] as usize));
         }
     }
 
@@ -266,6 +308,27 @@ mod tests {
         let mut other = BackgroundActivityFilter::new(G, 1_000);
         let mut r = polfuse_io::output::snapshot::SnapshotReader::new(std::path::Path::new("x"), &bytes).unwrap();
         assert!(other.restore(&mut r).is_err(), "another window was accepted");
+    }
+
+    #[test]
+    fn hot_pixels_are_dropped_and_support_no_neighbour() {
+        let at = |t, x| Event {
+            t,
+            x,
+            y: 10,
+            polarity: true,
+        };
+        let b = batch(vec![at(0, 10), at(100, 11), at(200, 10), at(300, 12)]);
+        // Without the list: (11) is supported by the hot (10), and (10) again by (11); (12) by (11).
+        let mut f = BackgroundActivityFilter::new(G, 1_000);
+        assert_eq!(f.filter(&b).t, vec![100, 200, 300]);
+        let mut f = BackgroundActivityFilter::new(G, 1_000).with_hot_pixels(&[10 * 346 + 10, u32::MAX]);
+        assert_eq!(f.hot_pixel_count(), 1);
+        let mut keep = Vec::new();
+        f.decide_into(&b, &mut keep);
+        // (10) is hot: dropped, and no support for (11); (12) is supported by (11).
+        assert_eq!(keep, vec![false, false, false, true]);
+        assert_eq!(f.counts(), (1, 3));
     }
 
     #[test]

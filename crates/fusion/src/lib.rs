@@ -27,6 +27,7 @@ pub mod background_activity;
 pub mod calibration;
 pub mod complementary_filter;
 pub mod error;
+pub mod hot_pixels;
 pub mod log_domain;
 pub mod polarization_readout;
 pub mod thresholds;

@@ -27,6 +27,10 @@ pub struct Thresholds {
     /// Row-major per-pixel (on, off), or empty.
     #[serde(default, skip_serializing_if = "Vec::is_empty")]
     pub per_pixel: Vec<(f32, f32)>,
+    /// Hot pixels (row-major indices y·width + x) that the calibration found
+    /// ([`crate::hot_pixels`]): the noise filter drops their events.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub hot_pixels: Vec<u32>,
 }
 
 /// jAER's default contrast threshold, 0.25 ln units for ON and OFF.
@@ -45,6 +49,7 @@ impl Thresholds {
             domain: LogDomain::default(),
             channels: [OnOff { on, off }; 4],
             per_pixel: Vec::new(),
+            hot_pixels: Vec::new(),
         }
     }
 
@@ -56,6 +61,14 @@ impl Thresholds {
             return Err(Error::Setting(format!(
                 "thresholds must be finite and positive (in f32): {:?}",
                 self.channels
+            )));
+        }
+        if let Some(&i) = self.hot_pixels.iter().find(|&&i| i as usize >= geometry.pixels()) {
+            return Err(Error::Size(format!(
+                "hot pixel {i} outside a {}x{} sensor ({} pixels)",
+                geometry.width,
+                geometry.height,
+                geometry.pixels()
             )));
         }
         if !self.per_pixel.is_empty() {

@@ -8,7 +8,7 @@ use polfuse_io::format::e2pd::E2pdWriter;
 use polfuse_io::format::{aedat3, open_bytes, read_all};
 use polfuse_io::polarization::{unit_to_aolp, PolarizationImage};
 use polfuse_io::testing::pattern;
-use polfuse_io::{Format, Item, MosaicLayout, ReaderOptions, SensorGeometry, Truth};
+use polfuse_io::{EventBatch, Format, Item, MosaicLayout, ReaderOptions, SensorGeometry, Truth};
 
 const G: SensorGeometry = SensorGeometry::DAVIS346;
 
@@ -310,6 +310,45 @@ fn e2pd_round_trip_with_truth_and_absolute_times() {
     .unwrap();
     assert!(w.finish().is_err());
     assert!(!dir.path().join("y.h5").exists());
+}
+
+#[test]
+fn e2pd_event_labels_are_kept_beside_the_events_and_checked() {
+    let dir = tempfile::tempdir().unwrap();
+    let (ev, frames) = pattern(G, 0, 200_000, 5_000, 2, 8, 4_000, 7);
+    let labels: Vec<u8> = (0..ev.len()).map(|i| (i * 7 % 4) as u8).collect();
+    let path = dir.path().join("labelled.h5");
+    let mut w = E2pdWriter::new(&path, G, None, "test");
+    let half = ev.len() / 2;
+    let (mut a, mut b) = (EventBatch::new(), EventBatch::new());
+    a.extend_from_range(&ev, 0..half);
+    b.extend_from_range(&ev, half..ev.len());
+    w.write_events(&a).unwrap();
+    w.write_event_labels(&labels[..half]);
+    w.write_frame(&frames[0]).unwrap();
+    w.write_events(&b).unwrap();
+    w.write_event_labels(&labels[half..]);
+    w.finish().unwrap();
+    assert_eq!(
+        polfuse_io::format::e2pd::read_event_labels(&path).unwrap(),
+        Some(labels.clone())
+    );
+    // The events read as before: the labels are a column beside them, not in them.
+    let items = read_all(polfuse_io::open(&path, &opts()).unwrap().as_mut()).unwrap();
+    assert_eq!(common::collect(&items).0, ev);
+    // A file without labels has none; labels for some events only are refused, naming the file.
+    let plain = dir.path().join("plain.h5");
+    let mut w = E2pdWriter::new(&plain, G, None, "");
+    w.write_events(&ev).unwrap();
+    w.finish().unwrap();
+    assert_eq!(polfuse_io::format::e2pd::read_event_labels(&plain).unwrap(), None);
+    let short = dir.path().join("short.h5");
+    let mut w = E2pdWriter::new(&short, G, None, "");
+    w.write_events(&ev).unwrap();
+    w.write_event_labels(&labels[1..]);
+    let e = w.finish().unwrap_err().to_string();
+    assert!(e.contains("short.h5") && e.contains("event labels"), "{e}");
+    assert!(!short.exists());
 }
 
 #[test]

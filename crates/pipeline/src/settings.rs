@@ -19,6 +19,9 @@ pub struct FilterSettings {
     pub thresholds_off: [f64; 4],
     /// Whether every pixel has its own pair (a calibration map).
     pub per_pixel_thresholds: bool,
+    /// The hot pixels the thresholds list (row-major indices y·width + x): the noise filter, where
+    /// one runs, drops their events.
+    pub hot_pixels: Vec<u32>,
     /// Added to the 8-bit-scaled sample before the log (the log domain's offset).
     pub log_offset: f64,
     /// In contrast thresholds; 0 is off. It acts on the polarization readout only, not on the log
@@ -40,6 +43,7 @@ impl From<&CfConfig> for FilterSettings {
             thresholds_on: c.thresholds.channels.map(|t| t.on),
             thresholds_off: c.thresholds.channels.map(|t| t.off),
             per_pixel_thresholds: !c.thresholds.per_pixel.is_empty(),
+            hot_pixels: c.thresholds.hot_pixels.clone(),
             log_offset: c.thresholds.domain.offset,
             polarization_deadband: c.polarization_deadband,
             frame_gain: match c.kalman {

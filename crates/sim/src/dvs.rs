@@ -78,6 +78,47 @@ pub fn lin_log(dn: f64) -> f64 {
     }
 }
 
+/// What made a simulated event, so that noise filters can be scored against the truth. Stored as its
+/// code (`as u8`) in polfuse's own `.h5` (`event_label`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+#[repr(u8)]
+pub enum EventCause {
+    /// A change of the scene's irradiance crossed a threshold.
+    Signal = 0,
+    /// Shot noise: a random event anywhere, at `shot_noise_hz` per pixel.
+    Shot = 1,
+    /// Leak: an ON event that the reference's slow drift made, where the irradiance rose by less than
+    /// half a threshold since the pixel's previous event.
+    Leak = 2,
+    /// A hot pixel's own ON events.
+    Hot = 3,
+}
+
+impl EventCause {
+    /// Every cause, by code.
+    pub const ALL: [EventCause; 4] = [EventCause::Signal, EventCause::Shot, EventCause::Leak, EventCause::Hot];
+
+    /// The cause of a code (`None` for codes no cause has).
+    pub fn from_code(code: u8) -> Option<Self> {
+        Self::ALL.get(code as usize).copied()
+    }
+
+    /// Its name in tables (`signal`, `shot`, `leak`, `hot`).
+    pub fn name(self) -> &'static str {
+        match self {
+            EventCause::Signal => "signal",
+            EventCause::Shot => "shot",
+            EventCause::Leak => "leak",
+            EventCause::Hot => "hot",
+        }
+    }
+
+    /// Whether it is sensor noise (anything but signal).
+    pub fn is_noise(self) -> bool {
+        self != EventCause::Signal
+    }
+}
+
 #[derive(Debug, Clone, Copy, Default)]
 struct Pixel {
     lp: f64,
@@ -85,6 +126,8 @@ struct Pixel {
     th_on: f32,
     th_off: f32,
     leak: f32,
+    /// How far the leak has lowered the reference since the pixel's previous event (ln units).
+    leaked: f32,
     last_event: i64,
 }
 
@@ -116,8 +159,8 @@ impl PixelBand<'_> {
     }
 
     /// Advances pixel `k` of the band from `t0` to `t1` µs, the irradiance going linearly to `dn` (8-bit
-    /// DN units) at `t1`; appends its events to `out`.
-    pub fn update(&mut self, k: usize, t0: i64, t1: i64, dn: f64, out: &mut Vec<Event>) {
+    /// DN units) at `t1`; appends its events to `out`, each with its cause (signal or leak).
+    pub fn update(&mut self, k: usize, t0: i64, t1: i64, dn: f64, out: &mut Vec<(Event, EventCause)>) {
         let p = &mut self.px[k];
         let i = self.first + k;
         let dt_us = (t1 - t0).max(0);
@@ -131,7 +174,9 @@ impl PixelBand<'_> {
             y
         };
         let change = p.lp - before;
-        p.reference -= dt * p.leak as f64 * p.th_on as f64;
+        let leak = dt * p.leak as f64 * p.th_on as f64;
+        p.reference -= leak;
+        p.leaked += leak as f32;
         loop {
             let d = p.lp - p.reference;
             let (on, th) = if d >= p.th_on as f64 {
@@ -152,14 +197,27 @@ impl PixelBand<'_> {
             if t - p.last_event < self.refractory {
                 break;
             }
+            // A leak event: the irradiance rose by less than half a threshold since the previous event
+            // (d − leaked is that rise), the leak's drift of the reference did the rest. An event that
+            // the leak only brought forward a little, where the irradiance crossed the threshold about
+            // now anyway, is signal.
+            let cause = if on && d - (p.leaked as f64) < 0.5 * th {
+                EventCause::Leak
+            } else {
+                EventCause::Signal
+            };
             p.last_event = t;
             p.reference = level;
-            out.push(Event {
-                t,
-                x: (i % self.width) as u16,
-                y: (i / self.width) as u16,
-                polarity: on,
-            });
+            p.leaked = 0.0;
+            out.push((
+                Event {
+                    t,
+                    x: (i % self.width) as u16,
+                    y: (i / self.width) as u16,
+                    polarity: on,
+                },
+                cause,
+            ));
         }
     }
 }
@@ -247,12 +305,12 @@ impl DvsArray {
             .collect()
     }
 
-    /// Sensor-wide noise events (shot noise, hot pixels) for [t0, t1), unsorted.
-    pub fn noise(&mut self, t0: i64, t1: i64, out: &mut Vec<Event>) {
+    /// Sensor-wide noise events (shot noise, hot pixels) for [t0, t1), unsorted, with their causes.
+    pub fn noise(&mut self, t0: i64, t1: i64, out: &mut Vec<(Event, EventCause)>) {
         self.noise_events(t0, t1, out);
     }
 
-    fn noise_events(&mut self, t0: i64, t1: i64, out: &mut Vec<Event>) {
+    fn noise_events(&mut self, t0: i64, t1: i64, out: &mut Vec<(Event, EventCause)>) {
         let dt = (t1 - t0) as f64 * 1e-6;
         let n = self.px.len() as u64;
         let w = self.geometry.width as u64;
@@ -260,23 +318,25 @@ impl DvsArray {
         for _ in 0..shots {
             let i = self.noise.below(n);
             let t = t0 + self.noise.below((t1 - t0).max(1) as u64) as i64;
-            out.push(Event {
+            let e = Event {
                 t,
                 x: (i % w) as u16,
                 y: (i / w) as u16,
                 polarity: self.noise.below(2) == 1,
-            });
+            };
+            out.push((e, EventCause::Shot));
         }
         for k in 0..self.hot.len() {
             let i = self.hot[k] as u64;
             for _ in 0..self.noise.poisson(self.cfg.hot_pixel_hz * dt) {
                 let t = t0 + self.noise.below((t1 - t0).max(1) as u64) as i64;
-                out.push(Event {
+                let e = Event {
                     t,
                     x: (i % w) as u16,
                     y: (i / w) as u16,
                     polarity: true,
-                });
+                };
+                out.push((e, EventCause::Hot));
             }
         }
     }

@@ -7,7 +7,7 @@
 //! polarizer of its mosaic cell, with an optional finite extinction ratio.
 
 use crate::aps::{ApsConfig, ApsModel};
-use crate::dvs::{DvsArray, DvsConfig};
+use crate::dvs::{DvsArray, DvsConfig, EventCause};
 use crate::error::{Error, Result};
 use crate::scene::Scene;
 use crate::truth::ground_truth;
@@ -172,8 +172,9 @@ impl<'a> Simulator<'a> {
     }
 
     /// Advances every pixel from `t0` to `t1` (one chunk), each with its own adaptive steps, in parallel
-    /// row bands; returns the chunk's events sorted by time.
-    fn advance(&mut self, t0: i64, t1: i64) -> Vec<Event> {
+    /// row bands; returns the chunk's events sorted by time (stably: the same order on any thread
+    /// count), each with its cause.
+    fn advance(&mut self, t0: i64, t1: i64) -> Vec<(Event, EventCause)> {
         let g = self.cfg.geometry;
         let w = g.width as usize;
         let (ft0, ft1) = (t0 as f64 * 1e-6, t1 as f64 * 1e-6);
@@ -187,7 +188,7 @@ impl<'a> Simulator<'a> {
         let angles = &self.angles;
         let irr = &mut self.irradiance;
         let mut bands = self.dvs.bands(rows);
-        let results: Vec<(Vec<Event>, u64)> = bands
+        let results: Vec<(Vec<(Event, EventCause)>, u64)> = bands
             .par_iter_mut()
             .zip(irr.par_chunks_mut(rows * w))
             .map(|(band, irr)| {
@@ -227,13 +228,13 @@ impl<'a> Simulator<'a> {
             })
             .collect();
         drop(bands);
-        let mut events: Vec<Event> = Vec::with_capacity(results.iter().map(|r| r.0.len()).sum());
+        let mut events: Vec<(Event, EventCause)> = Vec::with_capacity(results.iter().map(|r| r.0.len()).sum());
         for (e, n) in results {
             events.extend(e);
             self.stats.pixel_evaluations += n;
         }
         self.dvs.noise(t0, t1, &mut events);
-        events.sort_by_key(|e| e.t);
+        events.sort_by_key(|e| e.0.t);
         events
     }
 
@@ -279,6 +280,13 @@ impl<'a> Simulator<'a> {
 
     /// Runs until `end_us`, handing items in time order to `sink`.
     pub fn run(&mut self, end_us: i64, sink: &mut dyn FnMut(Item) -> Result<()>) -> Result<()> {
+        self.run_labelled(end_us, &mut |item, _| sink(item))
+    }
+
+    /// [`Simulator::run`], handing with every batch of events what made each of them (empty for
+    /// frames and truth).
+    pub fn run_labelled(&mut self, end_us: i64, sink: &mut dyn FnMut(Item, &[EventCause]) -> Result<()>) -> Result<()> {
+        let mut causes = Vec::new();
         while self.t_us < end_us {
             let frame_t = self.frame_mid(self.frame_index);
             let speed = self.scene.max_speed(self.t_us as f64 * 1e-6);
@@ -301,27 +309,32 @@ impl<'a> Simulator<'a> {
             self.stats.steps += 1;
             if !events.is_empty() {
                 self.stats.events += events.len() as u64;
-                sink(Item::Events(events.into_iter().collect::<EventBatch>()))?;
+                causes.clear();
+                causes.extend(events.iter().map(|e| e.1));
+                let batch = events.into_iter().map(|e| e.0).collect::<EventBatch>();
+                sink(Item::Events(batch), &causes)?;
             }
             self.t_us = t1;
             if t1 == frame_t {
                 let f = self.render_frame(frame_t)?;
-                sink(Item::Frame(f))?;
+                sink(Item::Frame(f), &[])?;
                 self.stats.frames += 1;
-                sink(Item::Truth(Truth {
+                let truth = Truth {
                     timestamp_us: frame_t,
                     image: ground_truth(self.scene, self.cfg.geometry, frame_t),
-                }))?;
+                };
+                sink(Item::Truth(truth), &[])?;
                 self.stats.truth += 1;
                 self.frame_index += 1;
             }
             if let (Some(tt), Some(every)) = (self.next_truth, self.cfg.truth_every_us) {
                 if t1 == tt {
                     if tt != frame_t {
-                        sink(Item::Truth(Truth {
+                        let truth = Truth {
                             timestamp_us: tt,
                             image: ground_truth(self.scene, self.cfg.geometry, tt),
-                        }))?;
+                        };
+                        sink(Item::Truth(truth), &[])?;
                         self.stats.truth += 1;
                     }
                     self.next_truth = Some(tt + every.max(1));

@@ -5,7 +5,7 @@
 use polfuse_io::format::aedat4::{Aedat4Writer, WriterOptions};
 use polfuse_io::{EventBatch, Frame, Item, MosaicLayout, SensorGeometry, Stokes, Truth};
 use polfuse_sim::aps::ApsConfig;
-use polfuse_sim::dvs::{lin_log, DvsConfig};
+use polfuse_sim::dvs::{lin_log, DvsConfig, EventCause};
 use polfuse_sim::physics::specular_dolp;
 use polfuse_sim::scene::procedural::{Material, Object, ProceduralScene, Shape, Texture};
 use polfuse_sim::scene::{Camera, Rect, Scene};
@@ -223,6 +223,74 @@ fn a_static_scene_gives_only_noise_events() {
         ev.len()
     );
     assert!((ev.on_count() as f64 / ev.len() as f64 - 0.5).abs() < 0.1);
+}
+
+/// Events and their causes, as [`Simulator::run_labelled`] hands them.
+fn run_labelled(scene: &dyn Scene, cfg: SimConfig, end_us: i64) -> (EventBatch, Vec<EventCause>) {
+    let mut sim = Simulator::new(scene, cfg).unwrap();
+    let (mut ev, mut causes) = (EventBatch::new(), Vec::new());
+    sim.run_labelled(end_us, &mut |i, c| {
+        if let Item::Events(b) = i {
+            assert_eq!(b.len(), c.len(), "a cause per event");
+            ev.extend_from(&b);
+            causes.extend_from_slice(c);
+        }
+        Ok(())
+    })
+    .unwrap();
+    (ev, causes)
+}
+
+fn count(causes: &[EventCause], c: EventCause) -> usize {
+    causes.iter().filter(|&&x| x == c).count()
+}
+
+#[test]
+fn every_event_says_what_made_it() {
+    // Still: shot noise, leak and hot pixels only, each labelled as what made it.
+    let scene = window_scene(0.8);
+    let mut cfg = ideal(0.2);
+    cfg.dvs.shot_noise_hz = 2.0;
+    cfg.dvs.leak_hz = 4.0;
+    cfg.dvs.hot_pixel_fraction = 0.01;
+    cfg.dvs.hot_pixel_hz = 50.0;
+    let (ev, causes) = run_labelled(&scene, cfg.clone(), 500_000);
+    assert_eq!(count(&causes, EventCause::Signal), 0, "a still scene made signal");
+    let px = G.pixels() as f64;
+    let shots = count(&causes, EventCause::Shot) as f64;
+    assert!(
+        (shots - 2.0 * 0.5 * px).abs() < 4.0 * (px).sqrt(),
+        "{shots} shot events"
+    );
+    // Leak at 4 Hz lowers the reference by one threshold every 0.25 s: two ON events per pixel in
+    // 0.5 s (the pixels' rates spread by 10^(0.1·N(0, 1))).
+    let leaks = count(&causes, EventCause::Leak) as f64;
+    assert!(
+        leaks > 1.5 * px && leaks < 2.5 * px,
+        "{leaks} leak events for {px} pixels"
+    );
+    let hot = count(&causes, EventCause::Hot) as f64;
+    let want = (0.01 * px).round() * 50.0 * 0.5;
+    assert!(
+        (hot - want).abs() < 5.0 * want.sqrt(),
+        "{hot} hot events, {want} expected"
+    );
+    for (i, c) in causes.iter().enumerate() {
+        if matches!(c, EventCause::Leak | EventCause::Hot) {
+            assert!(ev.polarity[i], "a {} event is ON", c.name());
+        }
+    }
+    // The labels do not change the events.
+    let (plain, _, _) = run(&scene, cfg, 500_000);
+    assert_eq!(plain, ev);
+    // Moving, without noise: every event is signal.
+    let (ev, causes) = run_labelled(&Ramp, ideal(0.2), 300_000);
+    assert!(ev.len() > 1000);
+    assert_eq!(count(&causes, EventCause::Signal), ev.len());
+    for c in EventCause::ALL {
+        assert_eq!(EventCause::from_code(c as u8), Some(c));
+    }
+    assert_eq!(EventCause::from_code(4), None);
 }
 
 fn write(name: &str, seed: u64, dir: &std::path::Path) -> Vec<u8> {

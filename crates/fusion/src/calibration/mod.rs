@@ -111,6 +111,9 @@ pub struct Calibration {
     /// Row-major per-pixel (on, off), when asked for (saved with the thresholds, not here).
     #[serde(skip)]
     pub pixel_map: Vec<(f32, f32)>,
+    /// The hot pixels among those counted ([`crate::hot_pixels::detect`] over the span of the events),
+    /// saved with the thresholds.
+    pub hot_pixels: Vec<u32>,
 }
 
 impl Calibration {
@@ -122,6 +125,7 @@ impl Calibration {
         if !self.pixel_map.is_empty() {
             t.per_pixel = self.pixel_map.clone();
         }
+        t.hot_pixels = self.hot_pixels.clone();
         let all = self.channels.len() == 1;
         for (i, c) in self.channels.iter().enumerate() {
             let targets: Vec<usize> = if all { (0..4).collect() } else { vec![i] };
@@ -156,6 +160,9 @@ pub struct Calibrator {
     /// Samples offered per channel and polarity, kept or not, and the reservoir's generator.
     offered: Vec<[u64; 2]>,
     rng: polfuse_io::testing::XorShift,
+    /// Events per pixel over the whole pass, and the first and last event time: for the hot pixels.
+    total: Vec<u32>,
+    span: Option<(i64, i64)>,
 }
 
 impl Calibrator {
@@ -184,17 +191,24 @@ impl Calibrator {
             channel,
             offered: vec![[0; 2]; n],
             rng: polfuse_io::testing::XorShift::new(1),
+            total: vec![0; geometry.pixels()],
+            span: None,
         }
     }
 
     /// Counts events (coordinates outside the sensor are ignored).
     pub fn events(&mut self, b: &EventBatch) {
         let w = self.geometry.width as usize;
+        if let (Some(first), Some(last)) = (b.first_t(), b.last_t()) {
+            let (a, z) = self.span.get_or_insert((first, last));
+            (*a, *z) = ((*a).min(first), (*z).max(last));
+        }
         for i in 0..b.len() {
             if b.x[i] >= self.geometry.width || b.y[i] >= self.geometry.height {
                 continue;
             }
             let idx = b.y[i] as usize * w + b.x[i] as usize;
+            self.total[idx] = self.total[idx].saturating_add(1);
             let n = if b.polarity[i] {
                 &mut self.on[idx]
             } else {
@@ -313,12 +327,15 @@ impl Calibrator {
             });
         }
         let [on, off] = maps;
+        let seconds = self.span.map_or(0.0, |(a, z)| (z - a) as f64 * 1e-6);
+        let hot_pixels = crate::hot_pixels::detect(&self.total, self.geometry, seconds, Default::default());
         Calibration {
             domain: self.opts.domain,
             mosaic: self.mosaic.to_string(),
             frame_pairs: self.pairs,
             channels,
             pixel_map: on.into_iter().zip(off).collect(),
+            hot_pixels,
         }
     }
 }

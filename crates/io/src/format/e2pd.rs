@@ -8,8 +8,10 @@
 //! between-frames windows are upstream's; without them, or from the first disagreement on, with a
 //! warning, frames come before the events at their time), and the optional ground truth
 //! `/intensity`, `/aolp`, `/dolp` u8 F×H/2×W/2 in the E2PD encodings; attribute `sensor_resolution` =
-//! (W, H). polfuse adds two optional items that other readers ignore: the attribute `t0_us` (added to
-//! every timestamp, so absolute times survive the u32 columns) and `/frame_exposure_us` u32 F.
+//! (W, H). polfuse adds optional items that other readers ignore: the attribute `t0_us` (added to
+//! every timestamp, so absolute times survive the u32 columns), `/frame_exposure_us` u32 F, and, in
+//! simulated files, `/event_label` u8 N, what made each event (0 signal, 1 shot noise, 2 leak, 3 hot
+//! pixel; [`read_event_labels`]).
 //! Events are read in row windows, so memory stays bounded on large files.
 
 use super::hdf5_util::{attr_ints, h5err, open_file, sensor_resolution};
@@ -441,6 +443,36 @@ pub struct E2pdWriter {
     frame_pos: Vec<u64>,
     exposure: Vec<u32>,
     truth: Vec<Truth>,
+    event_labels: Vec<u8>,
+}
+
+/// The `/event_label` column of an E2PD file (one code per event row: 0 signal, 1 shot noise, 2 leak, 3
+/// hot pixel), or None when the file has none. Errors name the file when it cannot be read or the
+/// column's length is not the event count.
+pub fn read_event_labels(path: &Path) -> Result<Option<Vec<u8>>> {
+    let file = open_file(path, None)?;
+    let Ok(ds) = file.dataset("event_label") else {
+        return Ok(None);
+    };
+    let labels = ds
+        .read_u8_rows(0, u64::MAX)
+        .map_err(|e| h5err(path, "/event_label", e))?;
+    let events = file.dataset("events").map_err(|e| h5err(path, "/events", e))?;
+    let n = events
+        .shape()
+        .map_err(|e| h5err(path, "/events", e))?
+        .first()
+        .copied()
+        .unwrap_or(0);
+    if labels.len() as u64 != n {
+        return Err(Error::corrupt(
+            path,
+            Position::Whole,
+            format!("{n} rows in /event_label, one per event"),
+            labels.len().to_string(),
+        ));
+    }
+    Ok(Some(labels))
 }
 
 impl E2pdWriter {
@@ -459,7 +491,15 @@ impl E2pdWriter {
             frame_pos: Vec::new(),
             exposure: Vec::new(),
             truth: Vec::new(),
+            event_labels: Vec::new(),
         }
+    }
+
+    /// Adds the labels of the events written last (one code per event, in order; see
+    /// [`read_event_labels`]). Either every event gets one or none does: [`finish`](Self::finish)
+    /// refuses anything in between.
+    pub fn write_event_labels(&mut self, labels: &[u8]) {
+        self.event_labels.extend_from_slice(labels);
     }
 
     fn origin(&mut self, t: i64) -> i64 {
@@ -542,6 +582,16 @@ impl E2pdWriter {
         fb.create_dataset("events")
             .with_u32_data(&self.events)
             .with_shape(&[n, 4]);
+        if !self.event_labels.is_empty() {
+            if self.event_labels.len() as u64 != n {
+                return Err(Error::InvalidData(format!(
+                    "{}: {} event labels for {n} events",
+                    self.path.display(),
+                    self.event_labels.len()
+                )));
+            }
+            fb.create_dataset("event_label").with_u8_data(&self.event_labels);
+        }
         if nf > 0 {
             let ts: Vec<u32> = self.frame_t.iter().map(|&t| (t - origin) as u32).collect();
             // Where the frame came in the stream, kept within the run of events at its time: a

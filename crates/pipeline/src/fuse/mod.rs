@@ -456,9 +456,17 @@ impl Fuser {
     /// Filters the events that E2P, FireNet and the arbiter's activity traces see with a
     /// background-activity filter of `window_us` (sensor noise is isolated in space and time); the
     /// complementary filter still sees every event.
+    /// The filter also drops the events of the hot pixels that the complementary filter's thresholds
+    /// list (a calibration finds them).
     pub fn with_noise_filter(mut self, window_us: i64) -> Self {
-        self.noise = Some(BackgroundActivityFilter::new(self.geometry, window_us));
+        let hot = self.cf.as_ref().map_or(&[][..], |c| &c.config().thresholds.hot_pixels);
+        self.noise = Some(BackgroundActivityFilter::new(self.geometry, window_us).with_hot_pixels(hot));
         self
+    }
+
+    /// Hot pixels whose events the noise filter drops (0 without one).
+    pub fn hot_pixel_count(&self) -> usize {
+        self.noise.as_ref().map_or(0, BackgroundActivityFilter::hot_pixel_count)
     }
 
     /// Events passed and dropped by the noise filter so far (None without one).
