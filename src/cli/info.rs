@@ -72,6 +72,32 @@ impl RecordingReader for Isolated<'_> {
     }
 }
 
+/// The hot pixels of a recording, from its events' counts per pixel over their span.
+fn hot_pixels_of(r: &mut dyn RecordingReader) -> anyhow::Result<Vec<u32>> {
+    let g = r.info().geometry;
+    let mut counts = vec![0u32; g.pixels()];
+    let mut span: Option<(i64, i64)> = None;
+    while let Some(item) = r.next_item()? {
+        if let Item::Events(b) = item {
+            for (&x, &y) in b.x.iter().zip(&b.y) {
+                if let Some(n) = counts.get_mut(y as usize * g.width as usize + x as usize) {
+                    *n = n.saturating_add(1);
+                }
+            }
+            if let (Some(a), Some(z)) = (b.first_t(), b.last_t()) {
+                span = Some(span.map_or((a, z), |(s, e)| (s.min(a), e.max(z))));
+            }
+        }
+    }
+    let seconds = span.map_or(0.0, |(a, z)| (z - a) as f64 * 1e-6);
+    Ok(polfuse_fusion::hot_pixels::detect(
+        &counts,
+        g,
+        seconds,
+        HotPixelOptions::default(),
+    ))
+}
+
 /// The noise filter's decisions on labelled events: per cause, (events, kept).
 fn scored_json(scored: &[[u64; 2]; 4]) -> serde_json::Value {
     let mut j = serde_json::Map::new();
@@ -116,9 +142,15 @@ pub fn run(args: &InfoArgs) -> anyhow::Result<()> {
         (Format::E2pd, Some(path)) => polfuse_io::format::e2pd::read_event_labels(path)?,
         _ => None,
     };
+    // Labelled (a simulation): the filter is scored as `fuse` runs it after a calibration, with the hot
+    // pixels that a first pass over the events finds dropped.
+    let hot_first = match &labels {
+        Some(_) => hot_pixels_of(args.reader.open(args.file.as_deref())?.as_mut())?,
+        None => Vec::new(),
+    };
     let mut reader = Isolated {
         inner: opened.as_mut(),
-        filter: Some(BackgroundActivityFilter::new(geometry, window_us)),
+        filter: Some(BackgroundActivityFilter::new(geometry, window_us).with_hot_pixels(&hot_first)),
         keep: Vec::new(),
         per_pixel: vec![0; geometry.pixels()],
         labels,
@@ -177,7 +209,7 @@ pub fn run(args: &InfoArgs) -> anyhow::Result<()> {
             let share = |c: &[u64; 2]| 100.0 * c[1] as f64 / c[0].max(1) as f64;
             let noise = [1, 2, 3].iter().fold([0, 0], |a, &c| [a[0] + s[c][0], a[1] + s[c][1]]);
             println!(
-                "labels      the {} ms filter keeps {:.1} % of {} signal events and {:.1} % of {} noise events \
+                "labels      the {} ms filter (hot pixels dropped) keeps {:.1} % of {} signal events and {:.1} % of {} noise events \
                  (shot {:.1} %, leak {:.1} %, hot {:.1} %)",
                 args.noise_filter_ms,
                 share(&s[0]),

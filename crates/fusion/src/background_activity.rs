@@ -1,14 +1,22 @@
 //! Background-activity filter: sensor noise (shot noise, leak events) is spatially isolated, motion is
-//! not. An event passes when one of its 8 neighbours fired within the last `window_us`; its own time is
-//! recorded either way, so that a lone noise event lets through a neighbour's that follows it, as
-//! jAER's BackgroundActivityFilter does.
+//! not. An event passes when one of its 8 neighbours fired an event of the same polarity within the
+//! last `window_us`; its own time is recorded either way, so that a lone noise event lets through a
+//! neighbour's that follows it, as jAER's BackgroundActivityFilter does.
+//!
+//! **Same polarity.** An edge crossing a neighbourhood makes its pixels fire with one sign, while shot
+//! noise takes either sign: asking for a neighbour of the same polarity halves the support noise finds
+//! by chance and keeps nearly all of an edge's. Measured with the simulator's labels (`polfuse info
+//! FILE --noise-filter-ms W` on `simulate --shot-noise-hz 0.5 --hot-pixel-fraction 0.0001`, seed 0), as
+//! signal kept / noise kept: slow-pan 59.8 % / 18.9 % with any polarity at 20 ms against 76.6 % /
+//! 19.0 % with the same polarity at 50 ms; low-light 42.9 % / 4.1 % (any, 10 ms) against 55.3 % / 4.0 %
+//! (same, 20 ms); fast-motion 86.0 % / 37.2 % (any, 5 ms) against 89.6 % / 38.7 % (same, 20 ms).
 //!
 //! The neighbourhood is the 3x3 one on the raw array, across the polarizer mosaic: an edge moving over
 //! a PDAVIS fires the pixels of all four channels that it crosses, whatever its polarization, while
 //! the same channel's nearest neighbours lie 2 pixels away and a fine texture can move past one
-//! without reaching the next. One 32-bit timestamp per pixel, relative to a base that moves forward
-//! every 2^30 µs (18 minutes), with a border of one pixel so that the test needs no bounds checks:
-//! O(1) per event, a 360 kB map for a DAVIS346, streaming, deterministic, for hours.
+//! without reaching the next. One 32-bit timestamp per pixel and polarity, relative to a base that
+//! moves forward every 2^30 µs (18 minutes), with a border of one pixel so that the test needs no
+//! bounds checks: O(1) per event, two 360 kB maps for a DAVIS346, streaming, deterministic, for hours.
 //!
 //! Hot pixels (see [`crate::hot_pixels`]) are dropped before the test and never recorded: a pixel that
 //! fires on its own all the time would otherwise support every neighbour's noise.
@@ -20,9 +28,9 @@ use polfuse_io::{EventBatch, SensorGeometry};
 pub struct BackgroundActivityFilter {
     width: usize,
     height: usize,
-    /// Last event time per pixel relative to `base`, (width + 2) x (height + 2) with a border that
-    /// never fires.
-    last: Vec<i32>,
+    /// Last OFF and ON event time per pixel relative to `base`, (width + 2) x (height + 2) with a
+    /// border that never fires.
+    last: [Vec<i32>; 2],
     base: Option<i64>,
     window_us: i64,
     passed: u64,
@@ -44,7 +52,7 @@ impl BackgroundActivityFilter {
         Self {
             width: w,
             height: h,
-            last: vec![NEVER; (w + 2) * (h + 2)],
+            last: [vec![NEVER; (w + 2) * (h + 2)], vec![NEVER; (w + 2) * (h + 2)]],
             base: None,
             window_us: window_us.clamp(0, REBASE / 2),
             passed: 0,
@@ -75,7 +83,7 @@ impl BackgroundActivityFilter {
 
     /// Whether the event at (x, y, t) passes; records it (unless it is outside the sensor or hot).
     #[inline]
-    fn admit(&mut self, t: i64, x: usize, y: usize) -> bool {
+    fn admit(&mut self, t: i64, x: usize, y: usize, on: bool) -> bool {
         if x >= self.width || y >= self.height || (!self.hot.is_empty() && self.hot[y * self.width + x]) {
             self.dropped += 1;
             return false;
@@ -92,11 +100,11 @@ impl BackgroundActivityFilter {
         let since = rel - self.window_us as i32;
         // The newest of the 8 neighbours, without branches (three rows of three, the centre
         // excluded; the border makes every index valid).
-        let l = &self.last;
+        let l = &self.last[on as usize];
         let up = l[c - stride - 1].max(l[c - stride]).max(l[c - stride + 1]);
         let down = l[c + stride - 1].max(l[c + stride]).max(l[c + stride + 1]);
         let supported = up.max(down).max(l[c - 1]).max(l[c + 1]) >= since;
-        self.last[c] = rel;
+        self.last[on as usize][c] = rel;
         if supported {
             self.passed += 1;
         } else {
@@ -109,7 +117,7 @@ impl BackgroundActivityFilter {
     /// to `out`. Events outside the sensor are dropped.
     pub fn filter_into(&mut self, batch: &EventBatch, out: &mut EventBatch) {
         for i in 0..batch.len() {
-            if self.admit(batch.t[i], batch.x[i] as usize, batch.y[i] as usize) {
+            if self.admit(batch.t[i], batch.x[i] as usize, batch.y[i] as usize, batch.polarity[i]) {
                 out.push(batch.get(i));
             }
         }
@@ -120,7 +128,7 @@ impl BackgroundActivityFilter {
     pub fn decide_into(&mut self, batch: &EventBatch, keep: &mut Vec<bool>) {
         keep.reserve(batch.len());
         for i in 0..batch.len() {
-            keep.push(self.admit(batch.t[i], batch.x[i] as usize, batch.y[i] as usize));
+            keep.push(self.admit(batch.t[i], batch.x[i] as usize, batch.y[i] as usize, batch.polarity[i]));
         }
     }
 
@@ -129,7 +137,7 @@ impl BackgroundActivityFilter {
     fn rebase(&mut self, t: i64) {
         let new = t - self.window_us;
         let delta = (new - self.base.unwrap_or(new)).clamp(0, i32::MAX as i64) as i32;
-        for v in &mut self.last {
+        for v in self.last.iter_mut().flatten() {
             *v = v.saturating_sub(delta).max(NEVER);
         }
         self.base = Some(new);
@@ -149,7 +157,14 @@ impl BackgroundActivityFilter {
         w.i64(self.base.unwrap_or(0));
         w.u64(self.passed);
         w.u64(self.dropped);
-        w.bytes(&self.last.iter().flat_map(|v| v.to_le_bytes()).collect::<Vec<u8>>());
+        w.bytes(
+            &self
+                .last
+                .iter()
+                .flatten()
+                .flat_map(|v| v.to_le_bytes())
+                .collect::<Vec<u8>>(),
+        );
     }
 
     /// Restores what [`save`](Self::save) wrote into a filter of the same geometry and window.
@@ -165,8 +180,8 @@ impl BackgroundActivityFilter {
         let base = r.i64()?;
         let (passed, dropped) = (r.u64()?, r.u64()?);
         let b = r.bytes()?;
-        r.expect_len("noise filter times", b.len(), self.last.len() * 4)?;
-        for (v, c) in self.last.iter_mut().zip(b.chunks_exact(4)) {
+        r.expect_len("noise filter times", b.len(), 2 * self.last[0].len() * 4)?;
+        for (v, c) in self.last.iter_mut().flatten().zip(b.chunks_exact(4)) {
             *v = i32::from_le_bytes(c.try_into().expect("4 bytes"));
         }
         self.base = has_base.then_some(base);
@@ -329,6 +344,25 @@ mod tests {
         // (10) is hot: dropped, and no support for (11); (12) is supported by (11).
         assert_eq!(keep, vec![false, false, false, true]);
         assert_eq!(f.counts(), (1, 3));
+    }
+
+    #[test]
+    fn support_comes_from_the_same_polarity_only() {
+        let at = |t, x, polarity| Event { t, x, y: 10, polarity };
+        let mut f = BackgroundActivityFilter::new(G, 1_000);
+        // (11, OFF) after (10, ON): no support; (12, OFF) after (11, OFF): support; (13, ON) is
+        // supported by nobody ON within 1 ms of it ((10, ON) is not its neighbour).
+        let out = f.filter(&batch(vec![
+            at(0, 10, true),
+            at(100, 11, false),
+            at(200, 12, false),
+            at(300, 13, true),
+        ]));
+        assert_eq!(out.t, vec![200]);
+        // Noise of random polarity finds half the support: about 1 % at 0.5 Hz over 5 ms.
+        let n = batch(noise(0.5, 2.0, 3));
+        let kept = BackgroundActivityFilter::new(G, 5_000).filter(&n).len() as f64 / n.len() as f64;
+        assert!((0.005..0.016).contains(&kept), "noise kept {kept}");
     }
 
     #[test]
