@@ -100,11 +100,28 @@ fn the_default_filter_beats_the_frames_on_every_preset() {
         "polarized-objects",
         "mixed",
         "low-light",
+        "glossy",
     ] {
         let v = eval_with(scene, &["--truth-every-ms", "10"]);
         assert_eq!(v["filter"]["frame_gain"], "kalman", "{v}");
         for k in KEYS {
             assert!(metric(&v, "cf", k) < metric(&v, "frames", k), "{scene} {k}: {v}");
+        }
+    }
+}
+
+/// The same on the dark hand-held pan over the fixtures' carps and fruits mosaics (median 16 DN, another
+/// sensor's thresholds and photoreceptor), where the filter's first defaults lost on polarization.
+#[test]
+fn the_default_filter_beats_the_frames_on_a_dark_hand_held_pan() {
+    let Some(fx) = polfuse::io::testing::shared_fixtures(env!("CARGO_MANIFEST_DIR")) else {
+        return;
+    };
+    for image in ["carps_IMX250MZR.png", "fruits_IMX250MZR.png"] {
+        let scene = format!("dark-pan:{}", fx.join("polarization").join(image).display());
+        let v = eval_with(&scene, &["--truth-every-ms", "10"]);
+        for k in KEYS {
+            assert!(metric(&v, "cf", k) < metric(&v, "frames", k), "{image} {k}: {v}");
         }
     }
 }

@@ -48,7 +48,8 @@ pub struct FuseArgs {
     #[arg(long, allow_negative_numbers = true, value_parser = super::values::positive)]
     pub seconds: Option<f64>,
     /// Background-activity filter for E2P, FireNet and the arbiter's activity: an event counts when
-    /// a neighbour fired within this many ms (sensor noise is isolated); the filter sees every event.
+    /// a neighbour fired an event of the same polarity within this many ms (sensor noise is isolated and
+    /// takes either sign); the filter sees every event. Calibrated hot pixels are dropped too.
     /// Off by default.
     #[arg(long, value_name = "MS", allow_negative_numbers = true, value_parser = super::values::positive)]
     pub noise_filter_ms: Option<f64>,

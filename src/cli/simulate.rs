@@ -6,14 +6,15 @@ use indicatif::{ProgressBar, ProgressStyle};
 use polfuse_io::format::aedat4::{Aedat4Writer, WriterOptions};
 use polfuse_io::format::e2pd::E2pdWriter;
 use polfuse_io::{Item, MosaicLayout, SensorGeometry};
-use polfuse_sim::presets::RANDOM_FAMILIES;
+use polfuse_sim::presets::{IMAGE_FAMILIES, RANDOM_FAMILIES};
 use polfuse_sim::{preset, SimConfig, Simulator, PRESETS};
 use std::path::PathBuf;
 
 /// Arguments of `polfuse simulate`.
 #[derive(Debug, Args)]
 pub struct SimulateArgs {
-    /// Scene preset (see --list), or image:PATH for a raw IMX250MZR-layout polarization mosaic.
+    /// Scene preset (see --list), or image:PATH / dark-pan:PATH over a raw IMX250MZR-layout
+    /// polarization mosaic.
     #[arg(long, default_value = "mixed")]
     pub scene: String,
     /// Simulated duration in seconds.
@@ -51,13 +52,9 @@ pub struct SimulateArgs {
 /// Runs `polfuse simulate`.
 pub fn run(args: &SimulateArgs) -> anyhow::Result<()> {
     if args.list {
-        for (name, d) in PRESETS.iter().chain(RANDOM_FAMILIES) {
+        for (name, d) in PRESETS.iter().chain(RANDOM_FAMILIES).chain(IMAGE_FAMILIES) {
             println!("{name:<18} {d}");
         }
-        println!(
-            "{:<18} real polarization mosaic (fixtures/polarization/*.png) under a slow pan and roll",
-            "image:PATH"
-        );
         return Ok(());
     }
     let out = args.out.clone().context("--out FILE is required (or --list)")?;

@@ -65,7 +65,33 @@ pub const PRESETS: &[(&str, &str)] = &[
         "static-then-move",
         "the static scene, still for 1.5 s (sensor noise only, 0.5 Hz per pixel), then a fast pan with roll",
     ),
+    (
+        "glossy",
+        "slow, smooth scene of glossy polarized spheres and windows, on thresholds 0.25 ± 0.04 and a 200 Hz photoreceptor",
+    ),
 ];
+
+/// Image-based families (not in [`PRESETS`]: each needs a polarization mosaic, such as the fixtures'
+/// `carps_IMX250MZR.png` and `fruits_IMX250MZR.png`).
+pub const IMAGE_FAMILIES: &[(&str, &str)] = &[
+    (
+        "image:PATH",
+        "real polarization mosaic (fixtures/polarization/*.png) under a slow pan and roll",
+    ),
+    (
+        "dark-pan:PATH",
+        "the mosaic at a median of 15 DN under a fast hand-held pan (pan, shake and roll), on thresholds 0.25 ± 0.04 and a 200 Hz photoreceptor",
+    ),
+];
+
+/// The sensor of the independent recordings that the filter and the arbiter were first tried on: ON
+/// and OFF thresholds 0.25 ± 0.04 per pixel and a 200 Hz photoreceptor, not polfuse's 0.2 ± 0.03 and
+/// 300 Hz.
+fn other_sensor(dvs: &mut DvsConfig) {
+    dvs.threshold = 0.25;
+    dvs.threshold_sigma = 0.04;
+    dvs.cutoff_hz = 200.0;
+}
 
 /// Randomised families (not in [`PRESETS`]: each seed is a different scene and sensor, for training).
 pub const RANDOM_FAMILIES: &[(&str, &str)] = &[
@@ -229,6 +255,34 @@ pub fn preset(name: &str, seed: u64, g: SensorGeometry) -> Result<Preset> {
         let (scene, dvs, aps) = crate::random::image(Path::new(path), g, seed)?;
         return Ok(drawn(Box::new(scene), (dvs, aps), RANDOM_FAMILIES[1].1));
     }
+    if let Some(path) = name.strip_prefix("dark-pan:") {
+        let mut s = ImageScene::from_mosaic_png(Path::new(path), MosaicLayout::E2P, 2)?;
+        let (tw, th) = s.texture_size();
+        s.size = (w, h);
+        // Wide enough that the pan (150 px/s, 1 s) and the shake stay on the texture.
+        s.scale = (w / tw as f64).max(h / th as f64) * 1.8;
+        s.origin = (-(tw as f64 * s.scale - w) / 2.0, -(th as f64 * s.scale - h) / 2.0);
+        // Dark: the median pixel (half the texels' S0) at 15 DN of 255.
+        s.gain = (15.0 / 255.0) / (0.5 * s.median_s0()).max(1e-6);
+        s.camera = Camera {
+            pan_px_s: (150.0, 40.0),
+            roll_rad_s: 0.25,
+            shake_px: 4.0,
+            shake_hz: 5.0,
+            center: (w / 2.0, h / 2.0),
+            ..Camera::default()
+        };
+        other_sensor(&mut dvs);
+        aps.fps = 20.0;
+        aps.exposure_us = 8_000;
+        return Ok(Preset {
+            name: name.into(),
+            description: IMAGE_FAMILIES[1].1,
+            scene: Box::new(s),
+            dvs,
+            aps,
+        });
+    }
     if let Some(path) = name.strip_prefix("image:") {
         let mut s = ImageScene::from_mosaic_png(Path::new(path), MosaicLayout::E2P, 2)?;
         let (tw, th) = s.texture_size();
@@ -309,6 +363,53 @@ pub fn preset(name: &str, seed: u64, g: SensorGeometry) -> Result<Preset> {
                     growth: 0.0,
                 },
             ];
+            s
+        }
+        "glossy" => {
+            // Smooth: large, low-contrast features; glossy: spheres with strong specular Fresnel
+            // reflections and two windows; slow: a 6 px/s pan and objects drifting at 3 to 8 px/s.
+            let mut s = procedural(g, seed, 0.3);
+            s.background = Texture::new(0.3, 0.25, 70.0, seed);
+            s.background_dolp = 0.05;
+            s.camera.pan_px_s = (6.0, 2.0);
+            let glossy = |x: f64, y: f64, r: f64, specular: f64, v: (f64, f64)| {
+                Object::new(
+                    Shape::Disk { radius: r },
+                    Material::Sphere {
+                        intensity: 0.35,
+                        n: 1.5,
+                        specular,
+                    },
+                    (x, y),
+                    v,
+                )
+            };
+            let window = |x: f64, y: f64, incidence: f64, azimuth: f64| {
+                Object::new(
+                    Shape::Rect {
+                        half_w: 30.0,
+                        half_h: 20.0,
+                    },
+                    Material::Window {
+                        interior: 0.08,
+                        sky: 1.2,
+                        n: 1.5,
+                        incidence,
+                        normal_azimuth: azimuth,
+                    },
+                    (x, y),
+                    (3.0, 0.0),
+                )
+            };
+            let jitter = 0.05 * (rng.uniform() - 0.5);
+            s.objects = vec![
+                glossy(0.2 * w, 0.35 * h, 42.0, 0.9, (5.0, 2.0)),
+                glossy(0.5 * w, 0.7 * h, 30.0, 0.6, (-4.0, -1.0)),
+                glossy(0.82 * w, 0.3 * h, 26.0, 1.0, (-8.0, 3.0)),
+                window(0.55 * w, 0.25 * h, (55.0f64 + 10.0 * jitter).to_radians(), FRAC_PI_2),
+                window(0.85 * w, 0.72 * h, 65f64.to_radians(), 0.3),
+            ];
+            other_sensor(&mut dvs);
             s
         }
         "polarized-objects" => {

@@ -72,6 +72,16 @@ impl ImageScene {
         })
     }
 
+    /// The median texel S0 (before the gain): how bright the texture is.
+    pub fn median_s0(&self) -> f64 {
+        let mut v: Vec<f32> = self.s[0].iter().copied().filter(|x| x.is_finite()).collect();
+        if v.is_empty() {
+            return 0.0;
+        }
+        let k = v.len() / 2;
+        *v.select_nth_unstable_by(k, f32::total_cmp).1 as f64
+    }
+
     /// Texture size in texels.
     pub fn texture_size(&self) -> (usize, usize) {
         (self.w, self.h)
