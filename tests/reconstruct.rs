@@ -210,3 +210,47 @@ fn the_trailing_window_can_be_left_out() {
     assert_eq!(without, 6);
     assert!(s.contains("\"trailing_window\": false"), "{s}");
 }
+
+#[test]
+fn the_noise_filter_feeds_the_network_fewer_events_and_resumes_to_the_same_outputs() {
+    let dir = tempfile::tempdir().unwrap();
+    let (plain, whole, cut) = (
+        dir.path().join("plain"),
+        dir.path().join("whole"),
+        dir.path().join("cut"),
+    );
+    let base = ["reconstruct", "--seconds", "0.5", "--checkpoint-every", "3"];
+    let run = |extra: &[&str], out: &std::path::Path| {
+        polfuse().args(base).args(extra).arg("--out").arg(out).output().unwrap()
+    };
+    let o = run(&[], &plain);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let o = run(&["--noise-filter-ms", "5"], &whole);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let text = String::from_utf8_lossy(&o.stdout);
+    assert!(
+        text.contains("noise filter:") && text.contains("before the network"),
+        "{text}"
+    );
+    // The network saw other events: other outputs, the same windows.
+    assert_ne!(
+        std::fs::read(plain.join("intensity.npy")).unwrap(),
+        std::fs::read(whole.join("intensity.npy")).unwrap()
+    );
+    assert_eq!(check(&plain).0, check(&whole).0);
+    let settings: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(whole.join("settings.json")).unwrap()).unwrap();
+    assert_eq!(settings["noise_filter_us"], 5000, "{settings}");
+    // Interrupted and resumed, the filter's state comes back with the network's.
+    let o = run(&["--noise-filter-ms", "5", "--abort-after", "5"], &cut);
+    assert!(!o.status.success() && cut.join(".reconstruct-checkpoint").is_file());
+    let o = run(&["--noise-filter-ms", "5", "--resume"], &cut);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    for f in ["intensity.npy", "aolp.npy", "dolp.npy", "windows.csv"] {
+        assert_eq!(
+            std::fs::read(whole.join(f)).unwrap(),
+            std::fs::read(cut.join(f)).unwrap(),
+            "{f}"
+        );
+    }
+}

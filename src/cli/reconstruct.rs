@@ -8,10 +8,12 @@ use crate::reconstruct::Reconstructor;
 use anyhow::Context;
 use clap::{Args, ValueEnum};
 use polfuse_e2p::nets::firenet::PolarizationFireNet;
+use polfuse_fusion::background_activity::BackgroundActivityFilter;
 use polfuse_io::format::Recording;
 use polfuse_io::output::atomic::AtomicFile;
 use polfuse_io::output::npy::NpyWriter;
 use polfuse_io::window::{Position, WindowSpec, Windows};
+use polfuse_io::EventBatch;
 use std::path::PathBuf;
 use std::time::Instant;
 
@@ -49,6 +51,11 @@ pub struct ReconstructArgs {
     /// Stop after this many seconds of recording.
     #[arg(long, allow_negative_numbers = true, value_parser = super::values::positive)]
     pub seconds: Option<f64>,
+    /// Background-activity filter on each window's events before the network: an event counts when a
+    /// neighbour fired an event of the same polarity within this many ms (sensor noise is isolated).
+    /// The windows are cut from all events. Off by default.
+    #[arg(long, value_name = "MS", allow_negative_numbers = true, value_parser = super::values::positive)]
+    pub noise_filter_ms: Option<f64>,
     #[command(flatten)]
     pub reader: ReaderArgs,
     /// Checkpoints (windows of every kind resume exactly where they stopped).
@@ -87,6 +94,9 @@ pub fn run(args: &ReconstructArgs) -> anyhow::Result<()> {
             Reconstructor::FireNet(Box::new(PolarizationFireNet::new(&sd, info.mosaic)?))
         }
     };
+    let noise_filter_us = args.noise_filter_ms.map(|ms| (ms * 1000.0).round().max(1.0) as i64);
+    let mut noise = noise_filter_us.map(|us| BackgroundActivityFilter::new(g, us));
+    let mut denoised = EventBatch::new();
     std::fs::create_dir_all(&args.out).with_context(|| format!("cannot create {}", args.out.display()))?;
     crate::settings::write(
         &args.out,
@@ -98,6 +108,7 @@ pub fn run(args: &ReconstructArgs) -> anyhow::Result<()> {
             "trailing_window": !args.no_trailing_window,
             "reset_every": args.reset_every,
             "seconds": args.seconds,
+            "noise_filter_us": noise_filter_us,
             "network": crate::settings::NetworkSettings::from(&args.e2p),
         }),
     )?;
@@ -114,9 +125,10 @@ pub fn run(args: &ReconstructArgs) -> anyhow::Result<()> {
             &args.e2p,
             args.reset_every,
             args.seconds,
+            noise_filter_us,
             &args.reader,
             // What the checkpoint holds; a checkpoint of another layout is refused, not misread.
-            "window-position-csv-length-v3",
+            "window-position-csv-length-noise-v4",
         ),
     );
     let (mut t_end, mut csv_len) = (None, None);
@@ -130,6 +142,9 @@ pub fn run(args: &ReconstructArgs) -> anyhow::Result<()> {
         (computed, total) = (r.u64()? as usize, r.u64()? as usize);
         csv_len = Some(r.u64()?);
         net.restore(&mut r)?; // snapshot errors name the file and the offset
+        if let Some(f) = &mut noise {
+            f.restore(&mut r)?;
+        }
         eprintln!("resuming after window {n} ({:.3} s)", at.t as f64 * 1e-6);
         resume_at = Some(at);
     }
@@ -176,7 +191,15 @@ pub fn run(args: &ReconstructArgs) -> anyhow::Result<()> {
         if args.reset_every > 0 && n > 0 && n % args.reset_every == 0 {
             net.reset();
         }
-        let r = net.step(&w.events, g)?;
+        let events = match &mut noise {
+            Some(f) => {
+                denoised.clear();
+                f.filter_into(&w.events, &mut denoised);
+                &denoised
+            }
+            None => &w.events,
+        };
+        let r = net.step(events, g)?;
         for (s, img) in stacks
             .iter_mut()
             .zip([&r.image.intensity, &r.image.aolp, &r.image.dolp])
@@ -217,6 +240,9 @@ pub fn run(args: &ReconstructArgs) -> anyhow::Result<()> {
             snap.u64(total as u64);
             snap.u64(csv.sync()?);
             net.save(&mut snap);
+            if let Some(f) = &noise {
+                f.save(&mut snap);
+            }
             checkpoint.save(snap, n)?;
         }
         checkpoint.abort_if_asked(n);
@@ -254,6 +280,14 @@ pub fn run(args: &ReconstructArgs) -> anyhow::Result<()> {
         secs * 1e3 / n_new.max(1) as f64,
         100.0 * computed as f64 / total.max(1) as f64
     );
+    if let Some(f) = &noise {
+        let (passed, dropped) = f.counts();
+        println!(
+            "noise filter: {dropped} of {} events dropped ({:.1} %) before the network",
+            passed + dropped,
+            100.0 * dropped as f64 / (passed + dropped).max(1) as f64
+        );
+    }
     super::print_how_to_look(&args.out);
     Ok(())
 }
