@@ -43,6 +43,40 @@ pub fn render_weights(w: &[f32]) -> Vec<u8> {
         .collect()
 }
 
+/// The arbiter's candidates in the order of [`polfuse::fuse::Readout::candidate_weights`].
+pub const CANDIDATES: [&str; 4] = ["frames", "cf", "e2p", "firenet"];
+
+/// Every candidate's weight in one colour per macro-pixel: red the frames, green the filter, blue E2P,
+/// FireNet magenta (red and blue); `w` holds `n`-value planes in the order of [`CANDIDATES`]. The
+/// weights sum to 1, so the colour is a convex mix of the four.
+pub fn render_candidate_weights(w: &[f32], n: usize) -> Vec<u8> {
+    const COLOUR: [[f32; 3]; 4] = [[1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0], [1.0, 0.0, 1.0]];
+    let k = w.len().checked_div(n).unwrap_or(0).min(COLOUR.len());
+    (0..n)
+        .flat_map(|m| {
+            let mut rgb = [0.0f32; 3];
+            for (c, colour) in COLOUR.iter().enumerate().take(k) {
+                let v = w[c * n + m];
+                let v = if v.is_finite() { v.clamp(0.0, 1.0) } else { 0.0 };
+                for (x, &col) in rgb.iter_mut().zip(colour) {
+                    *x += v * col;
+                }
+            }
+            rgb.map(|x| (x.min(1.0) * 255.0).round() as u8)
+        })
+        .collect()
+}
+
+/// The mean weight of each candidate over the macro grid, in the order of [`CANDIDATES`].
+pub fn mean_weights(w: &[f32], n: usize) -> Vec<f32> {
+    if n == 0 {
+        return Vec::new();
+    }
+    w.chunks(n)
+        .map(|p| p.iter().filter(|v| v.is_finite()).sum::<f32>() / n as f32)
+        .collect()
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -61,5 +95,17 @@ mod tests {
         assert_ne!(&out[1][3..6], &[0, 0, 0], "DoLP 1 shows it");
         assert_eq!(&out[2][3..6], &[255, 255, 255], "DoLP 1 is white in HOT");
         assert_eq!(render_weights(&[0.0, 1.0]), vec![0, 0, 0, 255, 255, 255]);
+    }
+
+    #[test]
+    fn candidate_weights_mix_one_colour_each() {
+        // Two macro-pixels: all frames, then half filter and half E2P; a NaN counts as 0.
+        let w = [1.0, 0.0, 0.0, 0.5, 0.0, 0.5];
+        assert_eq!(render_candidate_weights(&w, 2), vec![255, 0, 0, 0, 128, 128]);
+        assert_eq!(mean_weights(&w, 2), vec![0.5, 0.25, 0.25]);
+        // Four planes (FireNet last): FireNet alone is magenta, the filter alone green.
+        let w = [f32::NAN, 0.0, 0.0, 1.0, 0.0, 0.0, 1.0, 0.0];
+        assert_eq!(render_candidate_weights(&w, 2), vec![255, 0, 255, 0, 255, 0]);
+        assert!(render_candidate_weights(&[], 0).is_empty());
     }
 }

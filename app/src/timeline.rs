@@ -107,6 +107,25 @@ impl Timeline {
         } else {
             None
         };
+        // Every candidate's weight, when the run wrote them all (weight_frames.npy, ...).
+        let mut planes = Vec::new();
+        for name in crate::render::CANDIDATES {
+            let path = dir.join(format!("arbiter/weight_{name}.npy"));
+            if !path.is_file() {
+                continue;
+            }
+            let s = read_stack(&path)?;
+            anyhow::ensure!(
+                s.frames == times.len(),
+                "{}: {} frames, expected {} (readouts.csv)",
+                path.display(),
+                s.frames,
+                times.len()
+            );
+            planes.push(s);
+        }
+        // The fuser's candidates are the frames, the filter and E2P, and FireNet after them.
+        let candidates = (planes.len() >= 3).then_some(planes);
         let mut t = Timeline::new(times.len());
         for (k, &(t_us, events)) in times.iter().enumerate() {
             let images = methods
@@ -127,7 +146,9 @@ impl Timeline {
                 events,
                 tiles: (0, 0),
                 arbiter_weights: weights.as_ref().map(|s| s.frame(k).to_vec()),
-                candidate_weights: None,
+                candidate_weights: candidates
+                    .as_ref()
+                    .map(|c| c.iter().flat_map(|s| s.frame(k).iter().copied()).collect()),
             });
         }
         Ok(t)
@@ -179,6 +200,23 @@ mod tests {
         let r = t.get(1).unwrap();
         assert_eq!((r.t_us, r.images[0].0), (200, Method::Cf));
         assert_eq!(r.images[0].1.dolp, vec![0.5; 6]);
+        assert!(r.candidate_weights.is_none(), "no weights in the folder");
+        // The arbiter's weights per candidate, read into candidate-major planes.
+        let arb = dir.path().join("arbiter");
+        std::fs::create_dir_all(&arb).unwrap();
+        for (c, name) in ["intensity", "aolp", "dolp", "weight_frames", "weight_cf", "weight_e2p"]
+            .iter()
+            .enumerate()
+        {
+            let mut w = polfuse_io::output::npy::NpyWriter::create(&arb.join(format!("{name}.npy")), 2, 3).unwrap();
+            w.push(&[c as f32; 6]).unwrap();
+            w.push(&[10.0 + c as f32; 6]).unwrap();
+            w.finish().unwrap();
+        }
+        let t = Timeline::load_folder(dir.path()).unwrap();
+        let w = t.get(1).unwrap().candidate_weights.clone().unwrap();
+        assert_eq!(w, [vec![13.0; 6], vec![14.0; 6], vec![15.0; 6]].concat());
+        std::fs::remove_dir_all(&arb).unwrap();
         std::fs::write(dir.path().join("readouts.csv"), "index,t_us\n0,100\n").unwrap();
         let e = Timeline::load_folder(dir.path()).err().unwrap().to_string();
         assert!(e.contains("intensity.npy") && e.contains("expected 1 frames"), "{e}");

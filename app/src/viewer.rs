@@ -1,10 +1,11 @@
 //! The window: a control bar (source, progress, time slider, follow-live, intensity gain, AoLP mask) over
 //! a grid with one row per method (frames, complementary filter, E2P, arbiter) and one column per
-//! quantity (intensity, AoLP, DoLP), plus the arbiter's E2P weight map beside its row. Textures are
-//! redrawn only when the readout or a setting changes.
+//! quantity (intensity, AoLP, DoLP), plus the arbiter's weights beside its row: every candidate's in
+//! one colour (red the frames, green the filter, blue E2P) with their means, or E2P's alone where only
+//! it was written. Textures are redrawn only when the readout or a setting changes.
 
 use crate::live::Message;
-use crate::render::{render, render_weights, Settings, QUANTITIES};
+use crate::render::{mean_weights, render, render_candidate_weights, render_weights, Settings, CANDIDATES, QUANTITIES};
 use crate::timeline::Timeline;
 use eframe::egui;
 use std::sync::mpsc::Receiver;
@@ -86,8 +87,13 @@ impl Viewer {
                 }
             }
         }
-        if let (Some(w), Some((_, img))) = (&r.arbiter_weights, r.images.first()) {
-            let image = egui::ColorImage::from_rgb([img.width, img.height], &render_weights(w));
+        let rgb = match (&r.candidate_weights, &r.arbiter_weights, r.images.first()) {
+            (Some(w), _, Some((_, img))) => Some((img, render_candidate_weights(w, img.width * img.height))),
+            (None, Some(w), Some((_, img))) => Some((img, render_weights(w))),
+            _ => None,
+        };
+        if let Some((img, rgb)) = rgb {
+            let image = egui::ColorImage::from_rgb([img.width, img.height], &rgb);
             let options = egui::TextureOptions::NEAREST;
             match &mut self.weights {
                 Some(t) => t.set(image, options),
@@ -136,7 +142,8 @@ impl eframe::App for Viewer {
             let names: Vec<String> = r.images.iter().map(|(m, _)| m.to_string()).collect();
             let (w, h) = r.images.first().map_or((1, 1), |(_, i)| (i.width, i.height));
             let label_w = 70.0;
-            let columns = if r.arbiter_weights.is_some() { 4.0 } else { 3.0 };
+            let has_weights = r.arbiter_weights.is_some() || r.candidate_weights.is_some();
+            let columns = if has_weights { 4.0 } else { 3.0 };
             let cell_w = ((ui.available_width() - label_w) / columns - 8.0).max(32.0);
             let rows = names.len().max(1) as f32;
             let cell_h = ((ui.available_height() - 24.0) / rows - 8.0).max(24.0);
@@ -147,8 +154,23 @@ impl eframe::App for Viewer {
                 for q in QUANTITIES {
                     ui.strong(q);
                 }
-                if r.arbiter_weights.is_some() {
-                    ui.strong("E2P weight");
+                match (&r.candidate_weights, has_weights) {
+                    (Some(cw), _) => {
+                        let means = mean_weights(cw, w * h);
+                        let text: Vec<String> = CANDIDATES
+                            .iter()
+                            .zip(&means)
+                            .map(|(c, m)| format!("{c} {m:.2}"))
+                            .collect();
+                        ui.vertical(|ui| {
+                            ui.strong("weights: R frames, G cf, B e2p");
+                            ui.small(format!("mean {}", text.join(" · ")));
+                        });
+                    }
+                    (None, true) => {
+                        ui.strong("E2P weight");
+                    }
+                    _ => {}
                 }
                 ui.end_row();
                 for (row, name) in names.iter().enumerate() {
