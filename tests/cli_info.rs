@@ -177,4 +177,53 @@ fn a_simulation_labels_its_noise_and_the_hot_pixels_are_found_and_dropped() {
     let settings: serde_json::Value =
         serde_json::from_slice(&std::fs::read(out.join("settings.json")).unwrap()).unwrap();
     assert_eq!(settings.to_string().matches("hot_pixels").count(), 1, "{settings}");
+    // The calibration measures the noise rate where the frames saw no change (0.5 Hz here), and
+    // `--noise-filter-ms auto` takes the window from it: 0.0125 s / rate.
+    let rate = saved["calibration"]["noise_rate_hz"].as_f64().unwrap();
+    assert!(
+        (rate - 0.5).abs() < 0.05,
+        "noise rate {rate} Hz for 0.5 Hz of shot noise"
+    );
+    let auto = dir.path().join("auto");
+    let o = polfuse()
+        .arg("fuse")
+        .arg(&file)
+        .args([
+            "--method",
+            "cf,e2p",
+            "--noise-filter-ms",
+            "auto",
+            "--seconds",
+            "0.2",
+            "-o",
+        ])
+        .arg(&auto)
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let settings: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(auto.join("settings.json")).unwrap()).unwrap();
+    let window = settings["noise_filter_us"].as_f64().unwrap();
+    assert!(
+        (window - 12_500.0 / rate).abs() < 1.0,
+        "window {window} µs for {rate} Hz"
+    );
+    // Without a calibration there is no rate to take it from: a clear error.
+    let o = polfuse()
+        .arg("fuse")
+        .arg(&file)
+        .args([
+            "--method",
+            "cf,e2p",
+            "--noise-filter-ms",
+            "auto",
+            "--thresholds",
+            "0.25",
+            "-o",
+        ])
+        .arg(dir.path().join("none"))
+        .output()
+        .unwrap();
+    let e = String::from_utf8_lossy(&o.stderr);
+    assert!(!o.status.success() && e.contains("--noise-filter-ms auto needs"), "{e}");
 }

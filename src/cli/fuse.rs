@@ -49,10 +49,11 @@ pub struct FuseArgs {
     pub seconds: Option<f64>,
     /// Background-activity filter for E2P, FireNet and the arbiter's activity: an event counts when
     /// a neighbour fired an event of the same polarity within this many ms (sensor noise is isolated and
-    /// takes either sign); the filter sees every event. Calibrated hot pixels are dropped too.
-    /// Off by default.
-    #[arg(long, value_name = "MS", allow_negative_numbers = true, value_parser = super::values::positive)]
-    pub noise_filter_ms: Option<f64>,
+    /// takes either sign); the filter sees every event. Calibrated hot pixels are dropped too. `auto`
+    /// takes the window from the noise rate the calibration measured (0.0125 / rate, 1 to 50 ms: a
+    /// still pixel's noise then finds support about 5 % of the time). Off by default.
+    #[arg(long, value_name = "MS|auto", allow_negative_numbers = true, value_parser = noise_window)]
+    pub noise_filter_ms: Option<NoiseWindow>,
     #[command(flatten)]
     pub arbiter: ArbiterArgs,
     #[command(flatten)]
@@ -153,6 +154,30 @@ fn readouts(args: &FuseArgs) -> anyhow::Result<Readouts> {
     Ok(Readouts::At(times.into()))
 }
 
+/// `--noise-filter-ms`: a window in ms, or `auto`.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum NoiseWindow {
+    /// This many ms.
+    Ms(f64),
+    /// From the calibrated noise rate ([`auto_noise_window_us`]).
+    Auto,
+}
+
+fn noise_window(s: &str) -> Result<NoiseWindow, String> {
+    if s == "auto" {
+        return Ok(NoiseWindow::Auto);
+    }
+    super::values::positive(s).map(NoiseWindow::Ms)
+}
+
+/// The noise filter's window for a noise rate of `rate_hz` per pixel: a still pixel's noise event
+/// finds a same-polarity neighbour within W with probability about 1 − e^(−8·(rate/2)·W) ≈ 4·rate·W,
+/// 5 % at W = 0.0125 s / rate; kept within 1 to 50 ms.
+pub fn auto_noise_window_us(rate_hz: f64) -> i64 {
+    let w = if rate_hz > 0.0 { 0.0125 / rate_hz } else { f64::INFINITY };
+    (w.clamp(1e-3, 50e-3) * 1e6).round() as i64
+}
+
 /// The fuser that `args` ask for on a sensor of `geometry` and `mosaic`, with the filter settings `cf`;
 /// also the methods (each once, in the order given) and the noise filter's window (µs).
 pub fn build_fuser(
@@ -174,7 +199,19 @@ pub fn build_fuser(
     } else {
         None
     };
-    let noise_filter_us = args.noise_filter_ms.map(|ms| (ms * 1000.0).round().max(1.0) as i64);
+    let noise_filter_us = match args.noise_filter_ms {
+        None => None,
+        Some(NoiseWindow::Ms(ms)) => Some((ms * 1000.0).round().max(1.0) as i64),
+        Some(NoiseWindow::Auto) => {
+            let rate = cf.thresholds.noise_rate_hz.context(
+                "--noise-filter-ms auto needs the noise rate a calibration measures: --thresholds auto (the \
+                 default) or a JSON file from `polfuse calibrate`",
+            )?;
+            let window = auto_noise_window_us(rate);
+            tracing::info!("noise rate {rate:.3} Hz per pixel: noise filter window {} µs", window);
+            Some(window)
+        }
+    };
     let config = FuserConfig {
         methods: methods.clone(),
         filter: cf,

@@ -3,6 +3,7 @@
 use super::reader_args::ReaderArgs;
 use clap::Args;
 use polfuse_fusion::background_activity::BackgroundActivityFilter;
+use polfuse_fusion::calibration::{CalibrationOptions, Calibrator};
 use polfuse_fusion::hot_pixels::HotPixelOptions;
 use polfuse_io::format::Format;
 use polfuse_io::summary::{summarize, Summary};
@@ -34,7 +35,8 @@ struct Isolated<'a> {
     inner: &'a mut dyn RecordingReader,
     filter: Option<BackgroundActivityFilter>,
     keep: Vec<bool>,
-    per_pixel: Vec<u32>,
+    /// A calibration pass (no threshold fits kept) for the hot pixels and the quiet pixels' noise rate.
+    cal: Option<Calibrator>,
     labels: Option<Vec<u8>>,
     /// Events seen, the index of the next one's label.
     seen: usize,
@@ -49,15 +51,12 @@ impl RecordingReader for Isolated<'_> {
 
     fn next_item(&mut self) -> polfuse_io::Result<Option<Item>> {
         let item = self.inner.next_item()?;
+        if let (Some(it), Some(cal)) = (&item, &mut self.cal) {
+            cal.feed(it);
+        }
         if let (Some(Item::Events(b)), Some(f)) = (&item, &mut self.filter) {
             self.keep.clear();
             f.decide_into(b, &mut self.keep);
-            let w = self.inner.info().geometry.width as usize;
-            for (&x, &y) in b.x.iter().zip(&b.y) {
-                if let Some(n) = self.per_pixel.get_mut(y as usize * w + x as usize) {
-                    *n = n.saturating_add(1);
-                }
-            }
             if let Some(labels) = &self.labels {
                 for (&k, &code) in self.keep.iter().zip(labels.iter().skip(self.seen)) {
                     if let Some(s) = self.scored.get_mut(code as usize) {
@@ -138,6 +137,7 @@ pub fn run(args: &InfoArgs) -> anyhow::Result<()> {
     let window_us = (args.noise_filter_ms * 1000.0).round().max(1.0) as i64;
     let mut opened: Box<dyn RecordingReader> = args.reader.open(args.file.as_deref())?;
     let geometry = opened.info().geometry;
+    let opened_mosaic = opened.info().mosaic;
     let labels = match (opened.info().format, args.file.as_deref()) {
         (Format::E2pd, Some(path)) => polfuse_io::format::e2pd::read_event_labels(path)?,
         _ => None,
@@ -152,7 +152,14 @@ pub fn run(args: &InfoArgs) -> anyhow::Result<()> {
         inner: opened.as_mut(),
         filter: Some(BackgroundActivityFilter::new(geometry, window_us).with_hot_pixels(&hot_first)),
         keep: Vec::new(),
-        per_pixel: vec![0; geometry.pixels()],
+        cal: Some(Calibrator::new(
+            geometry,
+            opened_mosaic,
+            CalibrationOptions {
+                max_samples: 1,
+                ..Default::default()
+            },
+        )),
         labels,
         seen: 0,
         scored: [[0; 2]; 4],
@@ -168,12 +175,8 @@ pub fn run(args: &InfoArgs) -> anyhow::Result<()> {
     bar.finish_and_clear();
     let info = reader.info().clone();
     let noise = noise(reader.filter.as_ref().expect("made above"), &info, &summary);
-    let hot = polfuse_fusion::hot_pixels::detect(
-        &reader.per_pixel,
-        geometry,
-        summary.duration_s(),
-        HotPixelOptions::default(),
-    );
+    let cal = reader.cal.take().expect("made above").finish();
+    let hot = cal.hot_pixels;
     let scored = reader.labels.is_some().then_some(reader.scored);
     if args.json {
         let mut j = to_json(&info, &summary);
@@ -184,6 +187,7 @@ pub fn run(args: &InfoArgs) -> anyhow::Result<()> {
             "rate_per_pixel_hz": noise.rate_per_pixel_hz,
         });
         j["hot_pixels"] = serde_json::json!(hot.len());
+        j["noise_rate_hz"] = serde_json::json!(cal.noise_rate_hz);
         if let Some(s) = &scored {
             j["noise_filter_on_labels"] = scored_json(s);
         }
@@ -199,6 +203,13 @@ pub fn run(args: &InfoArgs) -> anyhow::Result<()> {
             args.noise_filter_ms,
             args.noise_filter_ms
         );
+        match cal.noise_rate_hz {
+            Some(r) => println!(
+                "            {r:.3} Hz per pixel where the frames saw no change (the noise rate; `fuse \
+                 --noise-filter-ms auto` takes its window from it)"
+            ),
+            None => println!("            no pixel where two frames saw no change: no noise rate"),
+        }
         println!(
             "hot pixels  {} (at least {} Hz and {}x their busiest neighbour)",
             hot.len(),

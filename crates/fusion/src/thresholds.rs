@@ -31,6 +31,10 @@ pub struct Thresholds {
     /// ([`crate::hot_pixels`]): the noise filter drops their events.
     #[serde(default, skip_serializing_if = "Vec::is_empty")]
     pub hot_pixels: Vec<u32>,
+    /// The sensor's noise rate per pixel (Hz) that the calibration measured, for the noise filter's
+    /// `auto` window.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub noise_rate_hz: Option<f64>,
 }
 
 /// jAER's default contrast threshold, 0.25 ln units for ON and OFF.
@@ -50,6 +54,7 @@ impl Thresholds {
             channels: [OnOff { on, off }; 4],
             per_pixel: Vec::new(),
             hot_pixels: Vec::new(),
+            noise_rate_hz: None,
         }
     }
 

@@ -9,6 +9,12 @@
 //!
 //! With [`CalibrationOptions::per_pixel`], each pixel's own samples are also shrunk toward its channel's
 //! estimate ([`pixel`]), and the result carries a per-pixel map next to the channel values.
+//!
+//! The same pass measures the sensor's noise: the events of well-exposed pixels whose frames did not
+//! change between the two frames of a pair (|ΔL| < [`QUIET_DELTA`], a tenth of a typical threshold)
+//! are noise, apart from the few such pixels whose reference sat near a threshold; their rate per
+//! pixel, the hot pixels left out, is [`Calibration::noise_rate_hz`]. Where the scene moves, the
+//! quiet pixels' rate also holds such signal events, so the estimate errs high.
 
 pub mod pixel;
 
@@ -111,6 +117,9 @@ pub struct Calibration {
     /// Row-major per-pixel (on, off), when asked for (saved with the thresholds, not here).
     #[serde(skip)]
     pub pixel_map: Vec<(f32, f32)>,
+    /// Events per pixel and second where the frames saw no change (the noise rate; module doc), or
+    /// None without a quiet pixel in a frame pair.
+    pub noise_rate_hz: Option<f64>,
     /// The hot pixels among those counted ([`crate::hot_pixels::detect`] over the span of the events),
     /// saved with the thresholds.
     pub hot_pixels: Vec<u32>,
@@ -126,6 +135,7 @@ impl Calibration {
             t.per_pixel = self.pixel_map.clone();
         }
         t.hot_pixels = self.hot_pixels.clone();
+        t.noise_rate_hz = self.noise_rate_hz;
         let all = self.channels.len() == 1;
         for (i, c) in self.channels.iter().enumerate() {
             let targets: Vec<usize> = if all { (0..4).collect() } else { vec![i] };
@@ -163,7 +173,14 @@ pub struct Calibrator {
     /// Events per pixel over the whole pass, and the first and last event time: for the hot pixels.
     total: Vec<u32>,
     span: Option<(i64, i64)>,
+    /// Per pixel: events, and seconds, of the frame pairs in which it was quiet; the latest frame time.
+    quiet_events: Vec<u32>,
+    quiet_s: Vec<f64>,
+    prev_t: Option<i64>,
 }
+
+/// Frames changed by less than this (|ΔL|, ln units) leave a pixel quiet: what it fired is noise.
+pub const QUIET_DELTA: f64 = 0.02;
 
 impl Calibrator {
     /// A calibrator of a sensor of `geometry` behind `mosaic`.
@@ -193,6 +210,9 @@ impl Calibrator {
             rng: polfuse_io::testing::XorShift::new(1),
             total: vec![0; geometry.pixels()],
             span: None,
+            quiet_events: vec![0; geometry.pixels()],
+            quiet_s: vec![0.0; geometry.pixels()],
+            prev_t: None,
         }
     }
 
@@ -237,6 +257,9 @@ impl Calibrator {
         self.opts.domain.log_frame(frame, &mut log);
         let s = LogDomain::dn8_scale(frame);
         let dn8: Vec<f32> = frame.pixels.iter().map(|&v| (v as f64 * s) as f32).collect();
+        let dt_s = self
+            .prev_t
+            .map_or(0.0, |p| (frame.timestamp_us - p).max(0) as f64 * 1e-6);
         if let Some((plog, pdn)) = &self.prev {
             self.pairs += 1;
             let o = &self.opts;
@@ -246,6 +269,10 @@ impl Calibrator {
                     continue;
                 }
                 let dl = (log[i] - plog[i]) as f64;
+                if dl.abs() < QUIET_DELTA {
+                    self.quiet_events[i] = self.quiet_events[i].saturating_add(self.on[i] + self.off[i]);
+                    self.quiet_s[i] += dt_s;
+                }
                 let (n_on, n_off) = (self.on[i] as f64, self.off[i] as f64);
                 let ch = self.channel[i] as usize;
                 let sample = if dl >= o.min_delta
@@ -286,6 +313,7 @@ impl Calibrator {
         self.on.iter_mut().for_each(|v| *v = 0);
         self.off.iter_mut().for_each(|v| *v = 0);
         self.prev = Some((log, dn8));
+        self.prev_t = Some(frame.timestamp_us);
     }
 
     /// The estimates. With a per-pixel map, a channel and polarity without its own estimate leaves
@@ -329,6 +357,16 @@ impl Calibrator {
         let [on, off] = maps;
         let seconds = self.span.map_or(0.0, |(a, z)| (z - a) as f64 * 1e-6);
         let hot_pixels = crate::hot_pixels::detect(&self.total, self.geometry, seconds, Default::default());
+        let (mut events, mut quiet) = (0.0, 0.0);
+        let mut hot = hot_pixels.iter().peekable();
+        for i in 0..self.quiet_s.len() {
+            if hot.next_if(|&&h| h as usize == i).is_some() {
+                continue;
+            }
+            events += self.quiet_events[i] as f64;
+            quiet += self.quiet_s[i];
+        }
+        let noise_rate_hz = (quiet > 0.0).then(|| events / quiet);
         Calibration {
             domain: self.opts.domain,
             mosaic: self.mosaic.to_string(),
@@ -336,6 +374,7 @@ impl Calibrator {
             channels,
             pixel_map: on.into_iter().zip(off).collect(),
             hot_pixels,
+            noise_rate_hz,
         }
     }
 }
