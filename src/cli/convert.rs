@@ -114,6 +114,12 @@ pub fn run(args: &ConvertArgs) -> anyhow::Result<()> {
             args.output.display()
         ),
     };
+    // A simulated E2PD file's event labels go along, where the output keeps them.
+    let labels = match info.format {
+        polfuse_io::Format::E2pd if info.path.is_file() => polfuse_io::format::e2pd::read_event_labels(&info.path)?,
+        _ => None,
+    };
+    let mut labelled = labels.is_some();
     let bar = super::spinner("converting");
     let (mut events, mut frames) = (0u64, 0u64);
     let mut held = held.into_iter();
@@ -125,6 +131,7 @@ pub fn run(args: &ConvertArgs) -> anyhow::Result<()> {
                 None => break,
             },
         };
+        let before = events as usize;
         match &item {
             Item::Events(b) => events += b.len() as u64,
             Item::Frame(_) => {
@@ -135,6 +142,22 @@ pub fn run(args: &ConvertArgs) -> anyhow::Result<()> {
         }
         out.write_item(&item)
             .with_context(|| format!("writing {}", args.output.display()))?;
+        if let (Item::Events(b), Some(l), true) = (&item, &labels, labelled) {
+            let part = l.get(before..before + b.len()).with_context(|| {
+                format!(
+                    "{}: more events than /event_label rows ({})",
+                    info.path.display(),
+                    l.len()
+                )
+            })?;
+            labelled = out.write_event_labels(part);
+        }
+    }
+    if labels.is_some() && !labelled {
+        eprintln!(
+            "note: {} keeps no event labels; the simulator's /event_label is left out",
+            args.output.display()
+        );
     }
     bar.set_message("writing");
     out.finish()

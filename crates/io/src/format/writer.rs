@@ -16,6 +16,12 @@ pub trait RecordingWriter {
 
     /// Writes what is held and moves the file into place.
     fn finish(self: Box<Self>) -> Result<()>;
+
+    /// Adds the simulator's labels of the events written last (one code per event, see
+    /// [`super::e2pd::read_event_labels`]); false where the format keeps none (only E2PD does).
+    fn write_event_labels(&mut self, _labels: &[u8]) -> bool {
+        false
+    }
 }
 
 impl RecordingWriter for Aedat4Writer {
@@ -67,5 +73,10 @@ impl RecordingWriter for E2pdWriter {
 
     fn finish(self: Box<Self>) -> Result<()> {
         E2pdWriter::finish(*self)
+    }
+
+    fn write_event_labels(&mut self, labels: &[u8]) -> bool {
+        E2pdWriter::write_event_labels(self, labels);
+        true
     }
 }
