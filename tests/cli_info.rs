@@ -143,9 +143,9 @@ fn a_simulation_labels_its_noise_and_the_hot_pixels_are_found_and_dropped() {
         j["events"].as_f64().unwrap(),
         "every event is noise here"
     );
-    // The 5 ms filter: a noise event survives when one of 8 neighbours fired within 5 ms (about 2 %).
+    // The 5 ms filter: a noise event survives when two of 24 neighbours fired within 5 ms (rare).
     let kept = n("noise", "kept") / n("noise", "events");
-    assert!(kept < 0.04, "{kept} of the noise kept");
+    assert!(kept < 0.01, "{kept} of the noise kept");
     // The calibration finds the same hot pixels, saves them with the thresholds, and the noise
     // filter of `fuse` drops their events.
     let cal = dir.path().join("cal.json");
@@ -178,7 +178,7 @@ fn a_simulation_labels_its_noise_and_the_hot_pixels_are_found_and_dropped() {
         serde_json::from_slice(&std::fs::read(out.join("settings.json")).unwrap()).unwrap();
     assert_eq!(settings.to_string().matches("hot_pixels").count(), 1, "{settings}");
     // The calibration measures the noise rate where the frames saw no change (0.5 Hz here), and
-    // `--noise-filter-ms auto` takes the window from it: 0.0125 s / rate.
+    // `--noise-filter-ms auto` takes the window from it: 0.03 s / rate.
     let rate = saved["calibration"]["noise_rate_hz"].as_f64().unwrap();
     assert!(
         (rate - 0.5).abs() < 0.05,
@@ -205,7 +205,7 @@ fn a_simulation_labels_its_noise_and_the_hot_pixels_are_found_and_dropped() {
         serde_json::from_slice(&std::fs::read(auto.join("settings.json")).unwrap()).unwrap();
     let window = settings["noise_filter_us"].as_f64().unwrap();
     assert!(
-        (window - 12_500.0 / rate).abs() < 1.0,
+        (window - 30_000.0 / rate).abs() < 1.0,
         "window {window} µs for {rate} Hz"
     );
     // Without a calibration there is no rate to take it from: a clear error.

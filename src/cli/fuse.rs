@@ -48,10 +48,10 @@ pub struct FuseArgs {
     #[arg(long, allow_negative_numbers = true, value_parser = super::values::positive)]
     pub seconds: Option<f64>,
     /// Background-activity filter for E2P, FireNet and the arbiter's activity: an event counts when
-    /// a neighbour fired an event of the same polarity within this many ms (sensor noise is isolated and
-    /// takes either sign); the filter sees every event. Calibrated hot pixels are dropped too. `auto`
-    /// takes the window from the noise rate the calibration measured (0.0125 / rate, 1 to 50 ms: a
-    /// still pixel's noise then finds support about 5 % of the time). Off by default.
+    /// two of its 24 neighbours (5x5) fired events of the same polarity within this many ms (sensor
+    /// noise is isolated and takes either sign); the filter sees every event. Calibrated hot pixels are
+    /// dropped too. `auto` takes the window from the noise rate the calibration measured (0.03 s /
+    /// rate, 2 to 100 ms: a still pixel's noise then passes about 5 % of the time). Off by default.
     #[arg(long, value_name = "MS|auto", allow_negative_numbers = true, value_parser = noise_window)]
     pub noise_filter_ms: Option<NoiseWindow>,
     #[command(flatten)]
@@ -171,11 +171,11 @@ fn noise_window(s: &str) -> Result<NoiseWindow, String> {
 }
 
 /// The noise filter's window for a noise rate of `rate_hz` per pixel: a still pixel's noise event
-/// finds a same-polarity neighbour within W with probability about 1 − e^(−8·(rate/2)·W) ≈ 4·rate·W,
-/// 5 % at W = 0.0125 s / rate; kept within 1 to 50 ms.
+/// finds two of 24 same-polarity neighbours within W with probability P(Poisson(λ) ≥ 2), λ =
+/// 24·(rate/2)·W, about 5 % at λ = 0.36, W = 0.03 s / rate; kept within 2 to 100 ms.
 pub fn auto_noise_window_us(rate_hz: f64) -> i64 {
-    let w = if rate_hz > 0.0 { 0.0125 / rate_hz } else { f64::INFINITY };
-    (w.clamp(1e-3, 50e-3) * 1e6).round() as i64
+    let w = if rate_hz > 0.0 { 0.03 / rate_hz } else { f64::INFINITY };
+    (w.clamp(2e-3, 100e-3) * 1e6).round() as i64
 }
 
 /// The fuser that `args` ask for on a sensor of `geometry` and `mosaic`, with the filter settings `cf`;

@@ -15,9 +15,9 @@ pub struct NetworkArgs {
     pub firenet: FireNetArgs,
     #[command(flatten)]
     pub arbiter: ArbiterArgs,
-    /// Background-activity filter for E2P, FireNet and the arbiter's activity: an event counts when a
-    /// neighbour fired an event of the same polarity within this many ms (the complementary filter sees
-    /// every event; calibrated hot pixels are dropped too). Off by default.
+    /// Background-activity filter for E2P, FireNet and the arbiter's activity: an event counts when
+    /// two of its 24 neighbours (5x5) fired events of the same polarity within this many ms (the
+    /// complementary filter sees every event; calibrated hot pixels are dropped too). Off by default.
     #[arg(long, value_name = "MS", allow_negative_numbers = true, value_parser = super::values::positive)]
     pub noise_filter_ms: Option<f64>,
 }

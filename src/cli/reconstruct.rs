@@ -51,9 +51,9 @@ pub struct ReconstructArgs {
     /// Stop after this many seconds of recording.
     #[arg(long, allow_negative_numbers = true, value_parser = super::values::positive)]
     pub seconds: Option<f64>,
-    /// Background-activity filter on each window's events before the network: an event counts when a
-    /// neighbour fired an event of the same polarity within this many ms (sensor noise is isolated).
-    /// The windows are cut from all events. Off by default.
+    /// Background-activity filter on each window's events before the network: an event counts when
+    /// two of its 24 neighbours (5x5) fired events of the same polarity within this many ms (sensor
+    /// noise is isolated). The windows are cut from all events. Off by default.
     #[arg(long, value_name = "MS", allow_negative_numbers = true, value_parser = super::values::positive)]
     pub noise_filter_ms: Option<f64>,
     #[command(flatten)]

@@ -1,22 +1,32 @@
 //! Background-activity filter: sensor noise (shot noise, leak events) is spatially isolated, motion is
-//! not. An event passes when one of its 8 neighbours fired an event of the same polarity within the
-//! last `window_us`; its own time is recorded either way, so that a lone noise event lets through a
-//! neighbour's that follows it, as jAER's BackgroundActivityFilter does.
+//! not. An event passes when at least [`SUPPORTS`] of its 24 neighbours (the 5x5 block around it) fired
+//! an event of the same polarity within the last `window_us`; its own time is recorded either way, so
+//! that noise events can still support the events that follow them, as jAER's BackgroundActivityFilter
+//! lets them.
 //!
-//! **Same polarity.** An edge crossing a neighbourhood makes its pixels fire with one sign, while shot
-//! noise takes either sign: asking for a neighbour of the same polarity halves the support noise finds
-//! by chance and keeps nearly all of an edge's. Measured with the simulator's labels (`polfuse info
-//! FILE --noise-filter-ms W` on `simulate --shot-noise-hz 0.5 --hot-pixel-fraction 0.0001`, seed 0), as
-//! signal kept / noise kept: slow-pan 59.8 % / 18.9 % with any polarity at 20 ms against 76.6 % /
-//! 19.0 % with the same polarity at 50 ms; low-light 42.9 % / 4.1 % (any, 10 ms) against 55.3 % / 4.0 %
-//! (same, 20 ms); fast-motion 86.0 % / 37.2 % (any, 5 ms) against 89.6 % / 38.7 % (same, 20 ms).
+//! **Why this neighbourhood.** Three choices, each measured with the simulator's labels (`polfuse info
+//! FILE --noise-filter-ms W` on `simulate --shot-noise-hz 0.5 --hot-pixel-fraction 0.0001`, seed 0;
+//! signal kept / noise removed):
+//! - *Same polarity*: an edge fires its pixels with one sign, shot noise with either, so noise finds
+//!   half the support by chance and an edge keeps nearly all of its own. With the 3x3 block and one
+//!   support, slow-pan went from 59.8 % / 81.1 % (any polarity, 20 ms) to 76.6 % / 81.0 % (same, 50 ms).
+//! - *5x5, two supports*: the pixels that fire along a slowly moving edge do so tens of milliseconds
+//!   apart (threshold mismatch), and a 5x5 block holds more of them, while asking for two lets far
+//!   fewer noise events through by chance (for Poisson noise, P(N ≥ 2) against P(N ≥ 1)). Against the
+//!   3x3 block with one support (both same polarity): slow-pan 87.8 % / 83.3 % at 50 ms against
+//!   76.5 % / 81.5 %; low-light 76.8 % / 96.4 % (50 ms) against 55.3 % / 96.1 % (20 ms); fast-motion
+//!   97.5 % / 57.8 % (20 ms) against 89.5 % / 61.4 %; static 96.7 % of the noise removed at 50 ms
+//!   against 90.9 %.
+//! - *Across the polarizer mosaic*: an edge moving over a PDAVIS fires the pixels of all four channels
+//!   that it crosses, whatever its polarization, while the same channel's nearest neighbours lie 2
+//!   pixels away and a fine texture can move past one without reaching the next.
 //!
-//! The neighbourhood is the 3x3 one on the raw array, across the polarizer mosaic: an edge moving over
-//! a PDAVIS fires the pixels of all four channels that it crosses, whatever its polarization, while
-//! the same channel's nearest neighbours lie 2 pixels away and a fine texture can move past one
-//! without reaching the next. One 32-bit timestamp per pixel and polarity, relative to a base that
-//! moves forward every 2^30 µs (18 minutes), with a border of one pixel so that the test needs no
-//! bounds checks: O(1) per event, two 360 kB maps for a DAVIS346, streaming, deterministic, for hours.
+//! A still pixel's noise event at rate r per pixel finds two supports with probability about
+//! P(Poisson(λ) ≥ 2), λ = 24·(r/2)·window: under 5 % while λ < 0.36, that is window < 0.03 s / r.
+//!
+//! One 32-bit timestamp per pixel and polarity, relative to a base that moves forward every 2^30 µs (18
+//! minutes), with a border of two pixels so that the test needs no bounds checks: O(1) per event (25
+//! comparisons without branches), two 370 kB maps for a DAVIS346, streaming, deterministic, for hours.
 //!
 //! Hot pixels (see [`crate::hot_pixels`]) are dropped before the test and never recorded: a pixel that
 //! fires on its own all the time would otherwise support every neighbour's noise.
@@ -28,8 +38,8 @@ use polfuse_io::{EventBatch, SensorGeometry};
 pub struct BackgroundActivityFilter {
     width: usize,
     height: usize,
-    /// Last OFF and ON event time per pixel relative to `base`, (width + 2) x (height + 2) with a
-    /// border that never fires.
+    /// Last OFF and ON event time per pixel relative to `base`, (width + 4) x (height + 4) with a
+    /// border of two pixels that never fire.
     last: [Vec<i32>; 2],
     base: Option<i64>,
     window_us: i64,
@@ -41,18 +51,25 @@ pub struct BackgroundActivityFilter {
 
 /// Time of a pixel that has not fired (far enough back that no window reaches it).
 const NEVER: i32 = i32::MIN / 2;
+/// Neighbours (of the 24 in the 5x5 block) that must have fired within the window.
+pub const SUPPORTS: u32 = 2;
+/// The border around the maps, pixels.
+const BORDER: usize = 2;
 /// The base moves when an event is this far past it, µs.
 const REBASE: i64 = 1 << 30;
 
 impl BackgroundActivityFilter {
-    /// A filter for `geometry` with a support window of `window_us` (jAER's default is 1 ms to 10 ms;
-    /// noise at rate r per pixel survives with probability about 1 − exp(−8·r·window)).
+    /// A filter for `geometry` with a support window of `window_us` (noise at rate r per pixel
+    /// survives with probability about P(Poisson(12·r·window) ≥ 2): the module documentation).
     pub fn new(geometry: SensorGeometry, window_us: i64) -> Self {
         let (w, h) = (geometry.width as usize, geometry.height as usize);
         Self {
             width: w,
             height: h,
-            last: [vec![NEVER; (w + 2) * (h + 2)], vec![NEVER; (w + 2) * (h + 2)]],
+            last: [
+                vec![NEVER; (w + 2 * BORDER) * (h + 2 * BORDER)],
+                vec![NEVER; (w + 2 * BORDER) * (h + 2 * BORDER)],
+            ],
             base: None,
             window_us: window_us.clamp(0, REBASE / 2),
             passed: 0,
@@ -88,8 +105,8 @@ impl BackgroundActivityFilter {
             self.dropped += 1;
             return false;
         }
-        let stride = self.width + 2;
-        let c = (y + 1) * stride + x + 1;
+        let stride = self.width + 2 * BORDER;
+        let c = (y + BORDER) * stride + x + BORDER;
         let base = *self.base.get_or_insert(t);
         if t - base >= REBASE {
             self.rebase(t);
@@ -98,12 +115,18 @@ impl BackgroundActivityFilter {
         // Times before the base (input going back) count as the base.
         let rel = (t - base).max(0) as i32;
         let since = rel - self.window_us as i32;
-        // The newest of the 8 neighbours, without branches (three rows of three, the centre
-        // excluded; the border makes every index valid).
+        // The neighbours of the same polarity that fired within the window, without branches (five
+        // rows of five, the centre taken off; the border makes every index valid).
         let l = &self.last[on as usize];
-        let up = l[c - stride - 1].max(l[c - stride]).max(l[c - stride + 1]);
-        let down = l[c + stride - 1].max(l[c + stride]).max(l[c + stride + 1]);
-        let supported = up.max(down).max(l[c - 1]).max(l[c + 1]) >= since;
+        let mut n = 0u32;
+        for row in 0..5 {
+            let r = c + row * stride - 2 * stride - 2;
+            for v in &l[r..r + 5] {
+                n += (*v >= since) as u32;
+            }
+        }
+        n -= (l[c] >= since) as u32;
+        let supported = n >= SUPPORTS;
         self.last[on as usize][c] = rel;
         if supported {
             self.passed += 1;
@@ -245,57 +268,65 @@ mod tests {
         let mut f = BackgroundActivityFilter::new(G, 5_000);
         let n = batch(noise(0.5, 2.0, 1));
         let kept = f.filter(&n).len() as f64 / n.len() as f64;
-        // 8 neighbours at 0.5 Hz over 5 ms: about 2 % of noise events find support.
-        assert!(kept < 0.04, "noise kept {kept}");
+        // Two of 24 same-polarity neighbours at 0.25 Hz over 5 ms: about 0.04 % find support.
+        assert!(kept < 0.004, "noise kept {kept}");
         let mut f = BackgroundActivityFilter::new(G, 5_000);
         let e = batch(edge(400.0, 0.5));
         let kept = f.filter(&e).len() as f64 / e.len() as f64;
-        // The previous column (2.5 ms earlier) supports each column; only the first column's first
-        // events stand alone.
+        // The previous column (2.5 ms earlier) gives each event five supports; only the first column
+        // stands alone.
         assert!(kept > 0.97, "edge kept {kept}");
         assert_eq!(f.counts().0 + f.counts().1, e.len() as u64);
     }
 
-    #[test]
-    fn an_event_needs_a_neighbour_not_itself_and_borders_are_safe() {
-        let mut f = BackgroundActivityFilter::new(G, 1_000);
-        let at = |t, x, y| Event {
+    fn on(t: i64, x: u16, y: u16) -> Event {
+        Event {
             t,
             x,
             y,
             polarity: true,
-        };
+        }
+    }
+
+    #[test]
+    fn an_event_needs_two_neighbours_not_itself_and_borders_are_safe() {
+        let mut f = BackgroundActivityFilter::new(G, 1_000);
         let b = batch(vec![
-            at(0, 0, 0),
-            at(10, 0, 0),
-            at(20, 1, 1),
-            at(5_000, 345, 259),
-            at(5_010, 344, 259),
+            on(0, 0, 0),
+            on(10, 0, 0),
+            on(20, 1, 1),
+            on(30, 2, 2),
+            on(40, 4, 2),
+            on(5_000, 345, 259),
+            on(5_010, 343, 257),
+            on(5_020, 344, 258),
         ]);
         let out = f.filter(&b);
-        // (0,0) twice: its own earlier event is no support; (1,1) is supported by (0,0); the corner
-        // event stands alone; its neighbour then passes.
-        assert_eq!(out.t, vec![20, 5_010]);
+        // (0,0) twice: its own earlier event is no support; (1,1) has one neighbour, (0,0); (2,2) has
+        // two, (0,0) and (1,1), 2 px away at most; (4,2) has one, (2,2); in the corner, (344,258) has
+        // the two before it.
+        assert_eq!(out.t, vec![30, 5_020]);
         // Outside the sensor: dropped, not a panic.
-        let out = f.filter(&batch(vec![at(6_000, 346, 0), at(6_001, 0, 260)]));
+        let out = f.filter(&batch(vec![on(6_000, 346, 0), on(6_001, 0, 260)]));
         assert!(out.is_empty());
     }
 
     #[test]
     fn hours_of_events_keep_the_window_exact() {
         let mut f = BackgroundActivityFilter::new(G, 1_000);
-        let at = |t, x| Event {
-            t,
-            x,
-            y: 10,
-            polarity: false,
-        };
         let mut kept = Vec::new();
-        // Pairs of neighbours 500 µs apart (the second passes) and 1500 µs apart (it does not), every
-        // 10 minutes over 3 hours: across several moves of the base.
+        // Two neighbours, then a third 500 µs after the first (it passes) and a fourth 1,500 µs
+        // after the second (its supports have expired), every 10 minutes over 3 hours: across
+        // several moves of the base.
         for k in 0..18i64 {
             let t = k * 600_000_000;
-            kept.extend(f.filter(&batch(vec![at(t, 10), at(t + 500, 11), at(t + 2_000, 12)])).t);
+            let ev = vec![
+                on(t, 10, 10),
+                on(t + 1, 11, 10),
+                on(t + 500, 12, 10),
+                on(t + 2_100, 13, 11),
+            ];
+            kept.extend(f.filter(&batch(ev)).t);
         }
         let want: Vec<i64> = (0..18i64).map(|k| k * 600_000_000 + 500).collect();
         assert_eq!(kept, want);
@@ -327,21 +358,15 @@ mod tests {
 
     #[test]
     fn hot_pixels_are_dropped_and_support_no_neighbour() {
-        let at = |t, x| Event {
-            t,
-            x,
-            y: 10,
-            polarity: true,
-        };
-        let b = batch(vec![at(0, 10), at(100, 11), at(200, 10), at(300, 12)]);
-        // Without the list: (11) is supported by the hot (10), and (10) again by (11); (12) by (11).
+        let b = batch(vec![on(0, 10, 10), on(50, 11, 10), on(100, 12, 10), on(200, 13, 10)]);
+        // Without the list: (12) is supported by the hot (10) and (11), (13) by (11) and (12).
         let mut f = BackgroundActivityFilter::new(G, 1_000);
-        assert_eq!(f.filter(&b).t, vec![100, 200, 300]);
+        assert_eq!(f.filter(&b).t, vec![100, 200]);
         let mut f = BackgroundActivityFilter::new(G, 1_000).with_hot_pixels(&[10 * 346 + 10, u32::MAX]);
         assert_eq!(f.hot_pixel_count(), 1);
         let mut keep = Vec::new();
         f.decide_into(&b, &mut keep);
-        // (10) is hot: dropped, and no support for (11); (12) is supported by (11).
+        // (10) is hot: dropped, and no support for (12), which has (11) only; (13) has (11) and (12).
         assert_eq!(keep, vec![false, false, false, true]);
         assert_eq!(f.counts(), (1, 3));
     }
@@ -350,31 +375,34 @@ mod tests {
     fn support_comes_from_the_same_polarity_only() {
         let at = |t, x, polarity| Event { t, x, y: 10, polarity };
         let mut f = BackgroundActivityFilter::new(G, 1_000);
-        // (11, OFF) after (10, ON): no support; (12, OFF) after (11, OFF): support; (13, ON) is
-        // supported by nobody ON within 1 ms of it ((10, ON) is not its neighbour).
+        // (12, OFF) after (10, ON) and (11, OFF): one OFF support only; (13, OFF) has (11) and (12).
         let out = f.filter(&batch(vec![
             at(0, 10, true),
-            at(100, 11, false),
-            at(200, 12, false),
-            at(300, 13, true),
+            at(50, 11, false),
+            at(100, 12, false),
+            at(200, 13, false),
         ]));
         assert_eq!(out.t, vec![200]);
-        // Noise of random polarity finds half the support: about 1 % at 0.5 Hz over 5 ms.
-        let n = batch(noise(0.5, 2.0, 3));
+        // Noise of random polarity: 4 times less chance support than of one polarity (P(N ≥ 2)
+        // scales with the square of the rate).
+        let n = batch(noise(5.0, 1.0, 3));
         let kept = BackgroundActivityFilter::new(G, 5_000).filter(&n).len() as f64 / n.len() as f64;
-        assert!((0.005..0.016).contains(&kept), "noise kept {kept}");
+        // λ = 24 · 2.5 Hz · 5 ms = 0.3: P(N ≥ 2) ≈ 3.7 %.
+        assert!((0.025..0.05).contains(&kept), "noise kept {kept}");
     }
 
     #[test]
     fn support_expires_after_the_window() {
         let mut f = BackgroundActivityFilter::new(G, 1_000);
-        let at = |t, x| Event {
-            t,
-            x,
-            y: 10,
-            polarity: false,
-        };
-        let out = f.filter(&batch(vec![at(0, 10), at(999, 11), at(3_000, 12)]));
+        let out = f.filter(&batch(vec![
+            on(0, 10, 10),
+            on(1, 11, 10),
+            on(999, 12, 10),
+            on(1_500, 13, 10),
+            on(3_000, 14, 10),
+        ]));
+        // (12) has (10) and (11) within 1 ms; (13) has only (12), (11) being 1,499 µs before it;
+        // (14) has none.
         assert_eq!(out.t, vec![999]);
     }
 }
