@@ -270,7 +270,8 @@ impl Calibrator {
                 }
                 let dl = (log[i] - plog[i]) as f64;
                 if dl.abs() < QUIET_DELTA {
-                    self.quiet_events[i] = self.quiet_events[i].saturating_add(self.on[i] + self.off[i]);
+                    let fired = self.on[i].saturating_add(self.off[i]);
+                    self.quiet_events[i] = self.quiet_events[i].saturating_add(fired);
                     self.quiet_s[i] += dt_s;
                 }
                 let (n_on, n_off) = (self.on[i] as f64, self.off[i] as f64);
@@ -582,5 +583,56 @@ mod tests {
             .pixel_map
             .iter()
             .all(|&(on, off)| (on as f64 - c).abs() < 0.01 && (off as f64 - c).abs() < 0.01));
+    }
+
+    #[test]
+    fn the_noise_rate_counts_the_quiet_pixels_only() {
+        // A 20x20 sensor over 10 frame pairs 50 ms apart: the left half still (2 events per pixel per
+        // pair: 40 Hz), the right half brightening by about 0.08 in the log domain per pair with 4
+        // events per pair, and one hot pixel in the still half at 10,000 events per pair. The noise
+        // rate is the still half's alone (counting the right half would give 60 Hz), the hot pixel
+        // left out.
+        let g = SensorGeometry { width: 20, height: 20 };
+        let mut cal = Calibrator::new(g, MosaicLayout::None, CalibrationOptions::default());
+        let hot = (5, 5);
+        for k in 0..11i64 {
+            let t = k * 50_000;
+            if k > 0 {
+                let mut ev: Vec<polfuse_io::Event> = (0..400u16)
+                    .flat_map(|i| {
+                        (0..if i % 20 >= 10 { 4 } else { 2 }).map(move |j| polfuse_io::Event {
+                            t: t - 1_000 + j,
+                            x: i % 20,
+                            y: i / 20,
+                            polarity: true,
+                        })
+                    })
+                    .collect();
+                ev.extend((0..10_000).map(|j| polfuse_io::Event {
+                    t: t - 40_000 + j,
+                    x: hot.0,
+                    y: hot.1,
+                    polarity: true,
+                }));
+                ev.sort_by_key(|e| e.t);
+                cal.feed(&Item::Events(ev.into_iter().collect()));
+            }
+            let px = (0..400)
+                .map(|i| {
+                    let right = i % 20 >= 10;
+                    let dn = if right { 40.0 * (0.1 * k as f64).exp() } else { 60.0 };
+                    dn.round() as u16
+                })
+                .collect();
+            cal.feed(&Item::Frame(Frame::new(20, 20, 8, t, t + 1000, px).unwrap()));
+        }
+        let r = cal.finish();
+        assert_eq!(r.hot_pixels, vec![5 * 20 + 5]);
+        let rate = r.noise_rate_hz.unwrap();
+        assert!((rate - 40.0).abs() < 1e-6, "noise rate {rate} Hz");
+        // Without two frames there is no rate.
+        let mut one = Calibrator::new(g, MosaicLayout::None, CalibrationOptions::default());
+        one.feed(&Item::Frame(Frame::new(20, 20, 8, 0, 1000, vec![60; 400]).unwrap()));
+        assert_eq!(one.finish().noise_rate_hz, None);
     }
 }
