@@ -93,26 +93,11 @@ impl Timeline {
             "{}: no method folder (frames, cf, e2p, arbiter)",
             dir.display()
         );
-        let weight_path = dir.join("arbiter/weight.npy");
-        let weights = if weight_path.is_file() {
-            let s = read_stack(&weight_path)?;
-            anyhow::ensure!(
-                s.frames == times.len(),
-                "{}: {} frames, expected {} (readouts.csv)",
-                weight_path.display(),
-                s.frames,
-                times.len()
-            );
-            Some(s)
-        } else {
-            None
-        };
-        // Every candidate's weight, when the run wrote them all (weight_frames.npy, ...).
-        let mut planes = Vec::new();
-        for name in crate::render::CANDIDATES {
-            let path = dir.join(format!("arbiter/weight_{name}.npy"));
+        // A weight stack, where the run wrote one: a frame per readout.
+        let weight_stack = |name: &str| -> anyhow::Result<Option<_>> {
+            let path = dir.join(format!("arbiter/{name}.npy"));
             if !path.is_file() {
-                continue;
+                return Ok(None);
             }
             let s = read_stack(&path)?;
             anyhow::ensure!(
@@ -122,7 +107,13 @@ impl Timeline {
                 s.frames,
                 times.len()
             );
-            planes.push(s);
+            Ok(Some(s))
+        };
+        let weights = weight_stack("weight")?;
+        // Every candidate's weight, when the run wrote them all (weight_frames.npy, ...).
+        let mut planes = Vec::new();
+        for name in crate::render::CANDIDATES {
+            planes.extend(weight_stack(&format!("weight_{name}"))?);
         }
         // The fuser's candidates are the frames, the filter and E2P, and FireNet after them.
         let candidates = (planes.len() >= 3).then_some(planes);

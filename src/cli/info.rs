@@ -21,7 +21,8 @@ pub struct InfoArgs {
     #[arg(long)]
     pub json: bool,
     /// The background-activity filter's window for the noise estimate (and the labels' score), ms: an
-    /// event with no neighbour within it counts as isolated, as `fuse --noise-filter-ms` drops it.
+    /// event without two same-polarity neighbours (5x5) within it counts as isolated, as `fuse
+    /// --noise-filter-ms` drops it.
     #[arg(long, default_value_t = 5.0, value_parser = super::values::positive)]
     pub noise_filter_ms: f64,
     #[command(flatten)]
@@ -29,7 +30,7 @@ pub struct InfoArgs {
 }
 
 /// A reader that also passes its events through a background-activity filter, to count the isolated
-/// ones in the same pass as the summary, counts each pixel's events (for the hot pixels) and, where the
+/// ones in the same pass as the summary, feeds a calibration pass (hot pixels, noise rate) and, where the
 /// file labels its events (a simulation's `/event_label`), scores the filter's decisions by cause.
 struct Isolated<'a> {
     inner: &'a mut dyn RecordingReader,
@@ -71,30 +72,28 @@ impl RecordingReader for Isolated<'_> {
     }
 }
 
-/// The hot pixels of a recording, from its events' counts per pixel over their span.
+/// A calibration pass that keeps no threshold samples: what `info` takes from it is the hot pixels and
+/// the quiet pixels' noise rate.
+fn counting_pass(g: polfuse_io::SensorGeometry, mosaic: MosaicLayout) -> Calibrator {
+    let opts = CalibrationOptions {
+        max_samples: 1,
+        ..Default::default()
+    };
+    Calibrator::new(g, mosaic, opts)
+}
+
+/// The hot pixels of a recording, from a calibration pass over it.
 fn hot_pixels_of(r: &mut dyn RecordingReader) -> anyhow::Result<Vec<u32>> {
-    let g = r.info().geometry;
-    let mut counts = vec![0u32; g.pixels()];
-    let mut span: Option<(i64, i64)> = None;
+    let mut cal = counting_pass(r.info().geometry, r.info().mosaic);
     while let Some(item) = r.next_item()? {
-        if let Item::Events(b) = item {
-            for (&x, &y) in b.x.iter().zip(&b.y) {
-                if let Some(n) = counts.get_mut(y as usize * g.width as usize + x as usize) {
-                    *n = n.saturating_add(1);
-                }
-            }
-            if let (Some(a), Some(z)) = (b.first_t(), b.last_t()) {
-                span = Some(span.map_or((a, z), |(s, e)| (s.min(a), e.max(z))));
-            }
-        }
+        cal.feed(&item);
     }
-    let seconds = span.map_or(0.0, |(a, z)| (z - a) as f64 * 1e-6);
-    Ok(polfuse_fusion::hot_pixels::detect(
-        &counts,
-        g,
-        seconds,
-        HotPixelOptions::default(),
-    ))
+    Ok(cal.finish().hot_pixels)
+}
+
+/// The noise causes' (shot, leak, hot) sums of `scored`: events, and those kept.
+fn noise_of(scored: &[[u64; 2]; 4]) -> [u64; 2] {
+    scored[1..].iter().fold([0, 0], |a, c| [a[0] + c[0], a[1] + c[1]])
 }
 
 /// The noise filter's decisions on labelled events: per cause, (events, kept).
@@ -104,9 +103,7 @@ fn scored_json(scored: &[[u64; 2]; 4]) -> serde_json::Value {
         let [n, kept] = scored[c as usize];
         j.insert(c.name().into(), serde_json::json!({"events": n, "kept": kept}));
     }
-    let noise: [u64; 2] = [1, 2, 3]
-        .iter()
-        .fold([0, 0], |a, &c| [a[0] + scored[c][0], a[1] + scored[c][1]]);
+    let noise = noise_of(scored);
     j.insert(
         "noise".into(),
         serde_json::json!({"events": noise[0], "kept": noise[1]}),
@@ -152,14 +149,7 @@ pub fn run(args: &InfoArgs) -> anyhow::Result<()> {
         inner: opened.as_mut(),
         filter: Some(BackgroundActivityFilter::new(geometry, window_us).with_hot_pixels(&hot_first)),
         keep: Vec::new(),
-        cal: Some(Calibrator::new(
-            geometry,
-            opened_mosaic,
-            CalibrationOptions {
-                max_samples: 1,
-                ..Default::default()
-            },
-        )),
+        cal: Some(counting_pass(geometry, opened_mosaic)),
         labels,
         seen: 0,
         scored: [[0; 2]; 4],
@@ -195,7 +185,7 @@ pub fn run(args: &InfoArgs) -> anyhow::Result<()> {
     } else {
         print_text(&info, &summary);
         println!(
-            "noise       {} isolated events ({:.1} %, {:.3} Hz per pixel): no neighbour within {} ms, as \
+            "noise       {} isolated events ({:.1} %, {:.3} Hz per pixel): not two neighbours within {} ms, as \
              sensor noise is (`fuse --noise-filter-ms {}` drops them before E2P)",
             noise.isolated,
             100.0 * noise.fraction,
@@ -218,7 +208,7 @@ pub fn run(args: &InfoArgs) -> anyhow::Result<()> {
         );
         if let Some(s) = &scored {
             let share = |c: &[u64; 2]| 100.0 * c[1] as f64 / c[0].max(1) as f64;
-            let noise = [1, 2, 3].iter().fold([0, 0], |a, &c| [a[0] + s[c][0], a[1] + s[c][1]]);
+            let noise = noise_of(s);
             println!(
                 "labels      the {} ms filter (hot pixels dropped) keeps {:.1} % of {} signal events and {:.1} % of {} noise events \
                  (shot {:.1} %, leak {:.1} %, hot {:.1} %)",
