@@ -88,24 +88,19 @@ fn info_on_a_damaged_file_names_file_and_offset() {
 fn info_estimates_the_noise_rate_from_isolated_events() {
     let dir = tempfile::tempdir().unwrap();
     let still = dir.path().join("still.aedat4");
-    let o = polfuse()
-        .args([
-            "simulate",
-            "--scene",
-            "static-then-move",
-            "--seconds",
-            "1",
-            "--seed",
-            "5",
-            "--out",
-        ])
-        .arg(&still)
-        .output()
-        .unwrap();
-    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
-    let o = polfuse().arg("info").arg(&still).arg("--json").output().unwrap();
-    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
-    let j: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    let still = still.to_str().unwrap();
+    run(&[
+        "simulate",
+        "--scene",
+        "static-then-move",
+        "--seconds",
+        "1",
+        "--seed",
+        "5",
+        "--out",
+        still,
+    ]);
+    let j: serde_json::Value = serde_json::from_str(&run(&["info", still, "--json"])).unwrap();
     let rate = j["isolated_events"]["rate_per_pixel_hz"].as_f64().unwrap();
     assert!(
         (rate - 0.5).abs() < 0.05,
@@ -117,21 +112,37 @@ fn info_estimates_the_noise_rate_from_isolated_events() {
     assert!(share < 0.2, "{share} of the embedded sample's events isolated");
 }
 
+/// Runs polfuse with `args`, asserting success; its stdout.
+fn run(args: &[&str]) -> String {
+    let o = polfuse().args(args).output().unwrap();
+    assert!(o.status.success(), "{args:?}: {}", String::from_utf8_lossy(&o.stderr));
+    String::from_utf8(o.stdout).unwrap()
+}
+
+fn json_file(path: &std::path::Path) -> serde_json::Value {
+    serde_json::from_slice(&std::fs::read(path).unwrap()).unwrap()
+}
+
 #[test]
 fn a_simulation_labels_its_noise_and_the_hot_pixels_are_found_and_dropped() {
     let dir = tempfile::tempdir().unwrap();
-    let file = dir.path().join("noisy.h5");
-    let o = polfuse()
-        .args(["simulate", "--scene", "static", "--seconds", "0.5", "--seed", "5"])
-        .args(["--shot-noise-hz", "0.5", "--hot-pixel-fraction", "0.0001", "--out"])
-        .arg(&file)
-        .output()
-        .unwrap();
-    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let path = |name: &str| dir.path().join(name).to_str().unwrap().to_string();
+    let file = path("noisy.h5");
+    let sim = ["simulate", "--scene", "static", "--seconds", "0.5", "--seed", "5"];
+    run(&[
+        &sim[..],
+        &[
+            "--shot-noise-hz",
+            "0.5",
+            "--hot-pixel-fraction",
+            "0.0001",
+            "--out",
+            &file,
+        ],
+    ]
+    .concat());
     // 0.0001 of 89,960 pixels: 9 hot pixels, each at 100 Hz.
-    let o = polfuse().arg("info").arg(&file).arg("--json").output().unwrap();
-    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
-    let j: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    let j: serde_json::Value = serde_json::from_str(&run(&["info", &file, "--json"])).unwrap();
     assert_eq!(j["hot_pixels"], 9);
     let s = &j["noise_filter_on_labels"];
     let n = |cause: &str, what: &str| s[cause][what].as_u64().unwrap() as f64;
@@ -148,34 +159,16 @@ fn a_simulation_labels_its_noise_and_the_hot_pixels_are_found_and_dropped() {
     assert!(kept < 0.01, "{kept} of the noise kept");
     // The calibration finds the same hot pixels, saves them with the thresholds, and the noise
     // filter of `fuse` drops their events.
-    let cal = dir.path().join("cal.json");
-    let o = polfuse()
-        .arg("calibrate")
-        .arg(&file)
-        .arg("--out")
-        .arg(&cal)
-        .output()
-        .unwrap();
-    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
-    assert!(String::from_utf8_lossy(&o.stdout).contains("hot pixels: 9"));
-    let saved: serde_json::Value = serde_json::from_slice(&std::fs::read(&cal).unwrap()).unwrap();
+    let cal = path("cal.json");
+    assert!(run(&["calibrate", &file, "--out", &cal]).contains("hot pixels: 9"));
+    let saved = json_file(cal.as_ref());
     let hot = saved["thresholds"]["hot_pixels"].as_array().unwrap();
     assert_eq!(hot.len(), 9);
-    let out = dir.path().join("fused");
-    let o = polfuse()
-        .arg("fuse")
-        .arg(&file)
-        .args(["--method", "cf,e2p", "--noise-filter-ms", "5", "--thresholds"])
-        .arg(&cal)
-        .arg("-o")
-        .arg(&out)
-        .output()
-        .unwrap();
-    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
-    let text = String::from_utf8_lossy(&o.stdout);
+    let out = path("fused");
+    let fuse = ["fuse", &file, "--method", "cf,e2p"];
+    let text = run(&[&fuse[..], &["--noise-filter-ms", "5", "--thresholds", &cal, "-o", &out]].concat());
     assert!(text.contains("9 hot pixels among them"), "{text}");
-    let settings: serde_json::Value =
-        serde_json::from_slice(&std::fs::read(out.join("settings.json")).unwrap()).unwrap();
+    let settings = json_file(&dir.path().join("fused/settings.json"));
     assert_eq!(settings.to_string().matches("hot_pixels").count(), 1, "{settings}");
     // The calibration measures the noise rate where the frames saw no change (0.5 Hz here), and
     // `--noise-filter-ms auto` takes the window from it: 0.03 s / rate.
@@ -184,25 +177,12 @@ fn a_simulation_labels_its_noise_and_the_hot_pixels_are_found_and_dropped() {
         (rate - 0.5).abs() < 0.05,
         "noise rate {rate} Hz for 0.5 Hz of shot noise"
     );
-    let auto = dir.path().join("auto");
-    let o = polfuse()
-        .arg("fuse")
-        .arg(&file)
-        .args([
-            "--method",
-            "cf,e2p",
-            "--noise-filter-ms",
-            "auto",
-            "--seconds",
-            "0.2",
-            "-o",
-        ])
-        .arg(&auto)
-        .output()
-        .unwrap();
-    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
-    let settings: serde_json::Value =
-        serde_json::from_slice(&std::fs::read(auto.join("settings.json")).unwrap()).unwrap();
+    run(&[
+        &fuse[..],
+        &["--noise-filter-ms", "auto", "--seconds", "0.2", "-o", &path("auto")],
+    ]
+    .concat());
+    let settings = json_file(&dir.path().join("auto/settings.json"));
     let window = settings["noise_filter_us"].as_f64().unwrap();
     assert!(
         (window - 30_000.0 / rate).abs() < 1.0,
@@ -210,18 +190,8 @@ fn a_simulation_labels_its_noise_and_the_hot_pixels_are_found_and_dropped() {
     );
     // Without a calibration there is no rate to take it from: a clear error.
     let o = polfuse()
-        .arg("fuse")
-        .arg(&file)
-        .args([
-            "--method",
-            "cf,e2p",
-            "--noise-filter-ms",
-            "auto",
-            "--thresholds",
-            "0.25",
-            "-o",
-        ])
-        .arg(dir.path().join("none"))
+        .args(fuse)
+        .args(["--noise-filter-ms", "auto", "--thresholds", "0.25", "-o", &path("none")])
         .output()
         .unwrap();
     let e = String::from_utf8_lossy(&o.stderr);

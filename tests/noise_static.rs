@@ -9,92 +9,89 @@ fn polfuse() -> Command {
     Command::new(env!("CARGO_BIN_EXE_polfuse"))
 }
 
-fn run(args: &[&str], paths: &[&Path]) -> String {
-    let o = polfuse().args(args).args(paths).output().unwrap();
+/// Runs polfuse with `args`, asserting success; its stdout.
+fn run(args: &[&str]) -> Vec<u8> {
+    let o = polfuse().args(args).output().unwrap();
     assert!(o.status.success(), "{args:?}: {}", String::from_utf8_lossy(&o.stderr));
-    String::from_utf8(o.stdout).unwrap()
+    o.stdout
 }
 
-#[test]
-fn a_still_noisy_scene_skips_e2p_and_the_arbiter_reads_the_frame_side() {
-    let dir = tempfile::tempdir().unwrap();
-    let file = dir.path().join("still.h5");
-    let sim = ["simulate", "--scene", "static", "--seconds", "2.5", "--seed", "7"];
-    run(
-        &[
-            &sim[..],
-            &["--shot-noise-hz", "0.5", "--hot-pixel-fraction", "0.0001", "--out"],
-        ]
-        .concat(),
-        &[&file],
-    );
-    let sparse = [
-        "--tolerance",
-        "0.1",
-        "--input-tolerance",
-        "0.01",
-        "--noise-filter-ms",
-        "5",
-    ];
-    let out = dir.path().join("fused");
-    let text = polfuse()
-        .args(["fuse", "--method", "frames,cf,e2p,arbiter"])
-        .args(sparse)
-        .arg(&file)
-        .arg("-o")
-        .arg(&out)
-        .output()
-        .unwrap();
-    assert!(text.status.success(), "{}", String::from_utf8_lossy(&text.stderr));
-    // The share of E2P's tiles computed after the first second (20 readouts).
+/// The share of E2P's tiles computed from readout `from` on, read from a fuse folder's readouts.csv
+/// (`index,t_us,events,tiles_computed,tiles_total`), and the readouts in all.
+fn tile_share(out: &Path, from: usize) -> (f64, usize) {
     let csv = std::fs::read_to_string(out.join("readouts.csv")).unwrap();
     let rows: Vec<Vec<u64>> = csv
         .lines()
         .skip(1)
         .map(|l| l.split(',').map(|v| v.parse().unwrap()).collect())
         .collect();
-    assert_eq!(rows.len(), 50);
-    let (done, total) = rows[20..].iter().fold((0, 0), |(a, b), r| (a + r[3], b + r[4]));
-    let share = done as f64 / total as f64;
+    let (done, total) = rows[from..].iter().fold((0, 0), |(a, b), r| (a + r[3], b + r[4]));
+    (done as f64 / total as f64, rows.len())
+}
+
+#[test]
+fn a_still_noisy_scene_skips_e2p_and_the_arbiter_reads_the_frame_side() {
+    let dir = tempfile::tempdir().unwrap();
+    let file = dir.path().join("still.h5");
+    let f = file.to_str().unwrap();
+    let noise = ["--shot-noise-hz", "0.5", "--hot-pixel-fraction", "0.0001"];
+    run(&[
+        &[
+            "simulate",
+            "--scene",
+            "static",
+            "--seconds",
+            "2.5",
+            "--seed",
+            "7",
+            "--out",
+            f,
+        ][..],
+        &noise,
+    ]
+    .concat());
+    let sparse = ["--tolerance", "0.1", "--input-tolerance", "0.01"];
+    let out = dir.path().join("fused");
+    let fuse = [
+        "fuse",
+        f,
+        "-o",
+        out.to_str().unwrap(),
+        "--method",
+        "frames,cf,e2p,arbiter",
+    ];
+    run(&[&fuse[..], &sparse, &["--noise-filter-ms", "5"]].concat());
+    // The share of E2P's tiles computed after the first second (20 readouts).
+    let (share, readouts) = tile_share(&out, 20);
+    assert_eq!(readouts, 50);
     assert!(share < 0.10, "{share} of the tiles computed in a still scene");
     // Without the noise filter the noise keeps nearly every tile busy.
     let dense = dir.path().join("unfiltered");
-    let o = polfuse()
-        .args([
-            "fuse",
-            "--method",
-            "e2p",
-            "--tolerance",
-            "0.1",
-            "--input-tolerance",
-            "0.01",
-            "--seconds",
-            "1",
-        ])
-        .arg(&file)
-        .arg("-o")
-        .arg(&dense)
-        .output()
-        .unwrap();
-    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
-    let csv = std::fs::read_to_string(dense.join("readouts.csv")).unwrap();
-    let (done, total) = csv.lines().skip(6).fold((0u64, 0u64), |(a, b), l| {
-        let r: Vec<u64> = l.split(',').map(|v| v.parse().unwrap()).collect();
-        (a + r[3], b + r[4])
-    });
-    assert!(
-        done as f64 / total as f64 > 0.5,
-        "{done} of {total} tiles without the filter"
-    );
+    let fuse = [
+        "fuse",
+        f,
+        "-o",
+        dense.to_str().unwrap(),
+        "--method",
+        "e2p",
+        "--seconds",
+        "1",
+    ];
+    run(&[&fuse[..], &sparse].concat());
+    let (share, _) = tile_share(&dense, 5);
+    assert!(share > 0.5, "{share} of the tiles computed without the filter");
     // The arbiter is within 1 % of the better of frames and filter on every error.
-    let o = polfuse()
-        .args(["eval", "--protocol", "truth", "--with-e2p", "--json"])
-        .args(sparse)
-        .arg(&file)
-        .output()
-        .unwrap();
-    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
-    let j: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    let eval = [
+        "eval",
+        f,
+        "--protocol",
+        "truth",
+        "--with-e2p",
+        "--json",
+        "--noise-filter-ms",
+        "5",
+    ];
+    let j: serde_json::Value = serde_json::from_slice(&run(&[&eval[..], &sparse].concat())).unwrap();
     assert_eq!(
         j["network"]["samples"], j["samples"],
         "the arbiter scored on other samples"
