@@ -115,7 +115,22 @@ pub fn run(args: &CalibrateArgs) -> anyhow::Result<()> {
             polfuse_fusion::thresholds::DEFAULT_THRESHOLD
         ),
     };
+    println!("the filter's thresholds (frame-rate ratios of gated pairs, what its integration needs):");
     for ch in &c.channels {
+        let name = ch.angle_deg.map_or("all pixels".to_string(), |a| format!("{a:>3}°"));
+        println!("{name:>10}  ON {}   OFF {}", fmt(&ch.on), fmt(&ch.off));
+    }
+    let s = &c.sensor;
+    println!(
+        "the sensor's own thresholds, in ln(DN8 + {:.2}){}:",
+        s.domain.offset,
+        if s.offset_fitted {
+            " (offset estimated)"
+        } else {
+            " (the data could not tell the offset)"
+        }
+    );
+    for ch in &s.channels {
         let name = ch.angle_deg.map_or("all pixels".to_string(), |a| format!("{a:>3}°"));
         println!("{name:>10}  ON {}   OFF {}", fmt(&ch.on), fmt(&ch.off));
     }

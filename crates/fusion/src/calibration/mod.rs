@@ -7,6 +7,11 @@
 //! median (1.2533·σ/√n, σ = 1.4826·MAD). ΔL is in the filter's log domain, so the thresholds absorb
 //! bandwidth and refractory effects as seen at frame rate. See `cf.md`.
 //!
+//! These are the filter's thresholds: what its integration of events needs to reproduce the next
+//! frame. The same pass also estimates the sensor's own thresholds and its pixels' log offset
+//! ([`sensor`]), which these read a median 45 % off (`cargo bench -p polfuse-pipeline --bench
+//! calibration -- 12 --filter`), reported beside them.
+//!
 //! With [`CalibrationOptions::per_pixel`], each pixel's own samples are also shrunk toward its channel's
 //! estimate ([`pixel`]), and the result carries a per-pixel map next to the channel values.
 //!
@@ -16,7 +21,9 @@
 //! pixel, the hot pixels left out, is [`Calibration::noise_rate_hz`]. Where the scene moves, the
 //! quiet pixels' rate also holds such signal events, so the estimate errs high.
 
+pub mod fit;
 pub mod pixel;
+pub mod sensor;
 
 use crate::log_domain::LogDomain;
 use crate::thresholds::{OnOff, Thresholds};
@@ -41,6 +48,9 @@ pub struct CalibrationOptions {
     pub dominance: f64,
     /// Also estimate a per-pixel map from each pixel's own samples.
     pub per_pixel: bool,
+    /// Estimate the sensor's log offset with its thresholds ([`sensor`]); else they are stated in
+    /// `domain`.
+    pub fit_offset: bool,
     /// Samples kept per channel and polarity: past this many, a uniform random subset of all of them
     /// is kept (reservoir sampling), so that hours of recording take bounded memory.
     pub max_samples: usize,
@@ -56,6 +66,7 @@ impl Default for CalibrationOptions {
             min_net_events: 2,
             dominance: 2.0,
             per_pixel: false,
+            fit_offset: true,
             max_samples: 1 << 21,
         }
     }
@@ -123,6 +134,8 @@ pub struct Calibration {
     /// The hot pixels among those counted ([`crate::hot_pixels::detect`] over the span of the events),
     /// saved with the thresholds.
     pub hot_pixels: Vec<u32>,
+    /// The sensor's own thresholds and log offset ([`sensor`]), which the filter does not use.
+    pub sensor: sensor::SensorThresholds,
 }
 
 impl Calibration {
@@ -177,6 +190,7 @@ pub struct Calibrator {
     quiet_events: Vec<u32>,
     quiet_s: Vec<f64>,
     prev_t: Option<i64>,
+    sensor: sensor::SensorPass,
 }
 
 /// Frames changed by less than this (|ΔL|, ln units) leave a pixel quiet: what it fired is noise.
@@ -213,6 +227,7 @@ impl Calibrator {
             quiet_events: vec![0; geometry.pixels()],
             quiet_s: vec![0.0; geometry.pixels()],
             prev_t: None,
+            sensor: sensor::SensorPass::new(geometry.pixels(), n),
         }
     }
 
@@ -229,6 +244,7 @@ impl Calibrator {
             }
             let idx = b.y[i] as usize * w + b.x[i] as usize;
             self.total[idx] = self.total[idx].saturating_add(1);
+            self.sensor.event(idx, b.polarity[i]);
             let n = if b.polarity[i] {
                 &mut self.on[idx]
             } else {
@@ -311,6 +327,16 @@ impl Calibrator {
                 }
             }
         }
+        let o = self.opts;
+        self.sensor.frame(
+            &log,
+            &dn8,
+            o.domain.exposure_term(frame),
+            (&self.on, &self.off),
+            &self.channel,
+            |d| (o.min_dn8..=o.max_dn8).contains(&(d as f64)),
+            o.max_samples.min(sensor::MAX_SAMPLES),
+        );
         self.on.iter_mut().for_each(|v| *v = 0);
         self.off.iter_mut().for_each(|v| *v = 0);
         self.prev = Some((log, dn8));
@@ -368,7 +394,10 @@ impl Calibrator {
             quiet += self.quiet_s[i];
         }
         let noise_rate_hz = (quiet > 0.0).then(|| events / quiet);
+        let angles: Vec<Option<u16>> = channels.iter().map(|c: &ChannelCalibration| c.angle_deg).collect();
+        let sensor = self.sensor.finish(self.opts.domain, !self.opts.fit_offset, &angles);
         Calibration {
+            sensor,
             domain: self.opts.domain,
             mosaic: self.mosaic.to_string(),
             frame_pairs: self.pairs,
