@@ -155,6 +155,7 @@ pub fn record_ideal(
     step_us: i64,
 ) -> (Vec<Item>, [[f64; 2]; 4]) {
     use polfuse_io::{Event, EventBatch, Frame};
+    use rayon::prelude::*;
     let scene = DriftingTexture {
         level: c.level_dn / 255.0,
         speed: c.speed_px_s,
@@ -205,38 +206,59 @@ pub fn record_ideal(
     let end = ((WARM_UP_S + seconds) * 1e6) as i64;
     let from = (WARM_UP_S * 1e6) as i64;
     let mut items = Vec::new();
-    let mut batch = EventBatch::new();
     let mut next_frame = period / 2;
     let mut t = 0i64;
+    // Rows of pixels run in parallel, each through a frame interval's steps at a time; their events are
+    // merged in time order (stable, so the same seed gives the same stream).
+    let band = 8 * w;
     while t < end {
-        t += step_us;
-        let ts = t as f64 * 1e-6;
-        for i in 0..n {
-            let l = irradiance(i, ts).ln();
-            while l - reference[i] >= th[i][0] {
-                reference[i] += th[i][0];
-                batch.push(Event {
-                    t,
-                    x: (i % w) as u16,
-                    y: (i / w) as u16,
-                    polarity: true,
-                });
-            }
-            while reference[i] - l >= th[i][1] {
-                reference[i] -= th[i][1];
-                batch.push(Event {
-                    t,
-                    x: (i % w) as u16,
-                    y: (i / w) as u16,
-                    polarity: false,
-                });
-            }
+        let stop = next_frame.min(end);
+        let steps: Vec<i64> = (1..).map(|k| t + k * step_us).take_while(|&s| s <= stop).collect();
+        let bands: Vec<Vec<Event>> = reference
+            .par_chunks_mut(band)
+            .enumerate()
+            .map(|(b, refs)| {
+                let mut out = Vec::new();
+                for &s in &steps {
+                    let ts = s as f64 * 1e-6;
+                    for (k, r) in refs.iter_mut().enumerate() {
+                        let i = b * band + k;
+                        let l = irradiance(i, ts).ln();
+                        let (x, y) = ((i % w) as u16, (i / w) as u16);
+                        while l - *r >= th[i][0] {
+                            *r += th[i][0];
+                            out.push(Event {
+                                t: s,
+                                x,
+                                y,
+                                polarity: true,
+                            });
+                        }
+                        while *r - l >= th[i][1] {
+                            *r -= th[i][1];
+                            out.push(Event {
+                                t: s,
+                                x,
+                                y,
+                                polarity: false,
+                            });
+                        }
+                    }
+                }
+                out
+            })
+            .collect();
+        t = steps.last().copied().unwrap_or(stop).max(t + 1);
+        let mut events: Vec<Event> = bands.into_iter().flatten().collect();
+        events.sort_by_key(|e| e.t);
+        if next_frame >= from {
+            items.push(Item::Events(events.into_iter().collect::<EventBatch>()));
         }
         if t >= next_frame {
             if next_frame >= from {
-                items.push(Item::Events(std::mem::take(&mut batch)));
                 let (a, b) = (next_frame - exposure / 2, next_frame + exposure / 2);
                 let px = (0..n)
+                    .into_par_iter()
                     .map(|i| {
                         let mean = (0..8)
                             .map(|k| irradiance(i, (a as f64 + (k as f64 + 0.5) * exposure as f64 / 8.0) * 1e-6))
@@ -246,8 +268,6 @@ pub fn record_ideal(
                     })
                     .collect();
                 items.push(Item::Frame(Frame::new(g.width, g.height, 10, a, b, px).expect("sized")));
-            } else {
-                batch = EventBatch::new();
             }
             next_frame += period;
         }
