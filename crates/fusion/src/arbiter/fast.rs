@@ -5,11 +5,20 @@
 
 use std::f32::consts::{FRAC_PI_2, FRAC_PI_4, LN_2, LOG2_E, PI};
 
+/// x rounded to an integer (ties to even) for |x| < 2²²: adding and taking away 1.5·2²³ leaves no
+/// fraction bits. `f32::round` is a call into libm on x86-64 without SSE4.1 (the default target), which
+/// keeps the loops that use it from vectorising.
+#[inline(always)]
+pub fn round(x: f32) -> f32 {
+    const MAGIC: f32 = 12_582_912.0;
+    (x + MAGIC) - MAGIC
+}
+
 /// exp(x); 0 below −87, about 1.7e38 above 88, NaN stays NaN.
 #[inline(always)]
 pub fn exp(x: f32) -> f32 {
     let x = x.clamp(-87.0, 88.0);
-    let n = (x * LOG2_E).round();
+    let n = round(x * LOG2_E);
     // Cody–Waite: ln 2 = LN2_HI + LN2_LO, LN2_HI exact in f32 with trailing zeros.
     let r = x - n * 0.693_359_4 + n * 2.121_944_4e-4;
     let p = 1.987_569_1e-4;
@@ -54,7 +63,7 @@ pub fn ln(x: f32) -> f32 {
 /// (sin x, cos x) for |x| ≤ 4π (the arbiter's x = 2·AoLP lies in [−π, π]).
 #[inline(always)]
 pub fn sin_cos(x: f32) -> (f32, f32) {
-    let j = (x * (2.0 / PI)).round();
+    let j = round(x * (2.0 / PI));
     // x − j·π/2 in three parts (Cephes' DP1..DP3 for π/2).
     let r = x - j * 1.570_312_5 - j * 4.837_513e-4 - j * 7.549_79e-8;
     let z = r * r;
@@ -96,6 +105,21 @@ mod tests {
 
     fn ulps(a: f32, b: f32) -> f32 {
         ((a - b).abs() / b.abs().max(f32::MIN_POSITIVE)) / f32::EPSILON
+    }
+
+    #[test]
+    fn round_gives_the_nearest_integer() {
+        for (x, want) in [
+            (0.4f32, 0.0f32),
+            (0.6, 1.0),
+            (-0.6, -1.0),
+            (2.5, 2.0),
+            (3.5, 4.0),
+            (-1e5 - 0.7, -100_001.0),
+            (4e6 + 0.3, 4e6),
+        ] {
+            assert_eq!(round(x), want, "{x}");
+        }
     }
 
     #[test]

@@ -666,7 +666,8 @@ impl Arbiter {
                     }
                 }
                 if sum > 0.0 {
-                    w[q][..k].iter_mut().for_each(|v| *v = (*v / sum).clamp(0.0, 1.0));
+                    let inv = 1.0 / sum;
+                    w[q][..k].iter_mut().for_each(|v| *v = (*v * inv).clamp(0.0, 1.0));
                 } else if let Some(c) = (0..k)
                     .find(|&c| present[c] && Some(c) != frames)
                     .or_else(|| (0..k).find(|&c| present[c]))

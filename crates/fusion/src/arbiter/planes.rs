@@ -43,7 +43,7 @@ impl Planes {
             // AoLP is π-periodic: wrap it into [−π/2, π/2] for the sine's domain (beyond 10⁶ rad an f32
             // angle holds no direction and counts as 0).
             let a = if a_ok && a.abs() <= 1e6 { a } else { 0.0 };
-            let a = a - std::f32::consts::PI * (a * std::f32::consts::FRAC_1_PI).round();
+            let a = a - std::f32::consts::PI * fast::round(a * std::f32::consts::FRAC_1_PI);
             let (sn, cs) = fast::sin_cos(2.0 * a);
             self.z1[m] = d * cs;
             self.z2[m] = d * sn;
