@@ -95,6 +95,10 @@ fn calibrate_saves_a_per_pixel_map_that_eval_accepts() {
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     let text = String::from_utf8(o.stdout).unwrap();
     assert!(text.contains("per pixel") && text.contains("spread"), "{text}");
+    // The sensor's own thresholds are reported beside the filter's, in their own log domain (the
+    // short sample rarely sees a pixel move one way over four frames: no estimate is a
+    // clear "too few samples", not a guess).
+    assert!(text.contains("the sensor's own thresholds, in ln(DN8 + "), "{text}");
     let v: serde_json::Value = serde_json::from_slice(&std::fs::read(&out).unwrap()).unwrap();
     let map = v["thresholds"]["per_pixel"].as_array().unwrap();
     assert_eq!(map.len(), SensorGeometry::DAVIS346.pixels());
@@ -106,6 +110,9 @@ fn calibrate_saves_a_per_pixel_map_that_eval_accepts() {
         "{}",
         v["calibration"]
     );
+    let sensor = &v["calibration"]["sensor"];
+    assert_eq!(sensor["channels"].as_array().map(Vec::len), Some(4), "{sensor}");
+    assert!(sensor["domain"]["offset"].as_f64().is_some_and(|c| c > 0.0), "{sensor}");
     for t in [out.to_str().unwrap(), "auto-pixel"] {
         let o = std::process::Command::new(bin)
             .args(["eval", "--json", "--thresholds", t])
