@@ -118,12 +118,12 @@ impl BackgroundActivityFilter {
         // The neighbours of the same polarity that fired within the window, without branches (five
         // rows of five, the centre taken off; the border makes every index valid).
         let l = &self.last[on as usize];
+        // One bounds check for the block, fixed-size rows the compiler unrolls.
+        let block = &l[c - 2 * stride - 2..c + 2 * stride + 3];
         let mut n = 0u32;
         for row in 0..5 {
-            let r = c + row * stride - 2 * stride - 2;
-            for v in &l[r..r + 5] {
-                n += (*v >= since) as u32;
-            }
+            let r: &[i32; 5] = block[row * stride..row * stride + 5].try_into().expect("five");
+            n += r.iter().map(|&v| (v >= since) as u32).sum::<u32>();
         }
         n -= (l[c] >= since) as u32;
         let supported = n >= SUPPORTS;
