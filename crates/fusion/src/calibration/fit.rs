@@ -21,7 +21,7 @@
 //! 19 % high at 400 px/s on a texture whose log has sharp troughs. Least squares of ΔL on both counts
 //! reads low by the share of the counts' variance that h is; timing the change between a pair's first
 //! and last event assumes L linear in time within the pair, which an edge passing is not (it read 10
-//! to 80 % low).
+//! to 85 % low).
 //!
 //! **The estimator.** Ratio of sums per sign (net count N of the sign), outliers (residual beyond
 //! twice θ̂) removed over three rounds, with the statistical error √Σr²/ΣN.
