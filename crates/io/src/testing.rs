@@ -29,6 +29,17 @@ impl XorShift {
     pub fn below(&mut self, n: u64) -> u64 {
         self.next_u64() % n.max(1)
     }
+
+    /// Uniform in [0, 1), from the top 53 bits.
+    pub fn uniform(&mut self) -> f64 {
+        (self.next_u64() >> 11) as f64 / (1u64 << 53) as f64
+    }
+
+    /// A standard normal draw (Box–Muller, two uniforms).
+    pub fn gauss(&mut self) -> f64 {
+        let u = self.uniform().max(1e-12);
+        (-2.0 * u.ln()).sqrt() * (2.0 * std::f64::consts::PI * self.uniform()).cos()
+    }
 }
 
 /// `n_events` events over `[t0, t0 + span_us)` and `n_frames` frames of `bit_depth` bits spread over the

@@ -149,10 +149,7 @@ mod tests {
         let mut x = polfuse_io::testing::XorShift::new(12345);
         let mut gauss = || {
             // Sum of 12 uniforms − 6: unit variance.
-            (0..12)
-                .map(|_| (x.next_u64() >> 11) as f64 / (1u64 << 53) as f64)
-                .sum::<f64>()
-                - 6.0
+            (0..12).map(|_| x.uniform()).sum::<f64>() - 6.0
         };
         for _ in 0..200 {
             let pairs: Vec<(f32, f32)> = (0..2000)

@@ -616,7 +616,7 @@ mod tests {
         // Candidate 0 has error variance 1, candidate 1 is 2; both see frame noise of variance 0.5.
         let mut rel = Reliability::new(2, 1, 0.0, [1.0, 1.0], None, None);
         let mut x = polfuse_io::testing::XorShift::new(7);
-        let mut u = || (x.next_u64() >> 11) as f64 / (1u64 << 53) as f64 * 2.0 - 1.0;
+        let mut u = || x.uniform() * 2.0 - 1.0;
         // Uniform on [−1, 1] has variance 1/3.
         for _ in 0..200_000 {
             let noise = u() * (1.5f64).sqrt();

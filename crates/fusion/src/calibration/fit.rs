@@ -224,10 +224,6 @@ mod tests {
     use super::*;
     use polfuse_io::testing::XorShift;
 
-    fn uniform(r: &mut XorShift) -> f64 {
-        (r.next_u64() >> 11) as f64 / (1u64 << 53) as f64
-    }
-
     /// Pixels whose ln(DN₈ + c_true) walks within 3–250 DN₈ in pairs of 20 steps, each step a drift
     /// of ±`rate`/20 with a wobble of ±`wobble`, the drift turning at random one pair in four (and at
     /// the band's edges), firing the crossings of θ_on and θ_off. Returns per pair its two levels,
@@ -245,21 +241,21 @@ mod tests {
         let level = |l: f64| (l.exp() - c_true) as f32;
         (0..pixels)
             .map(|_| {
-                let mut l = (5.0 * 40f64.powf(uniform(&mut r)) + c_true).ln();
-                let mut reference = l - theta[0] * uniform(&mut r);
+                let mut l = (5.0 * 40f64.powf(r.uniform()) + c_true).ln();
+                let mut reference = l - theta[0] * r.uniform();
                 let mut drift = rate / 20.0;
                 let mut out = Vec::new();
                 for pair in 0..40 {
                     let l0 = l;
                     let (mut on, mut off) = (0, 0);
-                    if uniform(&mut r) < 0.25 {
+                    if r.uniform() < 0.25 {
                         drift = -drift;
                     }
                     if l + 20.0 * drift > hi || l + 20.0 * drift < lo {
                         drift = -drift;
                     }
                     for _ in 0..20 {
-                        l += drift + wobble * (2.0 * uniform(&mut r) - 1.0);
+                        l += drift + wobble * (2.0 * r.uniform() - 1.0);
                         while l - reference >= theta[0] {
                             reference += theta[0];
                             on += 1;

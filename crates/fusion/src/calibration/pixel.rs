@@ -78,23 +78,14 @@ mod tests {
     use super::*;
     use polfuse_io::testing::XorShift;
 
-    fn uniform(r: &mut XorShift) -> f64 {
-        (r.next_u64() >> 11) as f64 / (1u64 << 53) as f64
-    }
-
-    fn gauss(r: &mut XorShift) -> f64 {
-        let u = uniform(r).max(1e-12);
-        (-2.0 * u.ln()).sqrt() * (2.0 * std::f64::consts::PI * uniform(r)).cos()
-    }
-
     /// `n` pixels of threshold 0.2 ± 0.03, each with `per_pixel` samples of noise 0.05.
     fn samples(n: usize, per_pixel: usize, seed: u64) -> (Vec<f64>, Vec<f32>, Vec<u32>) {
         let mut r = XorShift::new(seed);
-        let truth: Vec<f64> = (0..n).map(|_| 0.2 + 0.03 * gauss(&mut r)).collect();
+        let truth: Vec<f64> = (0..n).map(|_| 0.2 + 0.03 * r.gauss()).collect();
         let (mut v, mut p) = (Vec::new(), Vec::new());
         for (i, &t) in truth.iter().enumerate() {
             for _ in 0..per_pixel {
-                v.push((t + 0.05 * gauss(&mut r)) as f32);
+                v.push((t + 0.05 * r.gauss()) as f32);
                 p.push(i as u32);
             }
         }

@@ -164,7 +164,6 @@ pub fn record_ideal(
     let mosaic = MosaicLayout::E2P;
     let (w, n) = (g.width as usize, g.pixels());
     let mut rng = polfuse_io::testing::XorShift::new(seed ^ 0x0001_DEA1);
-    let mut uniform = || (rng.next_u64() >> 11) as f64 / (1u64 << 53) as f64;
     let angle = |i: usize| {
         mosaic
             .angle_at((i % w) as u16, (i / w) as u16)
@@ -176,14 +175,9 @@ pub fn record_ideal(
             .through_polarizer(angle(i))
             .max(1e-9)
     };
-    // Box-Muller from the model's own generator.
-    let mut normal = || {
-        let (a, b) = (uniform().max(1e-12), uniform());
-        (-2.0 * a.ln()).sqrt() * (2.0 * std::f64::consts::PI * b).cos()
-    };
     let th: Vec<[f64; 2]> = (0..n)
         .map(|_| {
-            let mut t = || (c.threshold * (1.0 + 0.16 * normal())).max(0.01);
+            let mut t = || (c.threshold * (1.0 + 0.16 * rng.gauss())).max(0.01);
             [t(), t()]
         })
         .collect();
@@ -201,7 +195,9 @@ pub fn record_ideal(
         .iter_mut()
         .zip(count)
         .for_each(|(t, k)| t.iter_mut().for_each(|v| *v /= k.max(1) as f64));
-    let mut reference: Vec<f64> = (0..n).map(|i| irradiance(i, 0.0).ln() - th[i][0] * uniform()).collect();
+    let mut reference: Vec<f64> = (0..n)
+        .map(|i| irradiance(i, 0.0).ln() - th[i][0] * rng.uniform())
+        .collect();
     let (period, exposure) = (50_000i64, 8_000i64);
     let end = ((WARM_UP_S + seconds) * 1e6) as i64;
     let from = (WARM_UP_S * 1e6) as i64;
