@@ -116,10 +116,13 @@ pub fn run(args: &CalibrateArgs) -> anyhow::Result<()> {
         ),
     };
     println!("the filter's thresholds (frame-rate ratios of gated pairs, what its integration needs):");
-    for ch in &c.channels {
-        let name = ch.angle_deg.map_or("all pixels".to_string(), |a| format!("{a:>3}°"));
-        println!("{name:>10}  ON {}   OFF {}", fmt(&ch.on), fmt(&ch.off));
-    }
+    let print = |channels: &[polfuse_fusion::calibration::ChannelCalibration]| {
+        for ch in channels {
+            let name = ch.angle_deg.map_or("all pixels".to_string(), |a| format!("{a:>3}°"));
+            println!("{name:>10}  ON {}   OFF {}", fmt(&ch.on), fmt(&ch.off));
+        }
+    };
+    print(&c.channels);
     let s = &c.sensor;
     println!(
         "the sensor's own thresholds, in ln(DN8 + {:.2}){}:",
@@ -130,10 +133,7 @@ pub fn run(args: &CalibrateArgs) -> anyhow::Result<()> {
             " (the data could not tell the offset)"
         }
     );
-    for ch in &s.channels {
-        let name = ch.angle_deg.map_or("all pixels".to_string(), |a| format!("{a:>3}°"));
-        println!("{name:>10}  ON {}   OFF {}", fmt(&ch.on), fmt(&ch.off));
-    }
+    print(&s.channels);
     let spread = |s: &Option<polfuse_fusion::calibration::pixel::PixelSpread>| match s {
         Some(s) => format!(
             "spread {:.4} (sample noise {:.4}, {} px with samples)",

@@ -18,7 +18,7 @@
 //! `polfuse-pipeline`, seed 12).
 
 use super::fit::{self, Sample};
-use super::Estimate;
+use super::{ChannelCalibration, Estimate};
 use crate::log_domain::LogDomain;
 use serde::Serialize;
 use std::collections::VecDeque;
@@ -30,17 +30,6 @@ pub const MIN_STEP: f32 = 0.03;
 /// them beyond; 8 MiB each), whatever the filter's bound.
 pub const MAX_SAMPLES: usize = 1 << 19;
 
-/// The sensor's thresholds of one channel.
-#[derive(Debug, Clone, PartialEq, Serialize)]
-pub struct SensorChannel {
-    /// The channel's polarizer angle, degrees (None on a plain sensor).
-    pub angle_deg: Option<u16>,
-    /// The ON threshold.
-    pub on: Option<Estimate>,
-    /// The OFF threshold.
-    pub off: Option<Estimate>,
-}
-
 /// The sensor's thresholds and the log domain they are stated in.
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct SensorThresholds {
@@ -48,8 +37,8 @@ pub struct SensorThresholds {
     pub domain: LogDomain,
     /// Whether the offset was estimated (else it is the pass's own).
     pub offset_fitted: bool,
-    /// One entry per channel.
-    pub channels: Vec<SensorChannel>,
+    /// One entry per channel (no per-pixel spreads).
+    pub channels: Vec<ChannelCalibration>,
 }
 
 /// A recent frame, and the events of the pair it ends.
@@ -199,7 +188,13 @@ impl SensorPass {
             .zip(angles)
             .map(|(s, &angle_deg)| {
                 let [on, off] = std::array::from_fn(|sign| estimate(&s[sign], c, sign, fitted.is_some()));
-                SensorChannel { angle_deg, on, off }
+                ChannelCalibration {
+                    angle_deg,
+                    on,
+                    off,
+                    on_pixels: None,
+                    off_pixels: None,
+                }
             })
             .collect();
         SensorThresholds {
