@@ -21,12 +21,8 @@ fn main() {
             .position(|a| a == f)
             .and_then(|k| args.get(k + 1)?.parse().ok())
     };
-    let seed: u64 = args
-        .iter()
-        .filter(|a| !a.starts_with("--"))
-        .find_map(|a| a.parse().ok())
-        .filter(|_| args.first().is_some_and(|a| !a.starts_with("--")))
-        .unwrap_or(0);
+    // The seed is the first argument, when it is a number.
+    let seed: u64 = args.first().and_then(|a| a.parse().ok()).unwrap_or(0);
     let every: usize = value("--every").unwrap_or(1).max(1);
     let (simple, filter) = (flag("--simple"), flag("--filter"));
     let g = SensorGeometry {

@@ -37,6 +37,17 @@ pub struct DriftingTexture {
     pub flicker: f64,
 }
 
+impl DriftingTexture {
+    /// The scene of condition `c`: at speed 0 the light varies instead (its log by ±0.8 at 1 Hz).
+    pub fn of(c: &Condition) -> Self {
+        Self {
+            level: c.level_dn / 255.0,
+            speed: c.speed_px_s,
+            flicker: if c.speed_px_s == 0.0 { 0.8 } else { 0.0 },
+        }
+    }
+}
+
 impl Scene for DriftingTexture {
     fn stokes(&self, x: f64, y: f64, t: f64) -> Stokes {
         let u = x - self.speed * t;
@@ -74,6 +85,14 @@ pub fn sensor(c: &Condition) -> DvsConfig {
 /// The sensor's true mean (ON, OFF) threshold per channel (0°, 45°, 90°, 135°).
 pub fn true_thresholds(g: SensorGeometry, mosaic: MosaicLayout, dvs: DvsConfig, seed: u64) -> [[f64; 2]; 4] {
     let array = DvsArray::new(g, dvs, seed);
+    channel_means(g, mosaic, |i| {
+        let (on, off) = array.thresholds(i);
+        [on, off]
+    })
+}
+
+/// The mean of `of(pixel)` over each channel's pixels (pixels without a polarizer left out).
+fn channel_means(g: SensorGeometry, mosaic: MosaicLayout, of: impl Fn(usize) -> [f64; 2]) -> [[f64; 2]; 4] {
     let w = g.width as usize;
     let mut sum = [[0.0; 2]; 4];
     let mut n = [0usize; 4];
@@ -81,10 +100,9 @@ pub fn true_thresholds(g: SensorGeometry, mosaic: MosaicLayout, dvs: DvsConfig, 
         let Some(a) = mosaic.angle_at((i % w) as u16, (i / w) as u16) else {
             continue;
         };
-        let (on, off) = array.thresholds(i);
-        let c = a.channel();
-        sum[c][0] += on;
-        sum[c][1] += off;
+        let (c, v) = (a.channel(), of(i));
+        sum[c][0] += v[0];
+        sum[c][1] += v[1];
         n[c] += 1;
     }
     std::array::from_fn(|c| [sum[c][0] / n[c].max(1) as f64, sum[c][1] / n[c].max(1) as f64])
@@ -109,11 +127,7 @@ pub fn record_with(
     seed: u64,
     seconds: f64,
 ) -> polfuse_sim::Result<Vec<Item>> {
-    let scene = DriftingTexture {
-        level: c.level_dn / 255.0,
-        speed: c.speed_px_s,
-        flicker: if c.speed_px_s == 0.0 { 0.8 } else { 0.0 },
-    };
+    let scene = DriftingTexture::of(c);
     let mut cfg = SimConfig {
         geometry: g,
         mosaic: MosaicLayout::E2P,
@@ -156,11 +170,7 @@ pub fn record_ideal(
 ) -> (Vec<Item>, [[f64; 2]; 4]) {
     use polfuse_io::{Event, EventBatch, Frame};
     use rayon::prelude::*;
-    let scene = DriftingTexture {
-        level: c.level_dn / 255.0,
-        speed: c.speed_px_s,
-        flicker: if c.speed_px_s == 0.0 { 0.8 } else { 0.0 },
-    };
+    let scene = DriftingTexture::of(c);
     let mosaic = MosaicLayout::E2P;
     let (w, n) = (g.width as usize, g.pixels());
     let mut rng = polfuse_io::testing::XorShift::new(seed ^ 0x0001_DEA1);
@@ -181,20 +191,7 @@ pub fn record_ideal(
             [t(), t()]
         })
         .collect();
-    let mut truth = [[0.0; 2]; 4];
-    let mut count = [0usize; 4];
-    for (i, t) in th.iter().enumerate() {
-        let ch = mosaic
-            .angle_at((i % w) as u16, (i / w) as u16)
-            .map_or(0, |a| a.channel());
-        truth[ch][0] += t[0];
-        truth[ch][1] += t[1];
-        count[ch] += 1;
-    }
-    truth
-        .iter_mut()
-        .zip(count)
-        .for_each(|(t, k)| t.iter_mut().for_each(|v| *v /= k.max(1) as f64));
+    let truth = channel_means(g, mosaic, |i| th[i]);
     let mut reference: Vec<f64> = (0..n)
         .map(|i| irradiance(i, 0.0).ln() - th[i][0] * rng.uniform())
         .collect();
@@ -309,19 +306,16 @@ pub fn score(
         cal.feed(item);
     }
     let c = cal.finish();
-    let (offset, est): (f64, Vec<[Option<Estimate>; 2]>) = if filter {
-        (c.domain.offset, c.channels.iter().map(|ch| [ch.on, ch.off]).collect())
+    let (offset, channels) = if filter {
+        (c.domain.offset, &c.channels)
     } else {
-        (
-            c.sensor.domain.offset,
-            c.sensor.channels.iter().map(|ch| [ch.on, ch.off]).collect(),
-        )
+        (c.sensor.domain.offset, &c.sensor.channels)
     };
     let scores = std::array::from_fn(|ch| {
-        let est = |sign: usize| est.get(ch).and_then(|e| e[sign]);
+        let channel = channels.get(ch);
         std::array::from_fn(|sign| Score {
             truth: truth[ch][sign],
-            estimate: est(sign),
+            estimate: channel.and_then(|c| if sign == 0 { c.on } else { c.off }),
         })
     });
     (scores, offset)
