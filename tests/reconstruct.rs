@@ -89,6 +89,47 @@ fn polarization_firenet_with_the_real_weights() {
 }
 
 #[test]
+fn the_kernels_are_a_setting_recorded_in_settings_json() {
+    let dir = tempfile::tempdir().unwrap();
+    let run = |name: &str, extra: &[&str]| {
+        let d = dir.path().join(name);
+        let out = polfuse()
+            .args(["reconstruct", "--seconds", "0.1"])
+            .args(extra)
+            .arg("--out")
+            .arg(&d)
+            .output()
+            .unwrap();
+        (d, out)
+    };
+    let (best, out) = run("best", &[]);
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let (portable, out) = run("portable", &["--isa", "portable"]);
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let kernels = |d: &std::path::Path| {
+        let s: serde_json::Value = serde_json::from_slice(&std::fs::read(d.join("settings.json")).unwrap()).unwrap();
+        s["network"]["kernels"].as_str().unwrap().to_string()
+    };
+    assert_eq!(kernels(&portable), "portable");
+    assert!(
+        ["avx512", "avx2", "portable"].contains(&kernels(&best).as_str()),
+        "{}",
+        kernels(&best)
+    );
+    // The same network up to rounding.
+    for f in ["intensity.npy", "aolp.npy", "dolp.npy"] {
+        let (a, b) = (read_npy(&best.join(f)).1, read_npy(&portable.join(f)).1);
+        assert_eq!(a.len(), b.len());
+        let d = a.iter().zip(&b).map(|(x, y)| (x - y).abs()).fold(0.0, f64::max);
+        assert!(d < 1e-3, "{f}: max |diff| {d}");
+    }
+    let (_, out) = run("bad", &["--isa", "sse9"]);
+    assert!(!out.status.success());
+    let e = String::from_utf8_lossy(&out.stderr);
+    assert!(e.contains("sse9") && e.contains("avx2"), "{e}");
+}
+
+#[test]
 fn bad_settings_are_clear_errors() {
     let dir = tempfile::tempdir().unwrap();
     let out = polfuse()

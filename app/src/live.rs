@@ -34,7 +34,7 @@ pub fn start(
             let r = reader.open(file.as_deref())?;
             let info = r.info().clone();
             let cf = filter.config_for(info.mosaic, || reader.open(file.as_deref()))?;
-            let firenet = firenet.load(info.mosaic)?;
+            let firenet = firenet.load(info.mosaic, info.geometry, e2p.kernels()?)?;
             let mut methods = Method::DEFAULT.to_vec();
             if firenet.is_some() {
                 methods.push(Method::FireNet);

@@ -97,7 +97,7 @@ pub fn run(args: &BenchArgs) -> anyhow::Result<()> {
     let mut rows = Vec::new();
     for scene in &args.scenes {
         bar.set_message(scene.clone());
-        let network = args.network.setup(every_us)?;
+        let network = args.network.setup(every_us, polfuse_io::SensorGeometry::DAVIS346)?;
         // `auto`: thresholds calibrated on each scene's own frames and events.
         let mut filter = filter.clone();
         if let Some(opts) = auto {
@@ -126,7 +126,7 @@ pub fn run(args: &BenchArgs) -> anyhow::Result<()> {
                 args.seed,
                 &filter,
                 every_us,
-                Some(sparse.setup(every_us)?),
+                Some(sparse.setup(every_us, polfuse_io::SensorGeometry::DAVIS346)?),
             )?;
             let n = r.network.as_ref().expect("a network was given");
             for (method, errors) in [("e2p", n.e2p), ("arbiter", n.arbiter)] {

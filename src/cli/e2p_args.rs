@@ -5,6 +5,7 @@ use crate::reconstruct::SHIPPED_E2P;
 use anyhow::Context;
 use clap::Args;
 use polfuse_e2p::checkpoint::{load, load_bytes, StateDict};
+use polfuse_e2p::engine::{Isa, Kernels};
 use polfuse_e2p::nets::e2p::{AolpOutput, E2p, Sparsity};
 use polfuse_e2p::nets::firenet::PolarizationFireNet;
 use std::path::{Path, PathBuf};
@@ -28,6 +29,26 @@ pub struct E2pArgs {
     /// angle's period).
     #[arg(long, value_enum, default_value = "clip")]
     pub aolp_output: AolpOutputArg,
+    /// The networks' kernels: auto (the best this CPU has), avx512, avx2 or portable (im2col + gemm,
+    /// libm activations). Every choice computes the same networks up to rounding.
+    #[arg(long, default_value = "auto", value_parser = parse_isa)]
+    pub isa: IsaArg,
+    /// Run the 3x3 layers without Winograd (the direct kernel), to compare.
+    #[arg(long)]
+    pub no_winograd: bool,
+}
+
+/// `--isa`: `auto` or an instruction set.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct IsaArg(pub Option<Isa>);
+
+fn parse_isa(s: &str) -> Result<IsaArg, String> {
+    if s == "auto" {
+        return Ok(IsaArg(None));
+    }
+    s.parse::<Isa>()
+        .map(|i| IsaArg(Some(i)))
+        .map_err(|e| format!("{e} (or auto)"))
 }
 
 /// `--aolp-output`.
@@ -47,6 +68,12 @@ impl AolpOutputArg {
 }
 
 impl E2pArgs {
+    /// The kernels `--isa` and `--no-winograd` ask for; an instruction set this CPU lacks is an error.
+    pub fn kernels(&self) -> anyhow::Result<Kernels> {
+        let isa = self.isa.0.unwrap_or_else(Isa::detect);
+        Kernels::new(isa, !self.no_winograd).context("--isa")
+    }
+
     /// The weights given, loaded.
     pub fn state_dict(&self) -> anyhow::Result<Option<StateDict>> {
         self.weights
@@ -61,7 +88,7 @@ impl E2pArgs {
             Some(sd) => sd,
             None => load_bytes(Path::new("<embedded>/data/e2p_v16_sim.safetensors"), SHIPPED_E2P)?,
         };
-        let mut e = E2p::new(&sd)?;
+        let mut e = E2p::with_kernels(&sd, self.kernels()?)?;
         e.sparsity = Sparsity {
             tolerance: self.tolerance,
             input_tolerance: self.input_tolerance,
@@ -84,13 +111,19 @@ pub struct FireNetArgs {
 }
 
 impl FireNetArgs {
-    /// Polarization FireNet for `mosaic`, when weights were given.
-    pub fn load(&self, mosaic: polfuse_io::MosaicLayout) -> anyhow::Result<Option<PolarizationFireNet>> {
+    /// Polarization FireNet for a `geometry` sensor behind `mosaic`, running `kernels`, when weights
+    /// were given.
+    pub fn load(
+        &self,
+        mosaic: polfuse_io::MosaicLayout,
+        geometry: polfuse_io::SensorGeometry,
+        kernels: Kernels,
+    ) -> anyhow::Result<Option<PolarizationFireNet>> {
         let Some(p) = &self.firenet_weights else {
             return Ok(None);
         };
         let sd = load(p).with_context(|| format!("cannot load FireNet weights {}", p.display()))?;
-        Ok(Some(PolarizationFireNet::new(&sd, mosaic)?))
+        Ok(Some(PolarizationFireNet::with_kernels(&sd, mosaic, geometry, kernels)?))
     }
 }
 
@@ -105,6 +138,7 @@ impl From<&E2pArgs> for crate::settings::NetworkSettings {
             input_tolerance: a.input_tolerance,
             halo: a.halo,
             aolp_output: a.aolp_output.name(),
+            kernels: a.kernels().map_or_else(|e| format!("{e:#}"), |k| k.to_string()),
         }
     }
 }

@@ -72,11 +72,11 @@ pub struct EvalArgs {
 fn truth_of_recording(args: &EvalArgs) -> anyhow::Result<()> {
     let open = || args.reader.open(args.file.as_deref());
     let reader = open()?;
-    let mosaic = reader.info().mosaic;
+    let (mosaic, geometry) = (reader.info().mosaic, reader.info().geometry);
     let filter = args.filter.config_for(mosaic, open)?;
     let network = if args.with_e2p {
         // One step per truth sample, on the events since the previous one (the E2P paper's windows).
-        Some(args.network.setup(1)?)
+        Some(args.network.setup(1, geometry)?)
     } else {
         None
     };
@@ -187,7 +187,7 @@ pub fn run(args: &EvalArgs) -> anyhow::Result<()> {
         let network = if args.with_e2p {
             let every_us = (args.e2p_every_ms * 1000.0).round() as i64;
             anyhow::ensure!(every_us > 0, "--e2p-every-ms must be positive");
-            Some(args.network.setup(every_us)?)
+            Some(args.network.setup(every_us, polfuse_io::SensorGeometry::DAVIS346)?)
         } else {
             None
         };

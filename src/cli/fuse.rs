@@ -195,7 +195,7 @@ pub fn build_fuser(
     let needs_net = methods.iter().any(|m| m.needs_network());
     let net = if needs_net { Some(args.e2p.e2p()?) } else { None };
     let firenet = if methods.contains(&Method::FireNet) {
-        args.firenet.load(mosaic)?
+        args.firenet.load(mosaic, geometry, args.e2p.kernels()?)?
     } else {
         None
     };

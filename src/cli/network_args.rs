@@ -23,12 +23,14 @@ pub struct NetworkArgs {
 }
 
 impl NetworkArgs {
-    /// Fresh networks (FireNet when its weights were given) stepping every `every_us` on the simulator's
-    /// PDAVIS mosaic, with the arbiter's settings.
-    pub fn setup(&self, every_us: i64) -> anyhow::Result<NetworkSetup> {
+    /// Fresh networks (FireNet when its weights were given) stepping every `every_us` on a `geometry`
+    /// sensor behind the PDAVIS mosaic (the simulator's), with the arbiter's settings.
+    pub fn setup(&self, every_us: i64, geometry: polfuse_io::SensorGeometry) -> anyhow::Result<NetworkSetup> {
         Ok(NetworkSetup {
             net: self.e2p.e2p()?,
-            firenet: self.firenet.load(polfuse_io::MosaicLayout::E2P)?,
+            firenet: self
+                .firenet
+                .load(polfuse_io::MosaicLayout::E2P, geometry, self.e2p.kernels()?)?,
             every_us,
             arbiter: self.arbiter.config(),
             noise_filter_us: self.noise_filter_ms.map(|ms| (ms * 1000.0).round().max(1.0) as i64),

@@ -91,7 +91,12 @@ pub fn run(args: &ReconstructArgs) -> anyhow::Result<()> {
                 .e2p
                 .state_dict()?
                 .context("--method firenet needs --weights (firenet_1000.pth.tar)")?;
-            Reconstructor::FireNet(Box::new(PolarizationFireNet::new(&sd, info.mosaic)?))
+            Reconstructor::firenet(PolarizationFireNet::with_kernels(
+                &sd,
+                info.mosaic,
+                g,
+                args.e2p.kernels()?,
+            )?)
         }
     };
     let noise_filter_us = args.noise_filter_ms.map(|ms| (ms * 1000.0).round().max(1.0) as i64);

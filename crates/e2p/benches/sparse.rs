@@ -125,7 +125,7 @@ fn run(net: &E2p, inputs: &[(Tensor, usize)]) -> (Vec<E2pOutput>, f64, f64) {
     let outs: Vec<E2pOutput> = inputs
         .iter()
         .map(|(x, _)| {
-            let o = net.step(x, &mut state, None).unwrap();
+            let o = net.step(x, &mut state).unwrap();
             let (c, n) = state.last_active();
             computed += c;
             total += n;

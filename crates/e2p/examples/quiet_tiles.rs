@@ -46,7 +46,7 @@ fn main() {
             }
         }
         let g = events_to_voxel(&win.events, 5, h, w).unwrap();
-        let cur = flat(&net.step(&Tensor::from_vec(5, h, w, g.data), &mut state, None).unwrap());
+        let cur = flat(&net.step(&Tensor::from_vec(5, h, w, g.data), &mut state).unwrap());
         let mut change = vec![0f64; ty * tx];
         if let Some(p) = &prev {
             for (k, (a, b)) in cur.iter().zip(p).enumerate() {
@@ -102,9 +102,9 @@ fn main() {
     }
     let mut s = E2pState::default();
     let zero = Tensor::zeros(5, h, w);
-    let mut last = flat(&net.step(&zero, &mut s, None).unwrap());
+    let mut last = flat(&net.step(&zero, &mut s).unwrap());
     for k in 1..=30 {
-        let cur = flat(&net.step(&zero, &mut s, None).unwrap());
+        let cur = flat(&net.step(&zero, &mut s).unwrap());
         if [1, 2, 5, 10, 20, 30].contains(&k) {
             let d = cur.iter().zip(&last).map(|(a, b)| (a - b).abs() as f64).sum::<f64>() / cur.len() as f64;
             println!("zero input, step {k}: mean |Δ output| {d:.2e}");

@@ -13,7 +13,11 @@ pub fn load_all(data: &[u8]) -> Result<usize, String> {
     let elements = sd.tensors.iter().map(|(_, t)| t.data.len()).sum();
     // Building the networks checks names and shapes: wrong ones must be errors too.
     let _ = crate::nets::e2p::E2p::new(&sd).map_err(|e| e.to_string());
-    let _ =
-        crate::nets::firenet::PolarizationFireNet::new(&sd, polfuse_io::MosaicLayout::E2P).map_err(|e| e.to_string());
+    let _ = crate::nets::firenet::PolarizationFireNet::new(
+        &sd,
+        polfuse_io::MosaicLayout::E2P,
+        polfuse_io::SensorGeometry::DAVIS346,
+    )
+    .map_err(|e| e.to_string());
     Ok(elements)
 }

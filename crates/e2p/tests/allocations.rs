@@ -5,7 +5,7 @@
 use polfuse_e2p::checkpoint::load;
 use polfuse_e2p::engine::Tensor;
 use polfuse_e2p::nets::e2p::{E2p, E2pState, Sparsity};
-use polfuse_e2p::nets::firenet::PolarizationFireNet;
+use polfuse_e2p::nets::firenet::{PolarizationFireNet, PolarizationFireNetState};
 use polfuse_io::testing::{shared_fixtures, XorShift};
 use polfuse_io::{Event, EventBatch, MosaicLayout};
 use std::alloc::{GlobalAlloc, Layout, System};
@@ -93,10 +93,10 @@ fn e2p_steps_allocate_only_their_outputs() {
         net.sparsity = sparsity;
         let mut state = E2pState::default();
         for x in &xs[..8] {
-            net.step(x, &mut state, None).unwrap();
+            net.step(x, &mut state).unwrap();
         }
         for x in &xs[8..] {
-            let (out, bytes) = allocated(|| net.step(x, &mut state, None).unwrap());
+            let (out, bytes) = allocated(|| net.step(x, &mut state).unwrap());
             drop(out);
             let (computed, total) = state.last_active();
             if sparsity.tolerance > 0.0 {
@@ -117,8 +117,13 @@ fn polarization_firenet_steps_allocate_only_their_outputs() {
         return;
     };
     let sd = load(&fx.join("weights/firenet_1000.pth.tar")).unwrap();
-    let mut net = PolarizationFireNet::new(&sd, MosaicLayout::E2P).unwrap();
     let (w, h) = (160usize, 128usize);
+    let geometry = polfuse_io::SensorGeometry {
+        width: w as u16,
+        height: h as u16,
+    };
+    let net = PolarizationFireNet::new(&sd, MosaicLayout::E2P, geometry).unwrap();
+    let mut state = PolarizationFireNetState::default();
     let batches: Vec<EventBatch> = (0..6)
         .map(|k| events(4000, w as u16, h as u16, k * 50_000, k as u64 + 7))
         .collect();
@@ -126,10 +131,10 @@ fn polarization_firenet_steps_allocate_only_their_outputs() {
     // Returned: 4 raw channel maps (f32) and 3 uint8 images; one 16-channel activation would be 327 KB.
     let outputs = 4 * quarter * 4 + 3 * quarter;
     for b in &batches[..4] {
-        net.step(b, w, h).unwrap();
+        net.step(b, &mut state).unwrap();
     }
     for b in &batches[4..] {
-        let (out, bytes) = allocated(|| net.step(b, w, h).unwrap());
+        let (out, bytes) = allocated(|| net.step(b, &mut state).unwrap());
         drop(out);
         assert!(
             bytes < outputs + BOOKKEEPING,

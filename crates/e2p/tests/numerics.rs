@@ -35,14 +35,12 @@ fn empty_and_huge_windows_and_long_sequences_stay_finite() {
     let Some(net) = net() else { return };
     let g = SensorGeometry { width: 80, height: 64 };
     let mut state = E2pState::default();
-    let out = net.step(&Tensor::zeros(5, 64, 80), &mut state, None).unwrap();
+    let out = net.step(&Tensor::zeros(5, 64, 80), &mut state).unwrap();
     check(&out, &state);
     let (ev, _) = pattern(g, 0, 50_000, 10_000_000, 0, 8, 0, 1);
     let v = events_to_voxel(&ev, 5, 64, 80).unwrap();
     assert!(v.data.iter().all(|x| x.is_finite()));
-    let out = net
-        .step(&Tensor::from_vec(5, 64, 80, v.data), &mut state, None)
-        .unwrap();
+    let out = net.step(&Tensor::from_vec(5, 64, 80, v.data), &mut state).unwrap();
     check(&out, &state);
     // Thousands of steps, on a small map (32x48) to keep the test short.
     let mut state = E2pState::default();
@@ -58,7 +56,7 @@ fn empty_and_huge_windows_and_long_sequences_stay_finite() {
                 }
             })
             .collect();
-        let out = net.step(&Tensor::from_vec(5, h, w, data), &mut state, None).unwrap();
+        let out = net.step(&Tensor::from_vec(5, h, w, data), &mut state).unwrap();
         if k % 250 == 0 || k == 1999 {
             check(&out, &state);
         }

@@ -1,11 +1,17 @@
 //! E2P V16 and E2PSC against the upstream PyTorch outputs (fixtures/parity): raw outputs of every step,
 //! every step-0 intermediate, and the hidden states after the last step, within the tolerances of the
-//! fixture READMEs (1e-5 small, 2e-5 full).
+//! fixture READMEs (1e-5 small, 2e-5 full). Every instruction set this CPU has is checked (with
+//! Winograd where it runs), so one test run covers the AVX-512, AVX2 and portable paths.
 
 use polfuse_e2p::checkpoint::load;
-use polfuse_e2p::engine::Tensor;
+use polfuse_e2p::engine::{Isa, Kernels, Tensor};
 use polfuse_e2p::nets::e2p::{E2p, E2pDebug, E2pState};
 use std::path::{Path, PathBuf};
+
+/// Each instruction set this CPU has, with Winograd where it runs.
+fn each_isa() -> impl Iterator<Item = Kernels> {
+    Isa::available().map(|isa| Kernels::new(isa, true).expect("available"))
+}
 
 fn parity() -> Option<PathBuf> {
     polfuse_io::testing::shared_fixtures(env!("CARGO_MANIFEST_DIR")).map(|f| f.join("parity"))
@@ -35,14 +41,34 @@ fn run(set: &str, ckpt: &str, steps: usize, tol: f32, with_debug: bool) {
 fn run_with_empty(set: &str, ckpt: &str, steps: usize, tol: f32, with_debug: bool, empty: bool) {
     let Some(p) = parity() else { return };
     let d = p.join(set);
-    let net = E2p::new(&load(&d.join(ckpt)).unwrap()).unwrap();
+    let sd = load(&d.join(ckpt)).unwrap();
+    for kernels in each_isa() {
+        run_one(
+            &d,
+            set,
+            &E2p::with_kernels(&sd, kernels).unwrap(),
+            steps,
+            tol,
+            with_debug,
+            empty,
+            kernels,
+        );
+    }
+}
+
+#[allow(clippy::too_many_arguments)]
+fn run_one(d: &Path, set: &str, net: &E2p, steps: usize, tol: f32, with_debug: bool, empty: bool, kernels: Kernels) {
+    let set = &format!("{set} ({kernels})");
     let mut state = E2pState::default();
     for k in 0..steps {
         let x = input(&d.join(format!("e2p_input_step{k}.npy")));
         let mut dbg = E2pDebug::default();
-        let out = net
-            .step(&x, &mut state, (with_debug && k == 0).then_some(&mut dbg))
-            .unwrap();
+        let out = if with_debug && k == 0 {
+            net.step_debug(&x, &mut state, &mut dbg)
+        } else {
+            net.step(&x, &mut state)
+        }
+        .unwrap();
         for (name, t) in [("i", &out.i), ("a", &out.a), ("d", &out.d)] {
             close(
                 &format!("{set} step {k} {name}"),
@@ -67,9 +93,7 @@ fn run_with_empty(set: &str, ckpt: &str, steps: usize, tol: f32, with_debug: boo
         let ev = npy_events(&d.join(format!("e2p_events_step{steps}.npy")));
         let g = polfuse_e2p::voxel::events_to_voxel(&ev, 5, 260, 346).unwrap();
         assert!(g.data.iter().all(|&v| v == 0.0), "the empty window's grid is all zeros");
-        let out = net
-            .step(&Tensor::from_vec(5, 260, 346, g.data), &mut state, None)
-            .unwrap();
+        let out = net.step(&Tensor::from_vec(5, 260, 346, g.data), &mut state).unwrap();
         for (name, t) in [("i", &out.i), ("a", &out.a), ("d", &out.d)] {
             close(
                 &format!("{set} empty step {name}"),
@@ -84,13 +108,13 @@ fn run_with_empty(set: &str, ckpt: &str, steps: usize, tol: f32, with_debug: boo
             let (_, want) = npy(&d.join(format!("e2p_state_after_step{}_{b}.npy", steps - 1)));
             let half = want.len() / 2;
             close(
-                &format!("state G1 {b}"),
+                &format!("{set} state G1 {b}"),
                 &st[0].as_ref().unwrap().data,
                 &want[..half],
                 tol,
             );
             close(
-                &format!("state G2 {b}"),
+                &format!("{set} state G2 {b}"),
                 &st[1].as_ref().unwrap().data,
                 &want[half..],
                 tol,
@@ -139,28 +163,31 @@ fn u8npy(path: &Path) -> Vec<u8> {
 fn e2psc_matches_upstream() {
     let Some(p) = parity() else { return };
     let d = p.join("full");
-    for ckpt in ["e2psc_x3_checkpoint-epoch1.pth", "e2psc_x3_state_dict.pth"] {
-        let net = E2p::new(&load(&d.join(ckpt)).unwrap()).unwrap();
+    for (ckpt, kernels) in ["e2psc_x3_checkpoint-epoch1.pth", "e2psc_x3_state_dict.pth"]
+        .into_iter()
+        .flat_map(|c| each_isa().map(move |k| (c, k)))
+    {
+        let net = E2p::with_kernels(&load(&d.join(ckpt)).unwrap(), kernels).unwrap();
         assert!(net.sin_cos);
         let mut state = E2pState::default();
         for k in 0..2 {
             let out = net
-                .step(&input(&d.join(format!("e2psc_input_step{k}.npy"))), &mut state, None)
+                .step(&input(&d.join(format!("e2psc_input_step{k}.npy"))), &mut state)
                 .unwrap();
             close(
-                &format!("e2psc {k} i"),
+                &format!("e2psc {kernels} {k} i"),
                 &out.i.data,
                 &npy(&d.join(format!("e2psc_out_i_step{k}.npy"))).1,
                 1e-5,
             );
             close(
-                &format!("e2psc {k} [s, c]"),
+                &format!("e2psc {kernels} {k} [s, c]"),
                 &out.a.data,
                 &npy(&d.join(format!("e2psc_out_a_step{k}.npy"))).1,
                 1e-5,
             );
             close(
-                &format!("e2psc {k} d"),
+                &format!("e2psc {kernels} {k} d"),
                 &out.d.data,
                 &npy(&d.join(format!("e2psc_out_d_step{k}.npy"))).1,
                 1e-5,
@@ -176,7 +203,7 @@ fn e2psc_matches_upstream() {
                     x.min(1.0 - x)
                 })
                 .fold(0.0, f32::max);
-            assert!(worst <= 2e-4, "e2psc {k} a01: {worst}");
+            assert!(worst <= 2e-4, "e2psc {kernels} {k} a01: {worst}");
             let pol = out.to_polarization();
             assert!(
                 pol.dolp.iter().all(|v| (0.0..=1.0).contains(v))
@@ -190,8 +217,11 @@ fn e2psc_matches_upstream() {
 fn firenet_matches_upstream_on_both_sets() {
     use polfuse_e2p::nets::firenet::{FireNet, FireNetState};
     let Some(p) = parity() else { return };
-    let net = FireNet::new(&load(&p.join("../weights/firenet_1000.pth.tar")).unwrap()).unwrap();
-    for (set, steps, tol) in [("small", 3, 1e-4f32), ("full", 4, 1e-5)] {
+    let sd = load(&p.join("../weights/firenet_1000.pth.tar")).unwrap();
+    for (kernels, (set, steps, tol)) in
+        each_isa().flat_map(|k| [("small", 3, 1e-4f32), ("full", 4, 1e-5)].map(|s| (k, s)))
+    {
+        let net = FireNet::with_kernels(&sd, kernels).unwrap();
         let d = p.join(set);
         let mut state: FireNetState = Default::default();
         let mut shape = (0, 0);
@@ -203,9 +233,9 @@ fn firenet_matches_upstream_on_both_sets() {
                 Tensor::zeros(5, shape.0, shape.1)
             };
             shape = (x.h, x.w);
-            let out = net.step(&x, &mut state).unwrap().clone();
+            let out = net.step(&x, &mut state).unwrap();
             close(
-                &format!("firenet {set} step {k}"),
+                &format!("firenet {kernels} {set} step {k}"),
                 &out.data,
                 &npy(&d.join(format!("firenet_out_step{k}.npy"))).1,
                 tol,
@@ -222,17 +252,19 @@ fn firenet_matches_upstream_on_both_sets() {
 
 #[test]
 fn polarization_firenet_matches_upstream() {
-    use polfuse_e2p::nets::firenet::PolarizationFireNet;
+    use polfuse_e2p::nets::firenet::{PolarizationFireNet, PolarizationFireNetState};
     let Some(p) = parity() else { return };
     let d = p.join("small");
-    let mut net = PolarizationFireNet::new(
+    let net = PolarizationFireNet::new(
         &load(&p.join("../weights/firenet_1000.pth.tar")).unwrap(),
         polfuse_io::MosaicLayout::E2P,
+        polfuse_io::SensorGeometry { width: 80, height: 64 },
     )
     .unwrap();
+    let mut state = PolarizationFireNetState::default();
     for k in 0..3 {
         let ev = npy_events(&d.join(format!("e2p_events_step{k}.npy")));
-        let out = net.step(&ev, 80, 64).unwrap();
+        let out = net.step(&ev, &mut state).unwrap();
         for (c, angle) in [0, 45, 90, 135].iter().enumerate() {
             close(
                 &format!("polfirenet {angle} step {k}"),

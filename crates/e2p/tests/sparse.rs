@@ -41,7 +41,7 @@ fn all(o: &E2pOutput) -> Vec<f32> {
 /// All outputs of a sequence from a fresh state.
 fn run(net: &E2p, xs: &[Tensor]) -> Vec<Vec<f32>> {
     let mut s = E2pState::default();
-    xs.iter().map(|x| all(&net.step(x, &mut s, None).unwrap())).collect()
+    xs.iter().map(|x| all(&net.step(x, &mut s).unwrap())).collect()
 }
 
 #[test]
@@ -68,13 +68,13 @@ fn unchanged_tiles_keep_their_outputs_and_states() {
     };
     let mut s = E2pState::default();
     let x = window(1, 4000, (0, H, 0, W));
-    net.step(&x, &mut s, None).unwrap();
+    net.step(&x, &mut s).unwrap();
     let (computed, total) = s.last_active();
     assert_eq!((computed, total), (20, 20), "a fresh state is computed everywhere");
 
     // The same input again: nothing to compute, everything kept.
     let before = s.clone();
-    let o1 = net.step(&x, &mut s, None).unwrap();
+    let o1 = net.step(&x, &mut s).unwrap();
     assert_eq!(s.last_active().0, 0);
     assert_eq!(s.i, before.i);
     assert_eq!(s.d, before.d);
@@ -83,7 +83,7 @@ fn unchanged_tiles_keep_their_outputs_and_states() {
     let mut x2 = x.clone();
     let extra = window(7, 200, (32, 64, 64, 96));
     x2.data.iter_mut().zip(&extra.data).for_each(|(a, b)| *a += b);
-    let o2 = net.step(&x2, &mut s, None).unwrap();
+    let o2 = net.step(&x2, &mut s).unwrap();
     assert_eq!(s.last_active().0, 9, "the tile and its 8 neighbours");
     // Outside tile rows 0..3 and columns 1..4 (16 px each) nothing moved.
     let (hh, hw) = (H / 2, W / 2);
@@ -145,7 +145,7 @@ fn odd_sizes_run_sparse() {
                 }
             })
             .collect();
-        let o = net.step(&Tensor::from_vec(5, h, w, data), &mut s, None).unwrap();
+        let o = net.step(&Tensor::from_vec(5, h, w, data), &mut s).unwrap();
         assert_eq!((o.i.h, o.i.w), (33, 42));
         assert!(all(&o).iter().all(|v| v.is_finite()));
     }
@@ -166,10 +166,10 @@ fn a_tile_mask_limits_the_step_to_the_wanted_tiles() {
     let mut only = vec![false; 20];
     only[2 * 5 + 4] = true; // tile row 2, column 4 (half-resolution rows 32..48, columns 64..80)
     s.want_tiles(Some(only));
-    let o0 = all(&net.step(&xs[0], &mut s, None).unwrap());
+    let o0 = all(&net.step(&xs[0], &mut s).unwrap());
     assert_eq!(s.last_active().0, 20, "a fresh state is computed everywhere");
     assert_eq!(o0, dense[0]);
-    let o1 = net.step(&xs[1], &mut s, None).unwrap();
+    let o1 = net.step(&xs[1], &mut s).unwrap();
     assert_eq!(s.last_active().0, 6, "the tile and its neighbours inside the grid");
     let (hh, hw) = (H / 2, W / 2);
     let plane = hh * hw;
@@ -187,9 +187,9 @@ fn a_tile_mask_limits_the_step_to_the_wanted_tiles() {
 
     let mut s = E2pState::default();
     s.want_tiles(Some(vec![true; 20]));
-    let masked: Vec<Vec<f32>> = xs.iter().map(|x| all(&net.step(x, &mut s, None).unwrap())).collect();
+    let masked: Vec<Vec<f32>> = xs.iter().map(|x| all(&net.step(x, &mut s).unwrap())).collect();
     assert_eq!(masked, dense, "an all-true mask is the dense network");
     s.want_tiles(Some(vec![true; 7]));
-    let e = net.step(&xs[0], &mut s, None).unwrap_err().to_string();
+    let e = net.step(&xs[0], &mut s).unwrap_err().to_string();
     assert!(e.contains("a tile mask of 7 tiles for a grid of 4x5"), "{e}");
 }

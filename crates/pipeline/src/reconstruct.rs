@@ -4,7 +4,7 @@
 
 use polfuse_e2p::engine::Tensor;
 use polfuse_e2p::nets::e2p::{E2p, E2pState};
-use polfuse_e2p::nets::firenet::PolarizationFireNet;
+use polfuse_e2p::nets::firenet::{PolarizationFireNet, PolarizationFireNetState};
 use polfuse_e2p::voxel::events_to_voxel;
 use polfuse_io::output::snapshot::{SnapshotReader, SnapshotWriter};
 use polfuse_io::polarization::unit_to_aolp;
@@ -31,8 +31,13 @@ pub enum Reconstructor {
         /// Its state between windows.
         state: Box<E2pState>,
     },
-    /// Polarization FireNet, which keeps its own state.
-    FireNet(Box<PolarizationFireNet>),
+    /// Polarization FireNet and its four sequences' state.
+    FireNet {
+        /// The network.
+        net: Box<PolarizationFireNet>,
+        /// Its state between windows.
+        state: Box<PolarizationFireNetState>,
+    },
 }
 
 /// What one window gave.
@@ -52,11 +57,19 @@ impl Reconstructor {
         }
     }
 
+    /// Polarization FireNet with a fresh recurrent state.
+    pub fn firenet(net: PolarizationFireNet) -> Self {
+        Reconstructor::FireNet {
+            net: Box::new(net),
+            state: Box::default(),
+        }
+    }
+
     /// Writes the recurrent state for a checkpoint.
     pub fn save(&self, w: &mut SnapshotWriter) {
         match self {
             Reconstructor::E2p { state, .. } => state.save(w),
-            Reconstructor::FireNet(f) => f.save(w),
+            Reconstructor::FireNet { state, .. } => state.save(w),
         }
     }
 
@@ -64,7 +77,7 @@ impl Reconstructor {
     pub fn restore(&mut self, r: &mut SnapshotReader) -> polfuse_io::Result<()> {
         match self {
             Reconstructor::E2p { state, .. } => **state = E2pState::restore(r)?,
-            Reconstructor::FireNet(f) => f.restore(r)?,
+            Reconstructor::FireNet { state, .. } => **state = PolarizationFireNetState::restore(r)?,
         }
         Ok(())
     }
@@ -80,7 +93,7 @@ impl Reconstructor {
     pub fn reset(&mut self) {
         match self {
             Reconstructor::E2p { state, .. } => **state = E2pState::default(),
-            Reconstructor::FireNet(f) => f.reset(),
+            Reconstructor::FireNet { state, .. } => **state = PolarizationFireNetState::default(),
         }
     }
 
@@ -90,14 +103,23 @@ impl Reconstructor {
         match self {
             Reconstructor::E2p { net, state } => {
                 let v = events_to_voxel(events, 5, h, w)?;
-                let out = net.step(&Tensor::from_vec(5, h, w, v.data), state, None)?;
+                let out = net.step(&Tensor::from_vec(5, h, w, v.data), state)?;
                 Ok(Reconstruction {
                     image: out.to_polarization_with(net.aolp_output),
                     tiles: state.last_active(),
                 })
             }
-            Reconstructor::FireNet(f) => {
-                let o = f.step(events, w, h)?;
+            Reconstructor::FireNet { net, state } => {
+                if net.geometry() != g {
+                    return Err(crate::Error::Invalid(format!(
+                        "Polarization FireNet was built for a {}x{} sensor, not {}x{}",
+                        net.geometry().width,
+                        net.geometry().height,
+                        g.width,
+                        g.height
+                    )));
+                }
+                let o = net.step(events, state)?;
                 let mut image = PolarizationImage::zeros(w / 2, h / 2);
                 for k in 0..image.intensity.len() {
                     image.intensity[k] = o.intensity[k] as f32 / 255.0;

@@ -100,6 +100,8 @@ pub struct NetworkSettings {
     pub halo: usize,
     /// `clip` or `wrap` (`--aolp-output`).
     pub aolp_output: &'static str,
+    /// The kernels the networks ran (`avx512`, `avx2 without Winograd`, `portable`, ...).
+    pub kernels: String,
 }
 
 /// The recording an output was made from.

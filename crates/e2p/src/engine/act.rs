@@ -6,6 +6,7 @@
 //! (8 lanes) use the same reduction and polynomial, clamp x to [−87, 88] and build 2^n in the exponent
 //! bits; below −87 e^x is then 1.6e-38 instead of less, which changes neither sigmoid nor tanh.
 
+use super::Isa;
 #[cfg(target_arch = "x86_64")]
 use std::arch::x86_64::*;
 
@@ -32,25 +33,28 @@ pub enum Act {
 }
 
 impl Act {
-    /// Applies the activation to every element of `x`.
-    pub fn apply(self, x: &mut [f32]) {
+    /// Applies the activation to every element of `x`, with `isa`'s vector code (libm's functions on
+    /// the portable path).
+    pub fn apply(self, isa: Isa, x: &mut [f32]) {
         if self == Act::None {
             return;
         }
         #[cfg(target_arch = "x86_64")]
-        match super::direct::kernel() {
-            super::direct::Kernel::Avx512 => {
-                // SAFETY: AVX-512F is present.
+        match isa {
+            Isa::Avx512 if Isa::Avx512.is_available() => {
+                // SAFETY: AVX-512F is present (checked on the line above, a cached detection).
                 unsafe { apply_avx512(self, x) };
                 return;
             }
-            super::direct::Kernel::Avx2 => {
-                // SAFETY: AVX2 and FMA are present.
+            Isa::Avx2 if Isa::Avx2.is_available() => {
+                // SAFETY: AVX2 and FMA are present (checked on the line above).
                 unsafe { apply_avx2(self, x) };
                 return;
             }
-            super::direct::Kernel::Portable => {}
+            _ => {}
         }
+        #[cfg(not(target_arch = "x86_64"))]
+        let _ = isa;
         {
             let f: fn(f32) -> f32 = match self {
                 Act::None => |v| v,
@@ -63,10 +67,10 @@ impl Act {
     }
 
     /// As `apply`, in parallel chunks.
-    pub fn apply_par(self, x: &mut [f32]) {
+    pub fn apply_par(self, isa: Isa, x: &mut [f32]) {
         use rayon::prelude::*;
         if self != Act::None {
-            x.par_chunks_mut(1 << 14).for_each(|c| self.apply(c));
+            x.par_chunks_mut(1 << 14).for_each(|c| self.apply(isa, c));
         }
     }
 
@@ -254,13 +258,12 @@ mod tests {
 
     #[test]
     fn avx2_activations_match_libm() {
-        if !(std::is_x86_feature_detected!("avx2") && std::is_x86_feature_detected!("fma")) {
+        if !Isa::Avx2.is_available() {
             eprintln!("NOTE: no AVX2 here; nothing to check");
             return;
         }
         check_against_libm(
-            // SAFETY: AVX2 and FMA checked above.
-            |act, y| unsafe { apply_avx2(act, y) },
+            |act, y| act.apply(Isa::Avx2, y),
             // SAFETY: AVX2 and FMA checked above; the store fills the local 8-lane array.
             |x| unsafe {
                 let mut out = [0.0f32; 8];
@@ -273,13 +276,13 @@ mod tests {
 
     #[test]
     fn vector_activations_match_libm() {
-        if super::super::direct::kernel() != super::super::direct::Kernel::Avx512 {
+        if !Isa::Avx512.is_available() {
             eprintln!("NOTE: no AVX-512 here; the scalar path is libm itself");
             return;
         }
         // SAFETY: AVX-512F checked above.
         check_against_libm(
-            |act, y| act.apply(y),
+            |act, y| act.apply(Isa::Avx512, y),
             |x| unsafe {
                 let mut out = [0.0f32; 16];
                 _mm512_storeu_ps(out.as_mut_ptr(), exp(_mm512_set1_ps(x)));

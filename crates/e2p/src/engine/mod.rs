@@ -1,19 +1,19 @@
 //! The CPU inference engine: NCHW f32 tensors (batch 1) and the operations E2P and FireNet use:
 //! convolution (direct AVX-512 or AVX2 for stride 1, Winograd F(2x2, 3x3) for its 3x3 padding-1
-//! layers, im2col + `gemm` otherwise), on a whole map or on tiles,
-//! activations, pooling, bilinear upsampling with align_corners, space to depth, concatenation and
-//! channel views. It names no model.
+//! layers, im2col + `gemm` otherwise; `conv/{direct,winograd}/{avx512,avx2}.rs`), on a whole map or
+//! on tiles, activations, pooling, bilinear upsampling with align_corners, space to depth,
+//! concatenation and channel views. Which kernels run is a setting of each layer ([`Kernels`]). It
+//! names no model.
 
 pub mod act;
 pub mod conv;
-pub mod direct;
-mod direct_avx2;
+mod isa;
 pub mod ops;
 pub mod tiles;
-mod winograd;
 
 pub use act::Act;
-pub use conv::Conv2d;
+pub use conv::{Conv2d, Rect};
+pub use isa::{Isa, Kernels};
 
 /// A C×H×W tensor (batch 1), row-major.
 #[derive(Debug, Clone, PartialEq, Default)]

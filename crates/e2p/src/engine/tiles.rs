@@ -1,7 +1,7 @@
 //! Square tiles of a feature map, the unit of sparse execution, and a parallel loop over the row
 //! segments of a set of tiles in every channel.
 
-use super::direct::Rect;
+use super::Rect;
 use rayon::prelude::*;
 
 /// Tile side in pixels of the map the network's recurrent layers run on (one AVX-512 vector wide).

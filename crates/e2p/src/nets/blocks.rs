@@ -3,8 +3,7 @@
 //! tiles skipped by sparse execution keep their last values).
 
 use crate::checkpoint::StateDict;
-use crate::engine::direct::Rect;
-use crate::engine::{tiles, Act, Conv2d, Tensor, View};
+use crate::engine::{tiles, Act, Conv2d, Kernels, Rect, Tensor, View};
 use crate::error::Result;
 
 /// The tiles a step computes: (index, rect) pairs, each index once, and the same as rects for the
@@ -33,8 +32,10 @@ pub(crate) struct GruWork {
 }
 
 impl ConvGru {
-    pub(crate) fn new(sd: &StateDict, p: &str, c: usize) -> Result<Self> {
-        let g = |n: &str| Conv2d::load_sym(sd, &format!("{p}.{n}"), 2 * c, c, 3, 1, 1);
+    pub(crate) fn new(sd: &StateDict, p: &str, c: usize, k: Kernels) -> Result<Self> {
+        let g = |n: &str| {
+            Ok::<_, crate::Error>(Conv2d::load_sym(sd, &format!("{p}.{n}"), 2 * c, c, 3, 1, 1)?.with_kernels(k))
+        };
         let (u, r) = (g("update_gate")?, g("reset_gate")?);
         Ok(Self {
             update_reset: u.stacked(&r),
@@ -84,10 +85,10 @@ pub(crate) struct ResidualBlock {
 }
 
 impl ResidualBlock {
-    pub(crate) fn new(sd: &StateDict, p: &str, c: usize) -> Result<Self> {
+    pub(crate) fn new(sd: &StateDict, p: &str, c: usize, k: Kernels) -> Result<Self> {
         Ok(Self {
-            conv1: Conv2d::load_sym(sd, &format!("{p}.conv1"), c, c, 3, 1, 1)?,
-            conv2: Conv2d::load_sym(sd, &format!("{p}.conv2"), c, c, 3, 1, 1)?,
+            conv1: Conv2d::load_sym(sd, &format!("{p}.conv1"), c, c, 3, 1, 1)?.with_kernels(k),
+            conv2: Conv2d::load_sym(sd, &format!("{p}.conv2"), c, c, 3, 1, 1)?.with_kernels(k),
         })
     }
 

@@ -5,9 +5,8 @@
 
 use super::blocks::{Active, ConvGru, GruWork, ResidualBlock};
 use crate::checkpoint::StateDict;
-use crate::engine::direct::Rect;
 use crate::engine::ops::{max_pool_into, space_to_depth, upsample_bilinear_into};
-use crate::engine::{tiles, Act, Conv2d, Tensor, View};
+use crate::engine::{tiles, Act, Conv2d, Kernels, Rect, Tensor, View};
 use crate::error::{Error, Result};
 
 const C: usize = 32;
@@ -21,18 +20,19 @@ struct Rppp {
 }
 
 impl Rppp {
-    fn new(sd: &StateDict, p: &str) -> Result<Self> {
+    fn new(sd: &StateDict, p: &str, k: Kernels) -> Result<Self> {
         let pads = [(1, 0, 1, 0), (0, 1, 1, 0), (1, 0, 0, 1), (0, 1, 0, 1)];
         let pat = |i: usize| -> Result<Conv2d> {
-            if i == 0 {
+            let c = if i == 0 {
                 Conv2d::load(sd, &format!("{p}.pattern0.0"), BINS, 8, 2, 2, (0, 0, 0, 0))
             } else {
                 Conv2d::load(sd, &format!("{p}.pattern{i}.0"), BINS, 8, 3, 2, pads[i - 1])
-            }
+            };
+            Ok(c?.with_kernels(k))
         };
         Ok(Self {
             patterns: [pat(0)?, pat(1)?, pat(2)?, pat(3)?, pat(4)?],
-            conv: Conv2d::load_sym(sd, &format!("{p}.conv.0"), 40, C, 1, 1, 0)?,
+            conv: Conv2d::load_sym(sd, &format!("{p}.conv.0"), 40, C, 1, 1, 0)?.with_kernels(k),
         })
     }
 
@@ -80,7 +80,7 @@ impl Rppp {
 /// The three heads' patterns as one convolution of the space-to-depth input to 120 channels, for each
 /// parity of the input height and width (index 2·(H odd) + (W odd)): the right or bottom zero padding
 /// is 1 for an even size and 0 for an odd one, so the output is ⌊H/2⌋×⌊W/2⌋ as upstream.
-fn stacked_heads(heads: [&Rppp; 3]) -> [Conv2d; 4] {
+fn stacked_heads(heads: [&Rppp; 3], k: Kernels) -> [Conv2d; 4] {
     let (mut w, mut b) = (Vec::new(), Vec::new());
     for h in heads {
         let (hw, hb) = h.s2d_weights();
@@ -88,7 +88,7 @@ fn stacked_heads(heads: [&Rppp; 3]) -> [Conv2d; 4] {
         b.extend(hb);
     }
     [(1, 1), (0, 1), (1, 0), (0, 0)]
-        .map(|(r, bo)| Conv2d::new(120, 4 * BINS, 3, 1, (1, r, 1, bo), w.clone(), b.clone()))
+        .map(|(r, bo)| Conv2d::new(120, 4 * BINS, 3, 1, (1, r, 1, bo), w.clone(), b.clone()).with_kernels(k))
 }
 
 /// Fusion_Weight_IAD: a per-channel, per-pixel sigmoid gate on the 96 concatenated channels.
@@ -100,12 +100,12 @@ struct FusionWeight {
 }
 
 impl FusionWeight {
-    fn new(sd: &StateDict, p: &str) -> Result<Self> {
+    fn new(sd: &StateDict, p: &str, k: Kernels) -> Result<Self> {
         Ok(Self {
-            conv1: Conv2d::load_sym(sd, &format!("{p}.conv1.0"), 3 * C, C, 1, 1, 0)?,
-            conv2: Conv2d::load_sym(sd, &format!("{p}.conv2.0"), C, C, 4, 2, 1)?,
-            conv3: Conv2d::load_sym(sd, &format!("{p}.conv3.0"), C, C, 3, 1, 1)?,
-            conv4: Conv2d::load_sym(sd, &format!("{p}.conv4"), C, 3 * C, 1, 1, 0)?,
+            conv1: Conv2d::load_sym(sd, &format!("{p}.conv1.0"), 3 * C, C, 1, 1, 0)?.with_kernels(k),
+            conv2: Conv2d::load_sym(sd, &format!("{p}.conv2.0"), C, C, 4, 2, 1)?.with_kernels(k),
+            conv3: Conv2d::load_sym(sd, &format!("{p}.conv3.0"), C, C, 3, 1, 1)?.with_kernels(k),
+            conv4: Conv2d::load_sym(sd, &format!("{p}.conv4"), C, 3 * C, 1, 1, 0)?.with_kernels(k),
         })
     }
 
@@ -321,34 +321,53 @@ pub struct E2p {
 }
 
 impl E2p {
-    /// Builds the network from a V16 or E2PSC state dict (told apart by `pred_a`'s shape).
+    /// Builds the network from a V16 or E2PSC state dict (told apart by `pred_a`'s shape), with the
+    /// best kernels of this CPU.
     pub fn new(sd: &StateDict) -> Result<Self> {
+        Self::with_kernels(sd, Kernels::best())
+    }
+
+    /// As [`E2p::new`], running `kernels` (results differ by rounding only).
+    pub fn with_kernels(sd: &StateDict, kernels: Kernels) -> Result<Self> {
+        let k = kernels;
         let sin_cos = sd.get("pred_a.weight").is_some_and(|t| t.shape.first() == Some(&2));
         let branch = |b: &str| -> Result<Branch> {
             let out = if b == "a" && sin_cos { 2 } else { 1 };
             Ok(Branch {
-                head: Rppp::new(sd, &format!("head_{b}"))?,
-                g1: ConvGru::new(sd, &format!("G1_{b}"), C)?,
-                r1: ResidualBlock::new(sd, &format!("R1_{b}"), C)?,
-                g2: ConvGru::new(sd, &format!("G2_{b}"), C)?,
-                r2: ResidualBlock::new(sd, &format!("R2_{b}"), C)?,
-                pred: Conv2d::load_sym(sd, &format!("pred_{b}"), C, out, 3, 1, 1)?,
+                head: Rppp::new(sd, &format!("head_{b}"), k)?,
+                g1: ConvGru::new(sd, &format!("G1_{b}"), C, k)?,
+                r1: ResidualBlock::new(sd, &format!("R1_{b}"), C, k)?,
+                g2: ConvGru::new(sd, &format!("G2_{b}"), C, k)?,
+                r2: ResidualBlock::new(sd, &format!("R2_{b}"), C, k)?,
+                pred: Conv2d::load_sym(sd, &format!("pred_{b}"), C, out, 3, 1, 1)?.with_kernels(k),
             })
         };
         let branches = [branch("i")?, branch("a")?, branch("d")?];
         Ok(Self {
-            heads: stacked_heads([&branches[0].head, &branches[1].head, &branches[2].head]),
+            heads: stacked_heads([&branches[0].head, &branches[1].head, &branches[2].head], k),
             branches,
-            fusion1: FusionWeight::new(sd, "fusion_weight1")?,
-            fusion2: FusionWeight::new(sd, "fusion_weight2")?,
+            fusion1: FusionWeight::new(sd, "fusion_weight1", k)?,
+            fusion2: FusionWeight::new(sd, "fusion_weight2", k)?,
             sin_cos,
             sparsity: Sparsity::default(),
             aolp_output: AolpOutput::default(),
         })
     }
 
-    /// One recurrent step on a 5×H×W voxel grid (H, W ≥ 16); updates `state`.
-    pub fn step(&self, x: &Tensor, state: &mut E2pState, mut debug: Option<&mut E2pDebug>) -> Result<E2pOutput> {
+    /// One recurrent step on a 5×H×W voxel grid (H, W ≥ 16); updates `state`. The same signature as
+    /// [`FireNet::step`](super::firenet::FireNet::step) and
+    /// [`PolarizationFireNet::step`](super::firenet::PolarizationFireNet::step): the network's input,
+    /// the caller's state, the outputs.
+    pub fn step(&self, x: &Tensor, state: &mut E2pState) -> Result<E2pOutput> {
+        self.run(x, state, None)
+    }
+
+    /// As [`E2p::step`], recording every sub-module's output in `debug` (for parity checks).
+    pub fn step_debug(&self, x: &Tensor, state: &mut E2pState, debug: &mut E2pDebug) -> Result<E2pOutput> {
+        self.run(x, state, Some(debug))
+    }
+
+    fn run(&self, x: &Tensor, state: &mut E2pState, mut debug: Option<&mut E2pDebug>) -> Result<E2pOutput> {
         if x.c != BINS || x.h < 16 || x.w < 16 {
             return Err(Error::Input(format!(
                 "E2P needs a 5xHxW voxel grid with H, W >= 16, got {}x{}x{}",
@@ -615,14 +634,14 @@ mod tests {
         }
         sd.tensors.push(("h.conv.0.weight".into(), rnd(vec![C, 40, 1, 1])));
         sd.tensors.push(("h.conv.0.bias".into(), rnd(vec![C])));
-        Rppp::new(&sd, "h").unwrap()
+        Rppp::new(&sd, "h", Kernels::best()).unwrap()
     }
 
     /// The space-to-depth head equals the published strided one, for every parity of the input size.
     #[test]
     fn space_to_depth_head_matches_the_strided_patterns() {
         let heads: Vec<Rppp> = (0..3).map(random_head).collect();
-        let stacked = stacked_heads([&heads[0], &heads[1], &heads[2]]);
+        let stacked = stacked_heads([&heads[0], &heads[1], &heads[2]], Kernels::best());
         let mut r = polfuse_io::testing::XorShift::new(9);
         for (h, w) in [(20, 22), (21, 22), (20, 23), (21, 25)] {
             let x = Tensor::from_vec(BINS, h, w, (0..BINS * h * w).map(|_| r.below(5) as f32 - 2.0).collect());

@@ -5,11 +5,11 @@
 
 use super::blocks::{Active, ConvGru, GruWork, ResidualBlock};
 use crate::checkpoint::StateDict;
-use crate::engine::{tiles, Act, Conv2d, Tensor};
+use crate::engine::{tiles, Act, Conv2d, Kernels, Tensor};
 use crate::error::{Error, Result};
 use crate::voxel::{legacy_norm, voxel_into};
 use polfuse_io::polarization::{aolp_u8_from_stokes, unit_to_u8};
-use polfuse_io::{EventBatch, MosaicLayout, PolarizerAngle};
+use polfuse_io::{EventBatch, MosaicLayout, PolarizerAngle, SensorGeometry};
 
 const C: usize = 16;
 
@@ -39,21 +39,31 @@ pub struct FireNetState {
 }
 
 impl FireNet {
-    /// FireNet with the weights of `sd` (upstream key names).
+    /// FireNet with the weights of `sd` (upstream key names), with the best kernels of this CPU.
     pub fn new(sd: &StateDict) -> Result<Self> {
+        Self::with_kernels(sd, Kernels::best())
+    }
+
+    /// As [`FireNet::new`], running `k`.
+    pub fn with_kernels(sd: &StateDict, k: Kernels) -> Result<Self> {
         Ok(Self {
-            head: Conv2d::load_sym(sd, "net.head.conv.conv2d", 5, C, 3, 1, 1)?,
-            head_gru: ConvGru::new(sd, "net.head.recurrent_block", C)?,
-            res0: ResidualBlock::new(sd, "net.resblocks.0.conv", C)?,
-            res0_gru: ConvGru::new(sd, "net.resblocks.0.recurrent_block", C)?,
-            res1: ResidualBlock::new(sd, "net.resblocks.1", C)?,
-            pred: Conv2d::load_sym(sd, "net.pred.conv2d", C, 1, 1, 1, 0)?,
+            head: Conv2d::load_sym(sd, "net.head.conv.conv2d", 5, C, 3, 1, 1)?.with_kernels(k),
+            head_gru: ConvGru::new(sd, "net.head.recurrent_block", C, k)?,
+            res0: ResidualBlock::new(sd, "net.resblocks.0.conv", C, k)?,
+            res0_gru: ConvGru::new(sd, "net.resblocks.0.recurrent_block", C, k)?,
+            res1: ResidualBlock::new(sd, "net.resblocks.1", C, k)?,
+            pred: Conv2d::load_sym(sd, "net.pred.conv2d", C, 1, 1, 1, 0)?.with_kernels(k),
         })
     }
 
-    /// One step on a LegacyNorm-ed 5×H×W voxel grid; returns the raw image (no activation), kept in
-    /// `state`. A state of another size starts a fresh sequence.
-    pub fn step<'s>(&self, x: &Tensor, state: &'s mut FireNetState) -> Result<&'s Tensor> {
+    /// One step on a LegacyNorm-ed 5×H×W voxel grid; returns the raw image (1×H×W, no activation). A
+    /// state of another size starts a fresh sequence. The same signature as [`E2p::step`](super::e2p::E2p::step).
+    pub fn step(&self, x: &Tensor, state: &mut FireNetState) -> Result<Tensor> {
+        self.step_in_place(x, state).cloned()
+    }
+
+    /// As [`FireNet::step`], leaving the image in `state` (no allocation once the state exists).
+    fn step_in_place<'s>(&self, x: &Tensor, state: &'s mut FireNetState) -> Result<&'s Tensor> {
         if x.c != 5 {
             return Err(Error::Input(format!("FireNet needs 5 bins, got {}", x.c)));
         }
@@ -78,14 +88,43 @@ impl FireNet {
 }
 
 /// Polarization FireNet: four FireNet sequences, one per polarizer channel (channel order 0°, 45°,
-/// 90°, 135°).
+/// 90°, 135°), for one sensor size and mosaic.
 pub struct PolarizationFireNet {
     net: FireNet,
     mosaic: MosaicLayout,
-    states: [FireNetState; 4],
-    /// One channel's events and voxel grid, kept between steps.
+    geometry: SensorGeometry,
+}
+
+/// Polarization FireNet's recurrent state: its four sequences, and one channel's events and voxel grid
+/// kept between steps. `Default` is a fresh sequence.
+#[derive(Debug, Clone, Default)]
+pub struct PolarizationFireNetState {
+    channels: [FireNetState; 4],
     events: EventBatch,
     voxel: Tensor,
+}
+
+impl PolarizationFireNetState {
+    /// Writes the four sequences' recurrent states for a checkpoint.
+    pub fn save(&self, w: &mut polfuse_io::output::snapshot::SnapshotWriter) {
+        for s in &self.channels {
+            s.head.save(w);
+            s.res0.save(w);
+        }
+    }
+
+    /// Reads what [`PolarizationFireNetState::save`] wrote.
+    pub fn restore(r: &mut polfuse_io::output::snapshot::SnapshotReader) -> polfuse_io::Result<Self> {
+        let mut s = Self::default();
+        for c in &mut s.channels {
+            *c = FireNetState {
+                head: Tensor::load(r)?,
+                res0: Tensor::load(r)?,
+                ..Default::default()
+            };
+        }
+        Ok(s)
+    }
 }
 
 /// The baseline's uint8 intensity, AoLP and DoLP images and the four raw channel outputs.
@@ -101,52 +140,43 @@ pub struct PolarizationFireNetOutput {
 }
 
 impl PolarizationFireNet {
-    /// Polarization FireNet with FireNet's weights `sd` for a sensor behind `mosaic`.
-    pub fn new(sd: &StateDict, mosaic: MosaicLayout) -> Result<Self> {
+    /// Polarization FireNet with FireNet's weights `sd` for a `geometry` sensor behind `mosaic`, with
+    /// the best kernels of this CPU.
+    pub fn new(sd: &StateDict, mosaic: MosaicLayout, geometry: SensorGeometry) -> Result<Self> {
+        Self::with_kernels(sd, mosaic, geometry, Kernels::best())
+    }
+
+    /// As [`PolarizationFireNet::new`], running `k`.
+    pub fn with_kernels(sd: &StateDict, mosaic: MosaicLayout, geometry: SensorGeometry, k: Kernels) -> Result<Self> {
         if !matches!(mosaic, MosaicLayout::Polarized(_)) {
             return Err(Error::Input("Polarization FireNet needs a polarized mosaic".into()));
         }
+        if geometry.width < 2 || geometry.height < 2 {
+            return Err(Error::Input(format!(
+                "Polarization FireNet needs a sensor of at least 2x2 pixels, got {}x{}",
+                geometry.width, geometry.height
+            )));
+        }
         Ok(Self {
-            net: FireNet::new(sd)?,
+            net: FireNet::with_kernels(sd, k)?,
             mosaic,
-            states: Default::default(),
-            events: EventBatch::default(),
-            voxel: Tensor::default(),
+            geometry,
         })
     }
 
-    /// Writes the four sequences' recurrent states for a checkpoint.
-    pub fn save(&self, w: &mut polfuse_io::output::snapshot::SnapshotWriter) {
-        for s in &self.states {
-            s.head.save(w);
-            s.res0.save(w);
-        }
+    /// The sensor it was built for.
+    pub fn geometry(&self) -> SensorGeometry {
+        self.geometry
     }
 
-    /// Restores what [`PolarizationFireNet::save`] wrote.
-    pub fn restore(&mut self, r: &mut polfuse_io::output::snapshot::SnapshotReader) -> polfuse_io::Result<()> {
-        for s in &mut self.states {
-            *s = FireNetState {
-                head: Tensor::load(r)?,
-                res0: Tensor::load(r)?,
-                ..Default::default()
-            };
-        }
-        Ok(())
-    }
-
-    /// Forgets the four recurrent states.
-    pub fn reset(&mut self) {
-        self.states = Default::default();
-    }
-
-    /// One window of full-sensor events (`width`×`height`).
-    pub fn step(&mut self, events: &EventBatch, width: usize, height: usize) -> Result<PolarizationFireNetOutput> {
-        let (w, h) = (width / 2, height / 2);
+    /// One window of full-sensor events; events outside the sensor are left out. The same signature
+    /// as [`E2p::step`](super::e2p::E2p::step).
+    pub fn step(&self, events: &EventBatch, state: &mut PolarizationFireNetState) -> Result<PolarizationFireNetOutput> {
+        let (w, h) = (self.geometry.width as usize / 2, self.geometry.height as usize / 2);
         let mut outs: Vec<Tensor> = Vec::with_capacity(4);
         for (k, angle) in PolarizerAngle::ALL.iter().enumerate() {
             let (dx, dy) = self.mosaic.offset_of(*angle).expect("polarized");
-            let ch = &mut self.events;
+            let ch = &mut state.events;
             ch.clear();
             for e in events.iter() {
                 let (x, y) = (e.x as usize, e.y as usize);
@@ -158,11 +188,11 @@ impl PolarizationFireNet {
                     });
                 }
             }
-            let v = &mut self.voxel;
+            let v = &mut state.voxel;
             voxel_into(ch, 5, h, w, &mut v.data)?;
             (v.c, v.h, v.w) = (5, h, w);
             legacy_norm(&mut v.data);
-            outs.push(self.net.step(v, &mut self.states[k])?.clone());
+            outs.push(self.net.step_in_place(v, &mut state.channels[k])?.clone());
         }
         let u: Vec<Vec<u8>> = outs
             .iter()

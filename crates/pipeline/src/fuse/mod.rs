@@ -420,7 +420,7 @@ impl Fuser {
             },
             net: if needs_net { net.map(Reconstructor::e2p) } else { None },
             firenet: if needs_firenet {
-                firenet.map(|f| Reconstructor::FireNet(Box::new(f)))
+                firenet.map(Reconstructor::firenet)
             } else {
                 None
             },

@@ -1,4 +1,4 @@
-//! Direct stride-1 convolution with AVX-512 (or AVX2, `direct_avx2`), without an im2col matrix.
+//! Direct stride-1 convolution with AVX-512 (`avx512`) or AVX2 (`avx2`), without an im2col matrix.
 //!
 //! The input (one or more tensors, concatenated along channels) is copied once into a zero-bordered
 //! buffer whose row stride `wp` is the output width rounded up to 16 lanes plus `k − 1`. Output pixel
@@ -14,10 +14,13 @@
 //! 16 rows by 48 columns gets its own small padded copy of the input it reads, which stays in cache
 //! while every output channel is computed from it.
 
-use super::{Act, Tensor, View};
+use crate::engine::{Act, Isa, Kernels, Tensor, View};
 use rayon::prelude::*;
+
 #[cfg(target_arch = "x86_64")]
-use std::arch::x86_64::*;
+mod avx2;
+#[cfg(target_arch = "x86_64")]
+mod avx512;
 
 pub(super) const LANES: usize = 16;
 pub(super) const OCB: usize = 8;
@@ -41,50 +44,13 @@ pub struct Packed {
     pub(super) bias: Vec<f32>,
     /// The Winograd F(2x2, 3x3) weights, for the 3x3 layers with padding 1 where that kernel runs.
     wino: Option<Vec<f32>>,
-}
-
-/// Which direct kernel this CPU runs.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub enum Kernel {
-    /// The AVX-512 micro-kernel (16 lanes).
-    Avx512,
-    /// The AVX2 + FMA micro-kernel (8 lanes).
-    Avx2,
-    /// None: the engine uses im2col + gemm (always off x86-64).
-    Portable,
-}
-
-/// The best kernel of this CPU, or the one `POLFUSE_KERNEL` (`avx512`, `avx2`, `portable`) asks for
-/// when the CPU has it, to test a path or to compare.
-pub fn kernel() -> Kernel {
-    static KERNEL: std::sync::OnceLock<Kernel> = std::sync::OnceLock::new();
-    *KERNEL.get_or_init(|| {
-        #[cfg(target_arch = "x86_64")]
-        {
-            let avx512 = std::is_x86_feature_detected!("avx512f");
-            let avx2 = std::is_x86_feature_detected!("avx2") && std::is_x86_feature_detected!("fma");
-            match std::env::var("POLFUSE_KERNEL").as_deref() {
-                Ok("portable") => Kernel::Portable,
-                Ok("avx2") if avx2 => Kernel::Avx2,
-                _ if avx512 => Kernel::Avx512,
-                _ if avx2 => Kernel::Avx2,
-                _ => Kernel::Portable,
-            }
-        }
-        #[cfg(not(target_arch = "x86_64"))]
-        {
-            Kernel::Portable
-        }
-    })
-}
-
-/// True when a direct kernel runs here.
-pub fn available() -> bool {
-    kernel() != Kernel::Portable
+    /// The instruction set of the kernels that run these weights (never `Portable`).
+    pub(super) isa: Isa,
 }
 
 impl Packed {
-    /// Packs `weight` (out, in, k, k) and `bias`.
+    /// Packs `weight` (out, in, k, k) and `bias` for `kernels`, whose instruction set is a vector one
+    /// this CPU has ([`Kernels::new`] checked it).
     pub fn new(
         out_c: usize,
         in_c: usize,
@@ -92,7 +58,9 @@ impl Packed {
         pad: (usize, usize, usize, usize),
         weight: &[f32],
         bias: &[f32],
+        kernels: Kernels,
     ) -> Self {
+        assert!(kernels.isa() != Isa::Portable, "no direct kernel for the portable path");
         let blocks = out_c.div_ceil(OCB);
         let kk = k * k;
         let mut w = vec![0.0; blocks * in_c * kk * OCB];
@@ -106,7 +74,7 @@ impl Packed {
         }
         let mut b = bias.to_vec();
         b.resize(blocks * OCB, 0.0);
-        let wino = super::winograd::applies(k, pad, in_c, out_c)
+        let wino = (kernels.winograd() && super::winograd::applies(k, pad, in_c, out_c))
             .then(|| super::winograd::transform_weights(out_c, in_c, weight));
         Self {
             out_c,
@@ -116,6 +84,7 @@ impl Packed {
             w,
             bias: b,
             wino,
+            isa: kernels.isa(),
         }
     }
 
@@ -208,7 +177,7 @@ impl Packed {
                                 (oy * wp + v * LANES, oy, v * LANES)
                             }));
                             let o = out_ptr;
-                            // SAFETY: `available()` was checked by the caller (Conv2d); every vector is
+                            // SAFETY: `p.isa` is present (see `run_vectors`); every vector is
                             // inside the padded buffer by construction of wp and hp, and each output
                             // element is written by the one task that owns its vector.
                             unsafe { run_vectors(self, &g, buf, &vs, o.0) }
@@ -403,118 +372,28 @@ fn fill_padded(
     }
 }
 
-/// Off x86-64 no `Packed` is ever built (`available()` is false), so this is never called.
+/// Off x86-64 no `Packed` is ever built (only `Portable` is available there), so this is never called.
 ///
 /// # Safety
 /// None needed: it only panics.
 #[cfg(not(target_arch = "x86_64"))]
 unsafe fn run_vectors(_: &Packed, _: &Geo, _: &[f32], _: &[(usize, usize, usize)], _: *mut f32) {
-    unreachable!("the direct kernel runs only where available() is true")
+    unreachable!("the direct kernel runs only with a vector instruction set")
 }
 
-/// Runs the vectors with this CPU's kernel.
+/// Runs the vectors with the kernel of `p`'s instruction set.
 ///
 /// # Safety
-/// `buf` and `out` as for [`run_vectors_avx512`]; the kernel is the one `kernel()` found present.
+/// `buf` and `out` as for [`avx512::run_vectors`].
 #[cfg(target_arch = "x86_64")]
 unsafe fn run_vectors(p: &Packed, g: &Geo, buf: &[f32], vs: &[(usize, usize, usize)], out: *mut f32) {
-    // SAFETY: the kernel's instructions are present (`kernel()`); the rest as in forward_into.
+    // SAFETY: `p.isa` is present on this CPU (`Kernels::new` checked it before `Packed::new`); the rest
+    // as in forward_into.
     unsafe {
-        match kernel() {
-            Kernel::Avx512 => run_vectors_avx512(p, g, buf, vs, out),
-            Kernel::Avx2 => super::direct_avx2::run_vectors(p, g, buf, vs, out),
-            Kernel::Portable => unreachable!("no Packed is built for the portable path"),
-        }
-    }
-}
-
-/// The AVX-512 kernel over the vectors `vs`, in groups of up to three.
-///
-/// # Safety
-/// The CPU must have AVX-512F. `buf` must be the padded input `forward_into` prepares (every tap of
-/// every vector in `vs` inside it), and `out` must point to an output of `g`'s shape, of which the
-/// vectors `vs` are written (masked at the right edge) and nothing else.
-#[cfg(target_arch = "x86_64")]
-#[target_feature(enable = "avx512f")]
-unsafe fn run_vectors_avx512(p: &Packed, g: &Geo, buf: &[f32], vs: &[(usize, usize, usize)], out: *mut f32) {
-    let blocks = p.out_c.div_ceil(OCB);
-    let mut i = 0;
-    while i < vs.len() {
-        // Groups of 3, ending in two groups of 2 rather than one lone vector (which is load-bound).
-        let left = vs.len() - i;
-        let n = if left == 4 { 2 } else { left.min(NV) };
-        for b in 0..blocks {
-            // SAFETY: as in forward_into.
-            unsafe {
-                match n {
-                    3 => block::<3>(p, g, buf, &vs[i..i + 3], b, out),
-                    2 => block::<2>(p, g, buf, &vs[i..i + 2], b, out),
-                    _ => block::<1>(p, g, buf, &vs[i..i + 1], b, out),
-                }
-            }
-        }
-        i += n;
-    }
-}
-
-/// N output vectors × one block of OCB channels. The loops index the accumulators with constant
-/// bounds so that they stay in registers (an iterator over a runtime count spilled them).
-///
-/// # Safety
-/// As [`run_vectors_avx512`], for the N vectors `vs` and output block `b`.
-#[allow(clippy::needless_range_loop)]
-#[cfg(target_arch = "x86_64")]
-#[target_feature(enable = "avx512f")]
-#[inline]
-unsafe fn block<const N: usize>(
-    p: &Packed,
-    g: &Geo,
-    buf: &[f32],
-    vs: &[(usize, usize, usize)],
-    b: usize,
-    out: *mut f32,
-) {
-    let mut acc = [[_mm512_setzero_ps(); OCB]; N];
-    for (a, j) in acc.iter_mut().flat_map(|v| v.iter_mut().zip(0..OCB)) {
-        *a = _mm512_set1_ps(p.bias[b * OCB + j]);
-    }
-    let src = buf.as_ptr();
-    let mut ptr = [src; N];
-    for (v, &(at, _, _)) in vs.iter().enumerate() {
-        // SAFETY: inside the padded buffer (see the module comment).
-        ptr[v] = unsafe { src.add(at) };
-    }
-    let wblock = &p.w[b * g.offsets().len() * OCB..(b + 1) * g.offsets().len() * OCB];
-    for (&off, w) in g.offsets().iter().zip(wblock.chunks_exact(OCB)) {
-        let mut x = [_mm512_setzero_ps(); N];
-        for v in 0..N {
-            // SAFETY: ptr[v] + off + 15 < in_c·plane (see the module comment).
-            x[v] = unsafe { _mm512_loadu_ps(ptr[v].add(off)) };
-        }
-        for j in 0..OCB {
-            let wj = _mm512_set1_ps(w[j]);
-            for v in 0..N {
-                acc[v][j] = _mm512_fmadd_ps(x[v], wj, acc[v][j]);
-            }
-        }
-    }
-    let oc_n = (p.out_c - b * OCB).min(OCB);
-    for (v, &(_, oy, ox)) in vs.iter().enumerate() {
-        let n = (g.ow - ox).min(LANES);
-        let mask: __mmask16 = if n == LANES { 0xffff } else { (1u16 << n) - 1 };
-        for j in 0..OCB {
-            if j < oc_n {
-                let o = b * OCB + j;
-                // SAFETY: (o, oy, ox..ox+n) is inside the out_c × oh × ow output.
-                let at = (o * g.oh + oy) * g.ow + ox;
-                let mut y = acc[v][j];
-                if let Some(r) = g.res {
-                    // SAFETY: the residual has the output's shape; lanes past n are masked.
-                    y = _mm512_add_ps(y, unsafe { _mm512_maskz_loadu_ps(mask, r.add(at)) });
-                }
-                // SAFETY: (o, oy, ox..ox + n) is inside the output; lanes past n are not written.
-                unsafe { _mm512_mask_storeu_ps(out.add(at), mask, g.act.vec(y)) };
-            }
+        match p.isa {
+            Isa::Avx512 => avx512::run_vectors(p, g, buf, vs, out),
+            Isa::Avx2 => avx2::run_vectors(p, g, buf, vs, out),
+            Isa::Portable => unreachable!("no Packed is built for the portable path"),
         }
     }
 }

@@ -1,12 +1,10 @@
 //! The direct convolution's micro-kernel for CPUs with AVX2 and FMA but no AVX-512: the same padded
-//! buffers, packed weights and 16-pixel output vectors as `direct`, each vector done as two halves of
+//! buffers, packed weights and 16-pixel output vectors as the AVX-512 kernel, each vector done as two halves of
 //! 8 lanes with 8 output channels in 8 accumulators (16 ymm registers in all). The activation is
 //! applied in registers before the store (`act::vec256`).
 
-#![cfg(target_arch = "x86_64")]
-
-use super::act::vec256;
-use super::direct::{Geo, Packed, OCB};
+use super::{Geo, Packed, OCB};
+use crate::engine::act::vec256;
 use std::arch::x86_64::*;
 
 /// Computes the vectors `vs` ((buffer offset, oy, ox) each) for every output channel.

@@ -4,8 +4,8 @@
 //! at most 12 accumulators (`sums6`, `sums2`), so that nothing spills from the 16 ymm registers; the activation is applied in registers before the store, as the direct AVX2
 //! kernel does.
 
-use super::super::act::vec256;
 use super::{column_mask, v_stride, Job, LANES, NT, OCB, PREFETCH_CH, XI};
+use crate::engine::act::vec256;
 use std::arch::x86_64::*;
 
 /// An AVX2 lane mask for the lanes `bits` (one bit per lane) of an 8-lane load.

@@ -15,8 +15,8 @@
 //! Measured on 2 AVX-512 threads: a 64->64 gate at 130x173 takes 4.1 ms instead of 6.1 with the direct
 //! kernel, and a dense 260x346 E2P step about 110 ms instead of 146 (`POLFUSE_WINOGRAD=0|1 cargo bench
 //! -p polfuse-e2p --bench e2p_step`, same machine, one after the other); reading the input directly
-//! instead of from a padded copy saves about 4 % more. The AVX2 kernel (`POLFUSE_KERNEL=avx2`, module
-//! `avx2`) has its own blocking of the sums (see there).
+//! instead of from a padded copy saves about 4 % more. The AVX-512 task is in `avx512`; the AVX2 one
+//! (`avx2`) has its own blocking of the sums (see there).
 //!
 //! The input transform reads the input tensors directly, with masked loads at the borders (zero
 //! padding without a padded copy). It prefetches each task's rows of the input channel four ahead, and
@@ -29,17 +29,21 @@
 //! 16-tile vector does.
 //!
 //! The rounding differs from the direct sum's by a few units in the last place (the transforms scale by
-//! ½ and add before the products); the parity tests hold with either. `POLFUSE_WINOGRAD=0` turns it
-//! off, to compare.
+//! ½ and add before the products); the parity tests hold with either. A layer's [`Kernels`] turn it
+//! off, to compare (the benches' `POLFUSE_WINOGRAD=0`).
+//!
+//! [`Kernels`]: crate::engine::Kernels
 
 use super::direct::{Packed, Rect, SendPtr, LANES, OCB};
-use super::{Act, Tensor, View};
+use crate::engine::{Act, Isa, Tensor, View};
 use rayon::prelude::*;
 #[cfg(target_arch = "x86_64")]
-use std::arch::x86_64::*;
+use std::arch::x86_64::{_mm_prefetch, _MM_HINT_ET0, _MM_HINT_T0};
 
 #[cfg(target_arch = "x86_64")]
 mod avx2;
+#[cfg(target_arch = "x86_64")]
+mod avx512;
 
 /// Tile vectors per task (as the direct kernel's vectors per block).
 const NT: usize = 3;
@@ -55,15 +59,9 @@ fn v_stride(in_c: usize) -> usize {
     in_c * NT * LANES + LANES
 }
 
-/// Whether Winograd runs for a layer of this shape on this CPU.
+/// Whether Winograd suits a layer of this shape (where its kernels say Winograd, `Packed::new`).
 pub(super) fn applies(k: usize, pad: (usize, usize, usize, usize), in_c: usize, out_c: usize) -> bool {
-    static ON: std::sync::OnceLock<bool> = std::sync::OnceLock::new();
-    let on = *ON.get_or_init(|| {
-        let kernel = super::direct::kernel();
-        matches!(kernel, super::direct::Kernel::Avx512 | super::direct::Kernel::Avx2)
-            && std::env::var("POLFUSE_WINOGRAD").as_deref() != Ok("0")
-    });
-    on && k == 3 && pad == (1, 1, 1, 1) && in_c >= 8 && out_c >= 8
+    k == 3 && pad == (1, 1, 1, 1) && in_c >= 8 && out_c >= 8
 }
 
 /// U = G g Gᵀ of every (output, input) kernel, packed as [block][ξ][in][OCB] (zero past out_c).
@@ -122,7 +120,7 @@ pub(super) fn forward(p: &Packed, wino: &[f32], parts: &[View], out: &mut Tensor
     let groups = nvt.div_ceil(NT);
     (0..oh.div_ceil(2) * groups).into_par_iter().for_each(|task| {
         let (ty, g) = (task / groups, task % groups);
-        // SAFETY: `applies` checked the CPU; tasks write disjoint tiles.
+        // SAFETY: `p.isa` is present on this CPU (`Kernels::new`); tasks write disjoint tiles.
         unsafe { tiles(p, wino, parts, whole, ty, g * NT, (nvt - g * NT).min(NT), &target) };
     });
 }
@@ -148,7 +146,7 @@ pub(super) fn piece(
     let nvt = (pc.x1 - pc.x0).div_ceil(2).div_ceil(LANES);
     for ty in 0..(pc.y1 - pc.y0).div_ceil(2) {
         for v0 in (0..nvt).step_by(NT) {
-            // SAFETY: `applies` checked the CPU; the caller's pieces are disjoint.
+            // SAFETY: `p.isa` is present on this CPU (`Kernels::new`); the caller's pieces are disjoint.
             unsafe { tiles(p, wino, parts, pc, ty, v0, (nvt - v0).min(NT), &target) };
         }
     }
@@ -177,7 +175,7 @@ struct Target<'a> {
 /// Tile row `ty` and tile vectors `v0..v0 + nv` of the outputs `rect`, from the input `parts`.
 ///
 /// # Safety
-/// AVX-512 or AVX2 (checked by `applies`); rects of concurrent calls are disjoint.
+/// `p.isa` present on this CPU (AVX-512 or AVX2); rects of concurrent calls are disjoint.
 #[allow(clippy::too_many_arguments)]
 unsafe fn tiles(
     p: &Packed,
@@ -209,8 +207,8 @@ unsafe fn tiles(
         // SAFETY: as stated for `tiles`; input loads are masked to the input, and this task writes
         // only its own rows 2ty, 2ty+1 and tile columns of `rect`.
         #[cfg(target_arch = "x86_64")]
-        if super::direct::kernel() == super::direct::Kernel::Avx2 {
-            // SAFETY: as above, with the AVX2 kernel, which `applies` chose.
+        if p.isa == Isa::Avx2 {
+            // SAFETY: as above, with the AVX2 kernel, which this CPU has (`Kernels::new`).
             unsafe {
                 match nv {
                     3 => avx2::run::<3>(&job, v, m, o.0),
@@ -220,7 +218,7 @@ unsafe fn tiles(
             }
             return;
         }
-        // SAFETY: as above, with the AVX-512 kernel, which `applies` chose (it requires AVX-512F).
+        // SAFETY: as above, with the AVX-512 kernel: `p.isa` is AVX-512, which this CPU has (`Kernels::new`).
         unsafe {
             match nv {
                 3 => job.run::<3>(v, m, o.0),
@@ -250,128 +248,21 @@ struct Job<'a> {
 
 impl Job<'_> {
     /// # Safety
-    /// Never called off x86-64 (`applies` is false there); it only panics.
+    /// Never called off x86-64 (no `Packed` is built there); it only panics.
     #[cfg(not(target_arch = "x86_64"))]
     unsafe fn run<const N: usize>(&self, _: &mut [f32], _: &mut [f32], _: *mut f32) {
-        unreachable!("Winograd runs only with AVX-512")
+        unreachable!("Winograd runs only with AVX-512 or AVX2")
     }
+}
 
-    /// # Safety
-    /// The CPU must have AVX-512F; `v` and `m` must be sized as `tiles` sizes them for N tile
-    /// vectors; `out` must point to the whole output map, of which this job writes only its own tile
-    /// row and columns, and `res`, when set, to a residual of the output's shape.
-    #[allow(clippy::needless_range_loop)]
-    #[cfg(target_arch = "x86_64")]
-    #[target_feature(enable = "avx512f")]
-    unsafe fn run<const N: usize>(&self, v: &mut [f32], m: &mut [f32], out: *mut f32) {
-        let in_c = self.p.in_c;
-        // Input transform of N tile vectors for every input channel: V[ξ][i][n][16].
-        let even = _mm512_set_epi32(30, 28, 26, 24, 22, 20, 18, 16, 14, 12, 10, 8, 6, 4, 2, 0);
-        let odd = _mm512_set_epi32(31, 29, 27, 25, 23, 21, 19, 17, 15, 13, 11, 9, 7, 5, 3, 1);
-        let (h, w) = (self.oh, self.ow);
-        let stride = v_stride(in_c);
-        let mut i = 0;
-        for part in self.parts {
-            for ch in part.c0..part.c0 + part.c {
-                let plane = part.t.data[ch * h * w..(ch + 1) * h * w].as_ptr();
-                if ch + PREFETCH_CH < part.c0 + part.c {
-                    self.prefetch_inputs::<N>(plane.wrapping_add(PREFETCH_CH * h * w));
-                }
-                for n in 0..N {
-                    // SAFETY: V[ξ][i][n] for every ξ is inside v, which holds XI·in_c·NT·16 values.
-                    let vb = unsafe { v.as_mut_ptr().add((i * NT + n) * LANES) };
-                    // Tile t of this vector reads input columns 2t − 1 .. 2t + 2 (zero outside).
-                    let x = (self.rect.x0 + 2 * LANES * (self.v0 + n)) as isize - 1;
-                    let mk = [0, LANES as isize, 2, 2 + LANES as isize].map(|o| column_mask(x + o, w));
-                    let mut e = [[_mm512_setzero_ps(); 4]; 4];
-                    for (r, er) in e.iter_mut().enumerate() {
-                        let iy = (self.rect.y0 + 2 * self.ty + r) as isize - 1;
-                        if iy < 0 || iy as usize >= h {
-                            continue;
-                        }
-                        // The pointer may lie before or past the row; only lanes inside it are read.
-                        let row = plane.wrapping_offset(iy * w as isize + x);
-                        // SAFETY: masked loads touch only lanes inside the plane.
-                        let (a0, a1, b0, b1) = unsafe {
-                            (
-                                _mm512_maskz_loadu_ps(mk[0], row),
-                                _mm512_maskz_loadu_ps(mk[1], row.wrapping_add(LANES)),
-                                _mm512_maskz_loadu_ps(mk[2], row.wrapping_add(2)),
-                                _mm512_maskz_loadu_ps(mk[3], row.wrapping_add(2 + LANES)),
-                            )
-                        };
-                        let d0 = _mm512_permutex2var_ps(a0, even, a1);
-                        let d1 = _mm512_permutex2var_ps(a0, odd, a1);
-                        let d2 = _mm512_permutex2var_ps(b0, even, b1);
-                        let d3 = _mm512_permutex2var_ps(b0, odd, b1);
-                        // Bᵀ = [[1, 0, −1, 0], [0, 1, 1, 0], [0, −1, 1, 0], [0, 1, 0, −1]] along the row.
-                        *er = [
-                            _mm512_sub_ps(d0, d2),
-                            _mm512_add_ps(d1, d2),
-                            _mm512_sub_ps(d2, d1),
-                            _mm512_sub_ps(d1, d3),
-                        ];
-                    }
-                    for c in 0..4 {
-                        let t = [
-                            _mm512_sub_ps(e[0][c], e[2][c]),
-                            _mm512_add_ps(e[1][c], e[2][c]),
-                            _mm512_sub_ps(e[2][c], e[1][c]),
-                            _mm512_sub_ps(e[1][c], e[3][c]),
-                        ];
-                        for (r, &x) in t.iter().enumerate() {
-                            // SAFETY: see vb.
-                            unsafe { _mm512_storeu_ps(vb.add((r * 4 + c) * stride), x) };
-                        }
-                    }
-                }
-                i += 1;
-            }
-        }
-        // M[b][ξ][j][n] = Σᵢ U[b][ξ][i][j]·V[ξ][i][n], ξ outermost so that V[ξ] stays in L1 for every
-        // block of output channels.
-        let blocks = self.p.out_c.div_ceil(OCB);
-        for xi in 0..XI {
-            // SAFETY: v holds XI·stride values, so the offset stays inside it.
-            let vx = unsafe { v.as_ptr().add(xi * stride) };
-            for b in 0..blocks {
-                let mut acc = [[_mm512_setzero_ps(); OCB]; N];
-                let u = &self.wino[(b * XI + xi) * in_c * OCB..(b * XI + xi + 1) * in_c * OCB];
-                for (i, w) in u.chunks_exact(OCB).enumerate() {
-                    let mut x = [_mm512_setzero_ps(); N];
-                    for (n, xn) in x.iter_mut().enumerate() {
-                        // SAFETY: inside v (see above).
-                        *xn = unsafe { _mm512_loadu_ps(vx.add((i * NT + n) * LANES)) };
-                    }
-                    for (j, &wj) in w.iter().enumerate() {
-                        let wj = _mm512_set1_ps(wj);
-                        for n in 0..N {
-                            acc[n][j] = _mm512_fmadd_ps(x[n], wj, acc[n][j]);
-                        }
-                    }
-                }
-                // SAFETY: m holds blocks·XI·OCB·NT·16 values, so block (b, ξ) starts inside it.
-                let mb = unsafe { m.as_mut_ptr().add((b * XI + xi) * OCB * NT * LANES) };
-                for (n, an) in acc.iter().enumerate() {
-                    for (j, &a) in an.iter().enumerate() {
-                        // SAFETY: m holds blocks·XI·OCB·NT·16 values.
-                        unsafe { _mm512_storeu_ps(mb.add((j * NT + n) * LANES), a) };
-                    }
-                }
-            }
-        }
-        for b in 0..blocks {
-            self.prefetch_outputs::<N>(b + 1, out);
-            // SAFETY: as for run.
-            unsafe { self.output::<N>(&m[b * XI * OCB * NT * LANES..], b, out) };
-        }
-    }
-
+/// The prefetches both instruction sets' tasks use.
+#[cfg(target_arch = "x86_64")]
+impl Job<'_> {
     /// Asks for the input rows of this task in the channel plane `plane`, ahead of the transform: the
     /// hardware prefetchers cannot follow one stream per channel and row.
     #[cfg(target_arch = "x86_64")]
     #[inline]
-    fn prefetch_inputs<const N: usize>(&self, plane: *const f32) {
+    pub(super) fn prefetch_inputs<const N: usize>(&self, plane: *const f32) {
         let x = (self.rect.x0 + 2 * LANES * self.v0) as isize - 1;
         for r in 0..4 {
             let iy = (self.rect.y0 + 2 * self.ty + r) as isize - 1;
@@ -389,7 +280,7 @@ impl Job<'_> {
     /// Asks for the output rows (and the residual's) of block `b` ahead of their stores.
     #[cfg(target_arch = "x86_64")]
     #[inline]
-    fn prefetch_outputs<const N: usize>(&self, b: usize, out: *mut f32) {
+    pub(super) fn prefetch_outputs<const N: usize>(&self, b: usize, out: *mut f32) {
         // Empty past the last block.
         let oc = b * OCB..(b * OCB + OCB).min(self.p.out_c);
         let ox0 = self.rect.x0 + 2 * LANES * self.v0;
@@ -407,61 +298,6 @@ impl Job<'_> {
                     if let Some(res) = self.res {
                         // SAFETY: as above.
                         unsafe { _mm_prefetch::<_MM_HINT_T0>(res.wrapping_add(pos) as *const i8) };
-                    }
-                }
-            }
-        }
-    }
-
-    /// Y = Aᵀ M A for block `b`, plus bias and residual, then the activation, stored (masked at the
-    /// right and bottom edges).
-    /// # Safety
-    /// As [`Job::run`], which calls it with its own `m` and output block `b`.
-    #[allow(clippy::needless_range_loop)]
-    #[cfg(target_arch = "x86_64")]
-    #[target_feature(enable = "avx512f")]
-    unsafe fn output<const N: usize>(&self, m: &[f32], b: usize, out: *mut f32) {
-        let lo = _mm512_set_epi32(23, 7, 22, 6, 21, 5, 20, 4, 19, 3, 18, 2, 17, 1, 16, 0);
-        let hi = _mm512_set_epi32(31, 15, 30, 14, 29, 13, 28, 12, 27, 11, 26, 10, 25, 9, 24, 8);
-        let oc_n = (self.p.out_c - b * OCB).min(OCB);
-        let at = |xi: usize, j: usize, n: usize| {
-            // SAFETY: inside m.
-            unsafe { _mm512_loadu_ps(m.as_ptr().add(((xi * OCB + j) * NT + n) * LANES)) }
-        };
-        for j in 0..oc_n {
-            let o = b * OCB + j;
-            let bias = _mm512_set1_ps(self.p.bias[o]);
-            for n in 0..N {
-                // Aᵀ = [[1, 1, 1, 0], [0, 1, −1, −1]], first down the rows of M, then along them.
-                let mut pr = [[_mm512_setzero_ps(); 4]; 2];
-                for c in 0..4 {
-                    let (m0, m1, m2, m3) = (at(c, j, n), at(4 + c, j, n), at(8 + c, j, n), at(12 + c, j, n));
-                    pr[0][c] = _mm512_add_ps(_mm512_add_ps(m0, m1), m2);
-                    pr[1][c] = _mm512_sub_ps(_mm512_sub_ps(m1, m2), m3);
-                }
-                let ox0 = self.rect.x0 + 2 * LANES * (self.v0 + n);
-                for (r, row) in pr.iter().enumerate() {
-                    let oy = self.rect.y0 + 2 * self.ty + r;
-                    if oy >= self.rect.y1 {
-                        break;
-                    }
-                    let y0 = _mm512_add_ps(_mm512_add_ps(_mm512_add_ps(row[0], row[1]), row[2]), bias);
-                    let y1 = _mm512_add_ps(_mm512_sub_ps(_mm512_sub_ps(row[1], row[2]), row[3]), bias);
-                    for (half, idx) in [lo, hi].into_iter().enumerate() {
-                        let ox = ox0 + half * LANES;
-                        if ox >= self.rect.x1 {
-                            break;
-                        }
-                        let cnt = (self.rect.x1 - ox).min(LANES);
-                        let mask: __mmask16 = if cnt == LANES { 0xffff } else { (1u16 << cnt) - 1 };
-                        let mut y = _mm512_permutex2var_ps(y0, idx, y1);
-                        let pos = (o * self.oh + oy) * self.ow + ox;
-                        if let Some(r) = self.res {
-                            // SAFETY: the residual has the output's shape.
-                            y = _mm512_add_ps(y, unsafe { _mm512_maskz_loadu_ps(mask, r.add(pos)) });
-                        }
-                        // SAFETY: (o, oy, ox..ox+cnt) is inside the output, and only this task writes it.
-                        unsafe { _mm512_mask_storeu_ps(out.add(pos), mask, self.act.vec(y)) };
                     }
                 }
             }

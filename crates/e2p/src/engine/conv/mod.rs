@@ -1,12 +1,17 @@
 //! 2-D convolution (cross-correlation, as `nn.Conv2d`), with stride and asymmetric zero padding
 //! (left, right, top, bottom), as im2col + `gemm`: `out[o, p] = bias[o] + Σ_k W[o, k]·col[k, p]`.
-//! 1x1 stride-1 convolutions skip im2col; larger stride-1 kernels run the direct AVX-512 kernel of
-//! `direct` where the CPU has it.
+//! 1x1 stride-1 convolutions skip im2col; larger stride-1 kernels run the direct AVX-512 or AVX2
+//! kernel of `direct` (and Winograd, `winograd`, for 3x3 with padding 1) when the layer's
+//! [`Kernels`] say so.
 
-use super::direct::{self, Packed, Rect};
-use super::{Act, Tensor, View};
+mod direct;
+mod winograd;
+
+use super::{Act, Isa, Kernels, Tensor, View};
 use crate::checkpoint::StateDict;
 use crate::error::Result;
+use direct::Packed;
+pub use direct::Rect;
 
 /// A convolution layer with its weights.
 #[derive(Debug, Clone)]
@@ -25,7 +30,9 @@ pub struct Conv2d {
     pub weight: Vec<f32>,
     /// One bias per output channel.
     pub bias: Vec<f32>,
-    /// The direct kernel's packed weights, for stride-1 kernels larger than 1x1 on AVX-512 CPUs.
+    /// The kernels it runs.
+    kernels: Kernels,
+    /// The direct kernel's packed weights, for stride-1 layers with a vector instruction set.
     packed: Option<Packed>,
 }
 
@@ -45,7 +52,8 @@ impl Conv2d {
         Ok(Self::new(out_c, in_c, k, stride, pad, w.data.clone(), b.data.clone()))
     }
 
-    /// A layer from its geometry and weights (out, in, k, k) and bias (out).
+    /// A layer from its geometry and weights (out, in, k, k) and bias (out), with the best kernels of
+    /// this CPU ([`Conv2d::with_kernels`] chooses others).
     pub fn new(
         out_c: usize,
         in_c: usize,
@@ -57,8 +65,9 @@ impl Conv2d {
     ) -> Self {
         assert_eq!(weight.len(), out_c * in_c * k * k, "conv weight size");
         assert_eq!(bias.len(), out_c, "conv bias size");
-        let packed = (stride == 1 && direct::available()).then(|| Packed::new(out_c, in_c, k, pad, &weight, &bias));
+        let kernels = Kernels::best();
         Self {
+            packed: Self::pack(out_c, in_c, k, stride, pad, &weight, &bias, kernels),
             out_c,
             in_c,
             k,
@@ -66,8 +75,46 @@ impl Conv2d {
             pad,
             weight,
             bias,
-            packed,
+            kernels,
         }
+    }
+
+    /// This layer with the kernels `kernels` (its weights packed again for them when they differ).
+    pub fn with_kernels(mut self, kernels: Kernels) -> Self {
+        if kernels != self.kernels {
+            self.packed = Self::pack(
+                self.out_c,
+                self.in_c,
+                self.k,
+                self.stride,
+                self.pad,
+                &self.weight,
+                &self.bias,
+                kernels,
+            );
+            self.kernels = kernels;
+        }
+        self
+    }
+
+    /// The kernels it runs.
+    pub fn kernels(&self) -> Kernels {
+        self.kernels
+    }
+
+    /// The direct kernel's weights, where it runs: stride 1 with a vector instruction set.
+    #[allow(clippy::too_many_arguments)]
+    fn pack(
+        out_c: usize,
+        in_c: usize,
+        k: usize,
+        stride: usize,
+        pad: (usize, usize, usize, usize),
+        weight: &[f32],
+        bias: &[f32],
+        kernels: Kernels,
+    ) -> Option<Packed> {
+        (stride == 1 && kernels.isa() != Isa::Portable).then(|| Packed::new(out_c, in_c, k, pad, weight, bias, kernels))
     }
 
     /// This layer followed by `other` (same input and geometry) as one layer with both output sets.
@@ -87,6 +134,7 @@ impl Conv2d {
             weight,
             bias,
         )
+        .with_kernels(self.kernels)
     }
 
     /// Symmetric padding `p`.
@@ -155,7 +203,7 @@ impl Conv2d {
                 assert_eq!(r.data.len(), dst.data.len(), "residual shape");
                 dst.data.iter_mut().zip(&r.data).for_each(|(a, b)| *a += b);
             }
-            act.apply_par(&mut dst.data);
+            act.apply_par(self.kernels.isa(), &mut dst.data);
             if let Some(rects) = region {
                 out.ensure(whole.c, whole.h, whole.w);
                 let (h, w) = (whole.h, whole.w);
@@ -349,13 +397,16 @@ mod tests {
             let (ic, oc) = (3, 4);
             let conv = Conv2d::new(oc, ic, k, s, pad, rnd(oc * ic * k * k), rnd(oc));
             let x = Tensor::from_vec(ic, h, w, rnd(ic * h * w));
-            let (a, g, b) = (conv.forward(&x), conv.forward_gemm(&x), naive(&conv, &x));
+            let (g, b) = (conv.forward_gemm(&x), naive(&conv, &x));
             assert_eq!((g.h, g.w), (b.h, b.w));
             let dg = max_diff(&g, &b);
             assert!(dg < 1e-5, "gemm path k {k} s {s} pad {pad:?}: {dg}");
-            assert_eq!((a.h, a.w), (b.h, b.w));
-            let d = max_diff(&a, &b);
-            assert!(d < 1e-5, "k {k} s {s} pad {pad:?}: {d}");
+            for kernels in Kernels::every() {
+                let a = conv.clone().with_kernels(kernels).forward(&x);
+                assert_eq!((a.h, a.w), (b.h, b.w));
+                let d = max_diff(&a, &b);
+                assert!(d < 1e-5, "{kernels}: k {k} s {s} pad {pad:?}: {d}");
+            }
         }
     }
 
@@ -381,17 +432,21 @@ mod tests {
             let res = Tensor::from_vec(oc, h, w, rnd(oc * h * w));
             // Products of values within ±1: the sums are at most 9·ic, their f32 rounding far less.
             let tol = 2e-6 * ic as f32;
-            for act in [Act::None, Act::Relu, Act::Sigmoid] {
+            for (kernels, act) in Kernels::every()
+                .into_iter()
+                .flat_map(|k| [Act::None, Act::Relu, Act::Sigmoid].map(|a| (k, a)))
+            {
+                let conv = conv.clone().with_kernels(kernels);
                 let mut out = Tensor::default();
                 conv.forward_into(&[View::from(&a), b], &mut out, Some(&res), None, act);
                 let mut want = reference.clone();
                 for (v, q) in want.data.iter_mut().zip(&res.data) {
                     *v += q;
                 }
-                act.apply(&mut want.data);
+                act.apply(Isa::Portable, &mut want.data);
                 assert_eq!((out.c, out.h, out.w), (oc, h, w));
                 let d = max_diff(&out, &want);
-                assert!(d < tol, "{ic}->{oc} at {h}x{w}, {act:?}: {d}");
+                assert!(d < tol, "{kernels}: {ic}->{oc} at {h}x{w}, {act:?}: {d}");
             }
         }
     }
@@ -404,18 +459,22 @@ mod tests {
     fn winograd_regions_compute_only_their_rects() {
         let mut r = polfuse_io::testing::XorShift::new(9);
         let mut rnd = |n: usize| uniform(&mut r, n);
-        let conv = Conv2d::new(12, 10, 3, 1, (1, 1, 1, 1), rnd(12 * 10 * 9), rnd(12));
+        let base = Conv2d::new(12, 10, 3, 1, (1, 1, 1, 1), rnd(12 * 10 * 9), rnd(12));
         let (h, w) = (37, 101);
         let x = Tensor::from_vec(10, h, w, rnd(10 * h * w));
         let res = Tensor::from_vec(12, h, w, rnd(12 * h * w));
         let parts = [x.view(0..6), x.view(6..10)];
-        let mut dense = Tensor::default();
-        conv.forward_into(&parts, &mut dense, Some(&res), None, Act::Tanh);
         let rect = |y0, y1, x0, x1| Rect { y0, y1, x0, x1 };
         // Whole Winograd pieces give the dense Winograd values bit for bit (same tiles, same sums).
         let exact = vec![rect(0, 16, 0, 64), rect(16, 37, 32, 96)];
         let mixed = vec![rect(2, 9, 0, 101), rect(20, 30, 64, 80), rect(11, 14, 16, 96)];
-        for (rects, exact) in [(exact, super::direct::available()), (mixed, false)] {
+        for (kernels, rects, exact) in Kernels::every()
+            .into_iter()
+            .flat_map(|k| [(k, exact.clone(), k.isa() != Isa::Portable), (k, mixed.clone(), false)])
+        {
+            let conv = base.clone().with_kernels(kernels);
+            let mut dense = Tensor::default();
+            conv.forward_into(&parts, &mut dense, Some(&res), None, Act::Tanh);
             let mut out = Tensor::from_vec(12, h, w, vec![7.0; 12 * h * w]);
             conv.forward_into(&parts, &mut out, Some(&res), Some(&rects), Act::Tanh);
             for o in 0..12 {
@@ -427,9 +486,12 @@ mod tests {
                             .any(|r| (r.y0..r.y1).contains(&yy) && (r.x0..r.x1).contains(&xx))
                         {
                             let d = (out.data[i] - dense.data[i]).abs();
-                            assert!(if exact { d == 0.0 } else { d < 1e-5 }, "({o}, {yy}, {xx}): {d}");
+                            assert!(
+                                if exact { d == 0.0 } else { d < 1e-5 },
+                                "{kernels}: ({o}, {yy}, {xx}): {d}"
+                            );
                         } else {
-                            assert_eq!(out.data[i], 7.0, "({o}, {yy}, {xx}) outside the region");
+                            assert_eq!(out.data[i], 7.0, "{kernels}: ({o}, {yy}, {xx}) outside the region");
                         }
                     }
                 }
@@ -443,46 +505,55 @@ mod tests {
         let mut r = polfuse_io::testing::XorShift::new(5);
         let mut rnd = |n: usize| uniform(&mut r, n);
         for (k, pad) in [(3, (1, 1, 1, 1)), (1, (0, 0, 0, 0)), (3, (1, 0, 1, 0))] {
-            let conv = Conv2d::new(9, 6, k, 1, pad, rnd(9 * 6 * k * k), rnd(9));
+            let base = Conv2d::new(9, 6, k, 1, pad, rnd(9 * 6 * k * k), rnd(9));
             let (x, y) = (
                 Tensor::from_vec(4, 37, 41, rnd(4 * 37 * 41)),
                 Tensor::from_vec(2, 37, 41, rnd(2 * 37 * 41)),
             );
             let parts = [View::from(&x), y.view(0..2)];
-            let dense = conv.forward_act(&parts, Act::Tanh);
-            let rects = [
-                Rect {
-                    y0: 0,
-                    y1: 5,
-                    x0: 16,
-                    x1: 32,
-                },
-                Rect {
-                    y0: 20,
-                    y1: 37,
-                    x0: 32,
-                    x1: 48,
-                },
-                Rect {
-                    y0: 7,
-                    y1: 9,
-                    x0: 0,
-                    x1: 16,
-                },
-            ];
-            let mut out = Tensor::from_vec(dense.c, dense.h, dense.w, vec![7.0; dense.data.len()]);
-            conv.forward_into(&parts, &mut out, None, Some(&rects), Act::Tanh);
-            for o in 0..dense.c {
-                for yy in 0..dense.h {
-                    for xx in 0..dense.w {
-                        let i = (o * dense.h + yy) * dense.w + xx;
-                        let inside = rects
-                            .iter()
-                            .any(|r| (r.y0..r.y1).contains(&yy) && (r.x0..r.x1).contains(&xx));
-                        if inside {
-                            assert!((out.data[i] - dense.data[i]).abs() < 1e-6, "k {k} ({o}, {yy}, {xx})");
-                        } else {
-                            assert_eq!(out.data[i], 7.0, "k {k} ({o}, {yy}, {xx}) outside the region");
+            for kernels in Kernels::every() {
+                let conv = base.clone().with_kernels(kernels);
+                let dense = conv.forward_act(&parts, Act::Tanh);
+                let rects = [
+                    Rect {
+                        y0: 0,
+                        y1: 5,
+                        x0: 16,
+                        x1: 32,
+                    },
+                    Rect {
+                        y0: 20,
+                        y1: 37,
+                        x0: 32,
+                        x1: 48,
+                    },
+                    Rect {
+                        y0: 7,
+                        y1: 9,
+                        x0: 0,
+                        x1: 16,
+                    },
+                ];
+                let mut out = Tensor::from_vec(dense.c, dense.h, dense.w, vec![7.0; dense.data.len()]);
+                conv.forward_into(&parts, &mut out, None, Some(&rects), Act::Tanh);
+                for o in 0..dense.c {
+                    for yy in 0..dense.h {
+                        for xx in 0..dense.w {
+                            let i = (o * dense.h + yy) * dense.w + xx;
+                            let inside = rects
+                                .iter()
+                                .any(|r| (r.y0..r.y1).contains(&yy) && (r.x0..r.x1).contains(&xx));
+                            if inside {
+                                assert!(
+                                    (out.data[i] - dense.data[i]).abs() < 1e-6,
+                                    "{kernels}: k {k} ({o}, {yy}, {xx})"
+                                );
+                            } else {
+                                assert_eq!(
+                                    out.data[i], 7.0,
+                                    "{kernels}: k {k} ({o}, {yy}, {xx}) outside the region"
+                                );
+                            }
                         }
                     }
                 }
