@@ -12,6 +12,7 @@
 use crate::error::{Error, Position, Result};
 use crate::event::{Event, EventBatch};
 use crate::format::order::TimeOrderer;
+use crate::format::pump::{next_packet_item, Packets, Pump};
 use crate::format::reader::{Format, ReaderOptions, RecordingReader};
 use crate::format::source::ByteSource;
 use crate::frame::{midpoint, Frame};
@@ -69,7 +70,7 @@ struct FrameAssembly {
 pub struct Aedat2Reader {
     src: ByteSource,
     info: RecordingInfo,
-    orderer: TimeOrderer,
+    pump: Pump,
     frame: FrameAssembly,
     buf: Vec<u8>,
     wrap_offset: i64,
@@ -77,8 +78,6 @@ pub struct Aedat2Reader {
     last_t: Option<i64>,
     dropped_frames: u64,
     frames: bool,
-    finished: bool,
-    error: Option<Error>,
 }
 
 impl Aedat2Reader {
@@ -141,7 +140,7 @@ impl Aedat2Reader {
         Ok(Self {
             src,
             info,
-            orderer,
+            pump: Pump::new(orderer),
             frame: FrameAssembly {
                 reset: vec![0; n],
                 pixels: vec![0; n],
@@ -156,8 +155,6 @@ impl Aedat2Reader {
             last_t: None,
             dropped_frames: 0,
             frames: options.frames,
-            finished: false,
-            error: None,
         })
     }
 
@@ -203,7 +200,7 @@ impl Aedat2Reader {
                     if (raw_t as i64) - (prev as i64) < -(1i64 << 31) {
                         self.wrap_offset += 1i64 << 32;
                     } else {
-                        self.orderer.push_events(events);
+                        self.pump.orderer.push_events(events);
                         return Err(self.corrupt(
                             pos + 4,
                             format!("timestamps not decreasing (previous {prev})"),
@@ -222,7 +219,7 @@ impl Aedat2Reader {
                     continue; // external / special event
                 }
                 if x >= g.width || y >= g.height {
-                    self.orderer.push_events(events);
+                    self.pump.orderer.push_events(events);
                     return Err(self.corrupt(
                         pos,
                         format!("a DVS address inside the {}x{} sensor", g.width, g.height),
@@ -243,7 +240,7 @@ impl Aedat2Reader {
                 continue; // IMU word or unused APS type
             }
             if x >= g.width || y >= g.height {
-                self.orderer.push_events(events);
+                self.pump.orderer.push_events(events);
                 return Err(self.corrupt(
                     pos,
                     format!("an APS address inside the {}x{} sensor", g.width, g.height),
@@ -283,15 +280,25 @@ impl Aedat2Reader {
                         timestamp_us: midpoint(s, e.max(s)),
                         pixels: self.frame.pixels.clone(),
                     };
-                    self.orderer.push_events(std::mem::take(&mut events));
-                    self.orderer.push_frame(frame);
+                    self.pump.orderer.push_events(std::mem::take(&mut events));
+                    self.pump.orderer.push_frame(frame);
                     self.frame.signals = 0;
                     self.frame.resets = 0;
                 }
             }
         }
-        self.orderer.push_events(events);
+        self.pump.orderer.push_events(events);
         Ok(())
+    }
+}
+
+impl Packets for Aedat2Reader {
+    fn pump(&mut self) -> &mut Pump {
+        &mut self.pump
+    }
+
+    fn read_more(&mut self) -> Result<bool> {
+        self.read_chunk()
     }
 }
 
@@ -301,25 +308,7 @@ impl RecordingReader for Aedat2Reader {
     }
 
     fn next_item(&mut self) -> Result<Option<Item>> {
-        loop {
-            if let Some(item) = self.orderer.pop(self.finished) {
-                return Ok(Some(item));
-            }
-            if self.finished {
-                return match self.error.take() {
-                    Some(e) => Err(e),
-                    None => Ok(None),
-                };
-            }
-            match self.read_chunk() {
-                Ok(true) => {}
-                Ok(false) => self.finished = true,
-                Err(e) => {
-                    self.finished = true;
-                    self.error = Some(e);
-                }
-            }
-        }
+        next_packet_item(self)
     }
 }
 

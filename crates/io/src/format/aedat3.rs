@@ -11,6 +11,7 @@
 use crate::error::{Error, Position, Result};
 use crate::event::{Event, EventBatch};
 use crate::format::order::TimeOrderer;
+use crate::format::pump::{next_packet_item, Packets, Pump};
 use crate::format::reader::{Format, ReaderOptions, RecordingReader};
 use crate::format::source::ByteSource;
 use crate::frame::{midpoint, Frame};
@@ -56,13 +57,11 @@ pub fn device_geometry(name: &str) -> Option<SensorGeometry> {
 pub struct Aedat3Reader {
     src: ByteSource,
     info: RecordingInfo,
-    orderer: TimeOrderer,
+    pump: Pump,
     buf: Vec<u8>,
     last_event_t: Option<i64>,
     last_frame_t: Option<i64>,
     frames: bool,
-    finished: bool,
-    error: Option<Error>,
     /// First and last polarity event times, from a walk over the packet headers at opening.
     span: Option<(i64, i64)>,
 }
@@ -239,13 +238,11 @@ impl Aedat3Reader {
         Ok(Self {
             src,
             info,
-            orderer,
+            pump: Pump::new(orderer),
             buf: Vec::new(),
             last_event_t: None,
             last_frame_t: None,
             frames: options.frames,
-            finished: false,
-            error: None,
             span,
         })
     }
@@ -293,14 +290,14 @@ impl Aedat3Reader {
             let ts = i32::from_le_bytes(e[ts_off..ts_off + 4].try_into().expect("checked offset"));
             let at = pos + PACKET_HEADER + 8 * i as u64;
             if ts < 0 {
-                self.orderer.push_events(batch);
+                self.pump.orderer.push_events(batch);
                 return Err(self.corrupt(at + ts_off as u64, "a non-negative 31-bit timestamp", ts.to_string()));
             }
             let t = high | ts as i64;
             let x = ((data >> 17) & 0x7FFF) as u16;
             let y = ((data >> 2) & 0x7FFF) as u16;
             if x >= g.width || y >= g.height {
-                self.orderer.push_events(batch);
+                self.pump.orderer.push_events(batch);
                 return Err(self.corrupt(
                     at,
                     format!("a polarity event inside the {}x{} sensor", g.width, g.height),
@@ -308,7 +305,7 @@ impl Aedat3Reader {
                 ));
             }
             if self.last_event_t.is_some_and(|p| t < p) {
-                self.orderer.push_events(batch);
+                self.pump.orderer.push_events(batch);
                 return Err(self.corrupt(
                     at + ts_off as u64,
                     format!(
@@ -327,7 +324,7 @@ impl Aedat3Reader {
                 polarity: data & 2 != 0,
             });
         }
-        self.orderer.push_events(batch);
+        self.pump.orderer.push_events(batch);
         Ok(())
     }
 
@@ -415,9 +412,19 @@ impl Aedat3Reader {
                 ));
             }
             self.last_frame_t = Some(frame.timestamp_us);
-            self.orderer.push_frame(frame);
+            self.pump.orderer.push_frame(frame);
         }
         Ok(())
+    }
+}
+
+impl Packets for Aedat3Reader {
+    fn pump(&mut self) -> &mut Pump {
+        &mut self.pump
+    }
+
+    fn read_more(&mut self) -> Result<bool> {
+        self.read_packet()
     }
 }
 
@@ -432,25 +439,7 @@ impl RecordingReader for Aedat3Reader {
     }
 
     fn next_item(&mut self) -> Result<Option<Item>> {
-        loop {
-            if let Some(item) = self.orderer.pop(self.finished) {
-                return Ok(Some(item));
-            }
-            if self.finished {
-                return match self.error.take() {
-                    Some(e) => Err(e),
-                    None => Ok(None),
-                };
-            }
-            match self.read_packet() {
-                Ok(true) => {}
-                Ok(false) => self.finished = true,
-                Err(e) => {
-                    self.finished = true;
-                    self.error = Some(e);
-                }
-            }
-        }
+        next_packet_item(self)
     }
 }
 

@@ -17,7 +17,8 @@
 use super::hdf5_util::{attr_ints, h5err, open_file, sensor_resolution};
 use crate::error::{Error, Position, Result};
 use crate::event::{Event, EventBatch};
-use crate::format::order::{merge_next, MergeStep};
+use crate::format::order::MergeStep;
+use crate::format::pump::{next_framed_item, Framed, Merge};
 use crate::format::reader::{Format, ReaderOptions, RecordingReader};
 use crate::frame::Frame;
 use crate::geometry::SensorGeometry;
@@ -36,19 +37,16 @@ pub struct E2pdReader {
     events: Dataset,
     n_events: u64,
     next_row: u64,
-    pending: EventBatch,
+    m: Merge,
     frames: Option<Dataset>,
     frame_ts: Vec<i64>,
-    /// The stored `/frame_idx` while it is followed (see [`E2pdReader::merge_by_index`]).
+    /// The stored `/frame_idx` while it is followed (see [`E2pdReader::index_step`]).
     frame_idx: Option<Vec<u64>>,
     exposure_us: Vec<i64>,
     next_frame: usize,
     truth: Option<[Dataset; 3]>,
     truth_due: Option<usize>,
     t0: i64,
-    last_t: Option<i64>,
-    max_batch: usize,
-    error: Option<Error>,
     _file: File,
 }
 
@@ -192,7 +190,7 @@ impl E2pdReader {
             events,
             n_events,
             next_row: 0,
-            pending: EventBatch::new(),
+            m: Merge::new(options.max_batch_events.max(1)),
             frames,
             frame_ts,
             frame_idx,
@@ -201,9 +199,6 @@ impl E2pdReader {
             truth,
             truth_due: None,
             t0,
-            last_t: None,
-            max_batch: options.max_batch_events.max(1),
-            error: None,
             _file: file,
         })
     }
@@ -230,24 +225,24 @@ impl E2pdReader {
             let t = r[0] as i64 + self.t0;
             let bad = |expected: String, found: String| Error::corrupt(path, Position::Row(row), expected, found);
             if r[1] >= g.width as u32 || r[2] >= g.height as u32 {
-                self.pending = b;
+                self.m.pending = b;
                 return Err(bad(
                     format!("/events x, y inside {}x{}", g.width, g.height),
                     format!("x={} y={}", r[1], r[2]),
                 ));
             }
             if r[3] > 1 {
-                self.pending = b;
+                self.m.pending = b;
                 return Err(bad("/events polarity 0 or 1".into(), r[3].to_string()));
             }
-            if self.last_t.is_some_and(|p| t < p) {
-                self.pending = b;
+            if self.m.last_t.is_some_and(|p| t < p) {
+                self.m.pending = b;
                 return Err(bad(
                     "/events timestamps not decreasing".into(),
-                    format!("{t} after {}", self.last_t.unwrap_or(0)),
+                    format!("{t} after {}", self.m.last_t.unwrap_or(0)),
                 ));
             }
-            self.last_t = Some(t);
+            self.m.last_t = Some(t);
             b.push(Event {
                 t,
                 x: r[1] as u16,
@@ -256,7 +251,7 @@ impl E2pdReader {
             });
         }
         self.next_row += n;
-        self.pending = b;
+        self.m.pending = b;
         Ok(())
     }
 
@@ -291,25 +286,25 @@ impl E2pdReader {
     /// indices are followed while they agree with the timestamps (the events before a frame no later
     /// than it, those after no earlier); at the first disagreement, or after a failure, the reader
     /// warns once and orders by time from there on (None: decide by time).
-    fn merge_by_index(&mut self) -> Option<MergeStep> {
+    fn index_step(&mut self) -> Option<MergeStep> {
         let idx = self.frame_idx.as_ref()?;
-        if self.error.is_some() {
+        if self.m.error.is_some() {
             return None;
         }
         let Some((&at, &t)) = idx.get(self.next_frame).zip(self.frame_ts.get(self.next_frame)) else {
             // No frame left: the rest are events.
-            return (!self.pending.is_empty()).then(|| {
-                let n = self.pending.len().min(self.max_batch);
-                MergeStep::Events(self.pending.split_first(n))
+            return (!self.m.pending.is_empty()).then(|| {
+                let n = self.m.pending.len().min(self.m.max_batch);
+                MergeStep::Events(self.m.pending.split_first(n))
             });
         };
-        let row0 = self.next_row - self.pending.len() as u64;
-        let before = at.saturating_sub(row0).min(self.pending.len() as u64) as usize;
+        let row0 = self.next_row - self.m.pending.len() as u64;
+        let before = at.saturating_sub(row0).min(self.m.pending.len() as u64) as usize;
         let agrees = if before > 0 {
-            self.pending.t[before - 1] <= t
+            self.m.pending.t[before - 1] <= t
         } else {
             // At the frame's row: the events after it may not be earlier than the frame.
-            self.pending.first_t().is_none_or(|e| e >= t) && (row0 == at || self.next_row >= self.n_events)
+            self.m.pending.first_t().is_none_or(|e| e >= t) && (row0 == at || self.next_row >= self.n_events)
         };
         if !agrees {
             tracing::warn!(
@@ -321,7 +316,7 @@ impl E2pdReader {
             return None;
         }
         Some(if before > 0 {
-            MergeStep::Events(self.pending.split_first(before.min(self.max_batch)))
+            MergeStep::Events(self.m.pending.split_first(before.min(self.m.max_batch)))
         } else {
             MergeStep::Frame
         })
@@ -357,6 +352,43 @@ impl E2pdReader {
     }
 }
 
+impl Framed for E2pdReader {
+    fn merge(&mut self) -> &mut Merge {
+        &mut self.m
+    }
+
+    fn events_left(&self) -> bool {
+        self.next_row < self.n_events
+    }
+
+    fn refill(&mut self) -> Result<()> {
+        E2pdReader::refill(self)
+    }
+
+    fn next_frame_t(&self) -> Option<i64> {
+        self.frame_ts.get(self.next_frame).copied()
+    }
+
+    /// The frame, with its truth due next.
+    fn take_frame(&mut self) -> Result<Frame> {
+        let k = self.next_frame;
+        self.next_frame += 1;
+        if self.truth.is_some() {
+            self.truth_due = Some(k);
+        }
+        self.read_frame(k)
+    }
+
+    fn stop(&mut self) {
+        self.n_events = self.next_row;
+        self.frame_ts.truncate(self.next_frame);
+    }
+
+    fn merge_by_index(&mut self) -> Option<MergeStep> {
+        self.index_step()
+    }
+}
+
 impl RecordingReader for E2pdReader {
     fn has_truth(&self) -> bool {
         self.truth.is_some()
@@ -388,43 +420,7 @@ impl RecordingReader for E2pdReader {
         if let Some(k) = self.truth_due.take() {
             return self.read_truth(k).map(|t| Some(Item::Truth(t)));
         }
-        if self.pending.is_empty() && self.next_row < self.n_events && self.error.is_none() {
-            if let Err(e) = self.refill() {
-                // Events decoded before the bad row stay in `pending` and are delivered first.
-                self.error = Some(e);
-            }
-        }
-        let next = self.frame_ts.get(self.next_frame).copied();
-        let step = match self.merge_by_index() {
-            Some(step) => step,
-            None => merge_next(
-                &mut self.pending,
-                next,
-                self.error.is_some(),
-                self.last_t,
-                self.max_batch,
-            ),
-        };
-        match step {
-            MergeStep::Events(b) => return Ok(Some(Item::Events(b))),
-            MergeStep::Frame => {
-                let k = self.next_frame;
-                self.next_frame += 1;
-                if self.truth.is_some() {
-                    self.truth_due = Some(k);
-                }
-                return self.read_frame(k).map(|f| Some(Item::Frame(f)));
-            }
-            MergeStep::End => {}
-        }
-        match self.error.take() {
-            Some(e) => {
-                self.n_events = self.next_row;
-                self.frame_ts.truncate(self.next_frame);
-                Err(e)
-            }
-            None => Ok(None),
-        }
+        next_framed_item(self)
     }
 }
 

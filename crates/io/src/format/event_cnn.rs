@@ -7,7 +7,7 @@
 use super::hdf5_util::{attr_f64, h5err, seconds_to_us, sensor_resolution};
 use crate::error::{Error, Position, Result};
 use crate::event::{Event, EventBatch};
-use crate::format::order::{merge_next, MergeStep};
+use crate::format::pump::{next_framed_item, Framed, Merge};
 use crate::format::reader::{Format, ReaderOptions, RecordingReader};
 use crate::frame::Frame;
 use crate::recording::{Item, RecordingInfo};
@@ -23,12 +23,9 @@ pub struct EventCnnReader {
     columns: [Dataset; 4],
     n_events: u64,
     next_row: u64,
-    pending: EventBatch,
+    m: Merge,
     images: Vec<(i64, String)>,
     next_image: usize,
-    last_t: Option<i64>,
-    max_batch: usize,
-    error: Option<Error>,
 }
 
 impl EventCnnReader {
@@ -86,12 +83,9 @@ impl EventCnnReader {
             columns,
             n_events: n_events.unwrap_or(0),
             next_row: 0,
-            pending: EventBatch::new(),
+            m: Merge::new(options.max_batch_events.max(1)),
             images,
             next_image: 0,
-            last_t: None,
-            max_batch: options.max_batch_events.max(1),
-            error: None,
         })
     }
 
@@ -118,26 +112,26 @@ impl EventCnnReader {
             let t = match seconds_to_us(path, "/events/ts", row, ts[i]) {
                 Ok(t) => t,
                 Err(e) => {
-                    self.pending = b;
+                    self.m.pending = b;
                     return Err(e);
                 }
             };
             let fail = |expected: String, found: String| Error::corrupt(path, Position::Row(row), expected, found);
             if xs[i] < 0 || ys[i] < 0 || xs[i] >= g.width as i32 || ys[i] >= g.height as i32 {
-                self.pending = b;
+                self.m.pending = b;
                 return Err(fail(
                     format!("events x, y inside {}x{}", g.width, g.height),
                     format!("x={} y={}", xs[i], ys[i]),
                 ));
             }
-            if self.last_t.is_some_and(|p| t < p) {
-                self.pending = b;
+            if self.m.last_t.is_some_and(|p| t < p) {
+                self.m.pending = b;
                 return Err(fail(
                     "/events/ts not decreasing".into(),
-                    format!("{t} µs after {} µs", self.last_t.unwrap_or(0)),
+                    format!("{t} µs after {} µs", self.m.last_t.unwrap_or(0)),
                 ));
             }
-            self.last_t = Some(t);
+            self.m.last_t = Some(t);
             b.push(Event {
                 t,
                 x: xs[i] as u16,
@@ -146,7 +140,7 @@ impl EventCnnReader {
             });
         }
         self.next_row += n;
-        self.pending = b;
+        self.m.pending = b;
         Ok(())
     }
 
@@ -185,6 +179,34 @@ impl EventCnnReader {
     }
 }
 
+impl Framed for EventCnnReader {
+    fn merge(&mut self) -> &mut Merge {
+        &mut self.m
+    }
+
+    fn events_left(&self) -> bool {
+        self.next_row < self.n_events
+    }
+
+    fn refill(&mut self) -> Result<()> {
+        EventCnnReader::refill(self)
+    }
+
+    fn next_frame_t(&self) -> Option<i64> {
+        self.images.get(self.next_image).map(|x| x.0)
+    }
+
+    fn take_frame(&mut self) -> Result<Frame> {
+        self.next_image += 1;
+        self.read_image(self.next_image - 1)
+    }
+
+    fn stop(&mut self) {
+        self.n_events = self.next_row;
+        self.images.truncate(self.next_image);
+    }
+}
+
 impl RecordingReader for EventCnnReader {
     fn info(&self) -> &RecordingInfo {
         &self.info
@@ -211,33 +233,6 @@ impl RecordingReader for EventCnnReader {
     }
 
     fn next_item(&mut self) -> Result<Option<Item>> {
-        if self.pending.is_empty() && self.next_row < self.n_events && self.error.is_none() {
-            if let Err(e) = self.refill() {
-                self.error = Some(e);
-            }
-        }
-        let next = self.images.get(self.next_image).map(|x| x.0);
-        match merge_next(
-            &mut self.pending,
-            next,
-            self.error.is_some(),
-            self.last_t,
-            self.max_batch,
-        ) {
-            MergeStep::Events(b) => return Ok(Some(Item::Events(b))),
-            MergeStep::Frame => {
-                self.next_image += 1;
-                return self.read_image(self.next_image - 1).map(|f| Some(Item::Frame(f)));
-            }
-            MergeStep::End => {}
-        }
-        match self.error.take() {
-            Some(e) => {
-                self.n_events = self.next_row;
-                self.images.truncate(self.next_image);
-                Err(e)
-            }
-            None => Ok(None),
-        }
+        next_framed_item(self)
     }
 }

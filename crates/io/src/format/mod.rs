@@ -16,6 +16,7 @@ pub mod e2pd;
 pub mod event_cnn;
 mod hdf5_util;
 mod order;
+mod pump;
 pub mod rpg_text;
 mod source;
 

@@ -8,7 +8,7 @@
 
 use crate::error::{Error, Position, Result};
 use crate::event::{Event, EventBatch};
-use crate::format::order::{merge_next, MergeStep};
+use crate::format::pump::{next_framed_item, Framed, Merge};
 use crate::format::reader::{Format, ReaderOptions, RecordingReader};
 use crate::frame::Frame;
 use crate::geometry::SensorGeometry;
@@ -103,11 +103,8 @@ pub struct RpgTextReader {
     line: String,
     images: Vec<(i64, PathBuf, u64)>,
     next_image: usize,
-    pending: EventBatch,
-    last_t: Option<i64>,
+    m: Merge,
     events_done: bool,
-    max_batch: usize,
-    error: Option<Error>,
     /// First and last times of the events and images, from the file's first lines and its tail.
     span: Option<(i64, i64)>,
 }
@@ -229,16 +226,13 @@ impl RpgTextReader {
             line: String::new(),
             images,
             next_image: 0,
-            pending: EventBatch::new(),
-            last_t: None,
+            m: Merge::new(options.max_batch_events.max(1)),
             events_done: false,
-            max_batch: options.max_batch_events.max(1),
-            error: None,
             span: None,
         };
         if size_line.is_none() && !first.trim().is_empty() {
             if let Err(e) = r.take_line(&first.clone(), 1) {
-                r.error = Some(e);
+                r.m.error = Some(e);
             }
         }
         Ok(r)
@@ -275,16 +269,16 @@ impl RpgTextReader {
                 p.to_string(),
             ));
         }
-        if self.last_t.is_some_and(|q| t < q) {
+        if self.m.last_t.is_some_and(|q| t < q) {
             return Err(Error::corrupt(
                 path,
                 Position::Line(line_no),
-                format!("timestamps not decreasing (previous {} µs)", self.last_t.unwrap_or(0)),
+                format!("timestamps not decreasing (previous {} µs)", self.m.last_t.unwrap_or(0)),
                 format!("{t} µs"),
             ));
         }
-        self.last_t = Some(t);
-        self.pending.push(Event {
+        self.m.last_t = Some(t);
+        self.m.pending.push(Event {
             t,
             x: x as u16,
             y: y as u16,
@@ -295,17 +289,17 @@ impl RpgTextReader {
 
     fn fill(&mut self) {
         let mut line = std::mem::take(&mut self.line);
-        while self.pending.len() < self.max_batch && !self.events_done && self.error.is_none() {
+        while self.m.pending.len() < self.m.max_batch && !self.events_done && self.m.error.is_none() {
             self.line_no += 1;
             match read_line(&mut self.lines, &mut line, &self.info.path, self.line_no) {
                 Ok(0) => self.events_done = true,
                 Ok(_) => {
                     let (l, n) = (line.clone(), self.line_no);
                     if let Err(e) = self.take_line(&l, n) {
-                        self.error = Some(e);
+                        self.m.error = Some(e);
                     }
                 }
-                Err(e) => self.error = Some(e),
+                Err(e) => self.m.error = Some(e),
             }
         }
         self.line = line;
@@ -480,6 +474,36 @@ pub fn read_png(p: &Path) -> Result<(u16, u16, PngPixels)> {
     Ok((w as u16, h as u16, (if wide { 16 } else { 8 }, grey)))
 }
 
+impl Framed for RpgTextReader {
+    fn merge(&mut self) -> &mut Merge {
+        &mut self.m
+    }
+
+    fn events_left(&self) -> bool {
+        !self.events_done
+    }
+
+    /// Reads lines until a batch is pending, the file ends or a line is bad (kept in the merge).
+    fn refill(&mut self) -> Result<()> {
+        self.fill();
+        Ok(())
+    }
+
+    fn next_frame_t(&self) -> Option<i64> {
+        self.images.get(self.next_image).map(|x| x.0)
+    }
+
+    fn take_frame(&mut self) -> Result<Frame> {
+        self.next_image += 1;
+        self.read_image(self.next_image - 1)
+    }
+
+    fn stop(&mut self) {
+        self.events_done = true;
+        self.images.truncate(self.next_image);
+    }
+}
+
 impl RecordingReader for RpgTextReader {
     fn info(&self) -> &RecordingInfo {
         &self.info
@@ -491,32 +515,7 @@ impl RecordingReader for RpgTextReader {
     }
 
     fn next_item(&mut self) -> Result<Option<Item>> {
-        if self.pending.is_empty() {
-            self.fill();
-        }
-        let next = self.images.get(self.next_image).map(|x| x.0);
-        match merge_next(
-            &mut self.pending,
-            next,
-            self.error.is_some(),
-            self.last_t,
-            self.max_batch,
-        ) {
-            MergeStep::Events(b) => return Ok(Some(Item::Events(b))),
-            MergeStep::Frame => {
-                self.next_image += 1;
-                return self.read_image(self.next_image - 1).map(|f| Some(Item::Frame(f)));
-            }
-            MergeStep::End => {}
-        }
-        match self.error.take() {
-            Some(e) => {
-                self.events_done = true;
-                self.images.truncate(self.next_image);
-                Err(e)
-            }
-            None => Ok(None),
-        }
+        next_framed_item(self)
     }
 }
 

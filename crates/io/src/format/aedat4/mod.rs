@@ -22,6 +22,7 @@ pub use writer::{Aedat4Writer, WriterOptions};
 use crate::error::{Error, Position, Result};
 use crate::event::EventBatch;
 use crate::format::order::TimeOrderer;
+use crate::format::pump::{next_packet_item, Packets, Pump};
 use crate::format::reader::{Format, ReaderOptions, RecordingReader};
 use crate::format::source::ByteSource;
 use crate::geometry::{MosaicLayout, Orientation, SensorGeometry};
@@ -44,7 +45,7 @@ pub struct Aedat4Reader {
     event_stream: Option<i32>,
     frame_stream: Option<i32>,
     plan: Option<Plan>,
-    orderer: TimeOrderer,
+    pump: Pump,
     max_lag_us: i64,
     max_batch: usize,
     last_event_t: Option<i64>,
@@ -54,8 +55,6 @@ pub struct Aedat4Reader {
     raw: Vec<u8>,
     scratch: Vec<u8>,
     decoded_len: usize,
-    finished: bool,
-    error: Option<Error>,
 }
 
 impl Aedat4Reader {
@@ -178,7 +177,7 @@ impl Aedat4Reader {
             gray16_bits,
             frames: options.frames,
             plan: None,
-            orderer,
+            pump: Pump::new(orderer),
             max_lag_us: options.max_frame_lag_us,
             max_batch: options.max_batch_events.max(1),
             last_event_t: None,
@@ -188,8 +187,6 @@ impl Aedat4Reader {
             raw: Vec::new(),
             scratch: Vec::new(),
             decoded_len: 0,
-            finished: false,
-            error: None,
         };
         reader.plan_from_table()?;
         Ok(reader)
@@ -233,7 +230,7 @@ impl Aedat4Reader {
 
     /// Reads the next packet the plan names; false when the plan is done.
     fn read_planned(&mut self) -> Result<bool> {
-        let newest = self.orderer.newest_event_t();
+        let newest = self.pump.orderer.newest_event_t();
         let Some(entry) = self.plan.as_mut().and_then(|p| p.next(self.frames, newest)) else {
             return Ok(false);
         };
@@ -377,7 +374,7 @@ impl Aedat4Reader {
                 if let Some(t) = batch.last_t() {
                     self.last_event_t = Some(t);
                 }
-                self.orderer.push_events(batch);
+                self.pump.orderer.push_events(batch);
             }
             StreamKind::Frames if self.frames => {
                 let frame = packet::decode_frame(self.decoded(), self.info.frame_orientation, self.gray16_bits)
@@ -393,7 +390,7 @@ impl Aedat4Reader {
                 }
                 self.last_frame_t = Some(frame.timestamp_us);
                 if self.min_t.is_none_or(|t0| frame.timestamp_us >= t0) {
-                    self.orderer.push_frame(frame);
+                    self.pump.orderer.push_frame(frame);
                 }
             }
             StreamKind::Frames | StreamKind::Imu | StreamKind::Triggers | StreamKind::Other => {}
@@ -472,43 +469,36 @@ impl Aedat4Reader {
     }
 }
 
+impl Packets for Aedat4Reader {
+    fn pump(&mut self) -> &mut Pump {
+        &mut self.pump
+    }
+
+    /// The next packet the plan names, or the next in the file without a usable packet table.
+    fn read_more(&mut self) -> Result<bool> {
+        if self.plan.is_some() {
+            return self.read_planned();
+        }
+        match self.read_packet()? {
+            Some((pos, _, kind)) => self.process_packet(pos, kind).map(|()| true),
+            None => Ok(false),
+        }
+    }
+
+    /// A frame the plan places before the events held is read before they are released.
+    fn hold(&mut self) -> bool {
+        let newest = self.pump.orderer.newest_event_t();
+        self.plan.as_ref().is_some_and(|p| p.frame_due(self.frames, newest))
+    }
+}
+
 impl RecordingReader for Aedat4Reader {
     fn info(&self) -> &RecordingInfo {
         &self.info
     }
 
     fn next_item(&mut self) -> Result<Option<Item>> {
-        loop {
-            let newest = self.orderer.newest_event_t();
-            let frame_due = !self.finished && self.plan.as_ref().is_some_and(|p| p.frame_due(self.frames, newest));
-            if !frame_due {
-                if let Some(item) = self.orderer.pop(self.finished) {
-                    return Ok(Some(item));
-                }
-            }
-            if self.finished {
-                return match self.error.take() {
-                    Some(e) => Err(e),
-                    None => Ok(None),
-                };
-            }
-            let step = if self.plan.is_some() {
-                self.read_planned().map(|more| self.finished = !more)
-            } else {
-                match self.read_packet() {
-                    Ok(Some((pos, _, kind))) => self.process_packet(pos, kind),
-                    Ok(None) => {
-                        self.finished = true;
-                        Ok(())
-                    }
-                    Err(e) => Err(e),
-                }
-            };
-            if let Err(e) = step {
-                self.finished = true;
-                self.error = Some(e);
-            }
-        }
+        next_packet_item(self)
     }
 
     fn indexed_span(&self) -> Option<(i64, i64)> {
@@ -536,12 +526,14 @@ impl RecordingReader for Aedat4Reader {
             let target = ev.into_iter().chain(fr).min().unwrap_or(self.end_of_packets());
             self.src.seek_to(target)?;
         }
-        self.orderer = TimeOrderer::new(self.info.path.clone(), self.max_lag_us, self.max_batch);
+        self.pump = Pump::new(TimeOrderer::new(
+            self.info.path.clone(),
+            self.max_lag_us,
+            self.max_batch,
+        ));
         self.last_event_t = None;
         self.last_frame_t = None;
         self.min_t = Some(t_us);
-        self.finished = false;
-        self.error = None;
         Ok(())
     }
 }
