@@ -621,9 +621,10 @@ fn the_grid_can_start_where_the_user_says() {
 
 /// `--e2p-mask`: E2P is computed only where the arbiter gave it weight (every tile at the exploration
 /// steps), readouts.csv says how many tiles each step computed, and settings.json records the mask. An
-/// interrupted run resumes to the same readouts, the same bytes up to its checkpoint and close after
-/// it: the checkpoint holds E2P's states and the mask's clock and inputs but not the intermediates
-/// that masked tiles keep, so the first step after the resume computes every tile.
+/// interrupted run resumes to the same bytes: the checkpoint does not hold the intermediates that
+/// masked tiles keep, so a restored E2P computes every tile on its first step, and `fuse` delays a due
+/// checkpoint (every 3 readouts here) to a readout after which the next step explores (every 4th), where
+/// the uninterrupted run computes every tile too.
 #[test]
 fn the_arbiter_mask_skips_e2p_tiles_and_resumes() {
     let dir = tempfile::tempdir().unwrap();
@@ -661,16 +662,18 @@ fn the_arbiter_mask_skips_e2p_tiles_and_resumes() {
         settings.contains("\"min_weight\": 0.05") && settings.contains("\"explore_every\": 4"),
         "{settings}"
     );
-    abort_and_resume(&base, &cut, "7");
-    assert_eq!(readout_times(&whole), readout_times(&cut));
-    for m in ["arbiter/dolp.npy", "e2p/dolp.npy", "e2p/intensity.npy"] {
-        let ((sw, w), (sc, c)) = (read_npy(&whole.join(m)), read_npy(&cut.join(m)));
-        assert_eq!(sw, sc, "{m}");
-        let plane = sw[1] * sw[2];
-        // The checkpoint after the 6th readout: the first 6 are the uninterrupted run's, bit for bit.
-        assert_eq!(w[..6 * plane], c[..6 * plane], "{m} before the resume");
-        let mean = w.iter().zip(&c).map(|(a, b)| (a - b).abs()).sum::<f64>() / w.len() as f64;
-        eprintln!("{m}: mean |resumed - uninterrupted| {mean:.2e}");
-        assert!(mean < 0.01, "{m}: mean difference {mean} after the resume");
-    }
+    // Due after readouts 3 and 6, written after 4 (the next step explores); killed after 7.
+    assert_resumes_to_the_same_bytes(
+        &base,
+        &whole,
+        &cut,
+        "7",
+        &[
+            "arbiter/dolp.npy",
+            "arbiter/aolp.npy",
+            "e2p/dolp.npy",
+            "e2p/intensity.npy",
+            "readouts.csv",
+        ],
+    );
 }

@@ -339,6 +339,9 @@ pub fn run(args: &FuseArgs) -> anyhow::Result<()> {
     let bar = super::progress::bar(steps);
     let started = Instant::now();
     let mut rec = Recording::new(reader);
+    // A due checkpoint waits for a readout after which a resume is exact (the E2P mask's next
+    // exploring step; at once without the mask).
+    let mut checkpoint_wanted = false;
     let run: anyhow::Result<usize> = crate::fuse::run(
         &mut rec,
         &mut fuser,
@@ -365,7 +368,9 @@ pub fn run(args: &FuseArgs) -> anyhow::Result<()> {
             let t = (r.t_us - t0.unwrap_or(r.t_us.min(0))) as f64 * 1e-6;
             bar.set_position(r.index as u64 + 1);
             bar.set_message(format!("readouts, up to {t:.2} s"));
-            if checkpoint.due(state.written) {
+            checkpoint_wanted |= checkpoint.due(state.written);
+            if checkpoint_wanted && fuser.resumes_exactly_here() {
+                checkpoint_wanted = false;
                 for s in stacks
                     .iter_mut()
                     .chain(weight_stack.as_mut())

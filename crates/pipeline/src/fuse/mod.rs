@@ -345,7 +345,8 @@ pub struct FuserConfig {
 /// state and output there, and the arbiter scores that output against the next frame as it scores any
 /// estimate: what it would blend is what it measures. A checkpoint holds the mask's clock and inputs
 /// but not the intermediates that left-out tiles keep, so the first step after a resume computes every
-/// tile: a resumed run's outputs are then close to an uninterrupted run's, not the same bytes.
+/// tile: a resume is exact when that step explores anyway ([`Fuser::resumes_exactly_here`], which
+/// `fuse` waits for), and otherwise close to the uninterrupted run, not the same bytes.
 #[derive(Debug, Clone, Copy, PartialEq, serde::Serialize)]
 pub struct E2pMask {
     /// The E2P weight a tile needs somewhere to be computed.
@@ -462,6 +463,14 @@ impl Fuser {
         let hot = self.cf.as_ref().map_or(&[][..], |c| &c.config().thresholds.hot_pixels);
         self.noise = Some(BackgroundActivityFilter::new(self.geometry, window_us).with_hot_pixels(hot));
         self
+    }
+
+    /// True when a checkpoint taken now resumes to the uninterrupted run's outputs as far as the E2P
+    /// mask goes: without a mask always; with one when the next network step explores every tile,
+    /// which is what a restored E2P computes on its first step (the checkpoint does not hold the
+    /// intermediates that masked tiles keep). `fuse` delays a due checkpoint to such a readout.
+    pub fn resumes_exactly_here(&self) -> bool {
+        self.net.is_none() || self.e2p_mask.is_none_or(|m| self.steps.is_multiple_of(m.explore_every))
     }
 
     /// Hot pixels whose events the noise filter drops (0 without one).
