@@ -1,12 +1,12 @@
 //! The soak run of `docs/reliability.md`: SECONDS of simulated PDAVIS data (a preset, simulated on the
 //! fly and never stored) streamed through the noise filter, the complementary filter, E2P and the
 //! arbiter, by two fusers in lockstep: one runs uninterrupted, the other is cut into chunks, each ending
-//! in a checkpoint that a fresh fuser restores (what `fuse --resume` does after a kill). Readouts every
-//! 50 ms. It prints the events, frames and readouts, the peak resident memory (and its growth after the
-//! first tenth), every non-finite or out-of-range value, and how far the resumed readouts are from the
-//! uninterrupted ones (none with dense E2P; with the arbiter's mask the first step after a resume
-//! computes every tile, so they differ a little, as `E2pMask` documents). It exits non-zero when a check
-//! fails.
+//! in a checkpoint that a fresh fuser restores (what `fuse --resume` does after a kill), taken where
+//! `fuse` takes them (`Fuser::resumes_exactly_here`: under the E2P mask, before an exploring step).
+//! Readouts every 50 ms. It prints the events, frames and readouts, the peak resident memory (and its
+//! growth after the first tenth), every non-finite or out-of-range value, and how far the resumed
+//! readouts are from the uninterrupted ones, and exits non-zero when any value is bad or any resumed
+//! readout is not bit-identical.
 //!
 //!     cargo run --release -p polfuse-pipeline --example soak -- [SECONDS] [--scene NAME] [--seed N]
 //!         [--e2p dense|mask|none] [--chunk-s S]
@@ -162,7 +162,9 @@ impl Lockstep<'_> {
             let (x, y) = (self.plain.readout(r, true)?, self.resumed.readout(r, true)?);
             self.checks.compare(&x, &y);
             self.next_readout += READOUT_US;
-            if r >= self.next_chunk {
+            // Where `fuse` would checkpoint: the first readout of a new chunk after which a resume
+            // is exact (under the E2P mask, when its next step explores).
+            if r >= self.next_chunk && self.resumed.resumes_exactly_here() {
                 // A checkpoint after this readout, and a fresh fuser that resumes from it.
                 let mut w = SnapshotWriter::new();
                 self.resumed.save(&mut w);
@@ -174,7 +176,7 @@ impl Lockstep<'_> {
                 )?)?;
                 self.resumed = fresh;
                 self.resumes += 1;
-                self.next_chunk += (self.a.chunk_s * 1e6).round() as i64;
+                self.next_chunk = r + (self.a.chunk_s * 1e6).round() as i64;
             }
         }
         Ok(())
@@ -306,14 +308,13 @@ fn run(a: &Args) -> polfuse_pipeline::Result<()> {
         "  resumed against uninterrupted: {} values differ, largest |difference| {:.3e} (AoLP modulo π)",
         c.resume_differing, c.resume_max_diff
     );
-    let resume_exact = a.e2p != "mask";
     if c.bad_values > 0 {
         return Err(Error::Invalid(format!(
             "{} values out of range or not finite",
             c.bad_values
         )));
     }
-    if resume_exact && c.resume_differing > 0 {
+    if c.resume_differing > 0 {
         return Err(Error::Invalid(format!(
             "the resumed run differs from the uninterrupted one ({} values)",
             c.resume_differing
