@@ -188,8 +188,7 @@ impl Lockstep<'_> {
             if t >= self.next_readout {
                 self.readouts_before(t)?;
             }
-            let n = b.t.partition_point(|&t| t < self.next_readout);
-            let part = b.split_first(n);
+            let part = b.split_before(self.next_readout);
             self.plain.events(&part)?;
             self.resumed.events(&part)?;
         }
